@@ -112,7 +112,9 @@ class SectionReply(Constraint):
     """`[Name]\\n<text>` sections in order, closed by `[End]`; one section holds an option.
 
     Free-text sections are bounded to N characters and may not contain square brackets
-    (that is what lets a section end unambiguously at the next header); the option section
+    (that is what lets a section end unambiguously at the next header) nor open with "("
+    (prompts describe each section in parentheses, and a small model copying that
+    description instead of answering would otherwise pass); the option section
     holds exactly one of `options`, verbatim, in double quotes, on one line. Options may
     contain any characters but newlines: they are matched as literals, not re-parsed.
     With `option_section=None` every section is free text.
@@ -171,7 +173,7 @@ class SectionReply(Constraint):
                 body.append("OPTION")
             else:
                 body.append(f"TEXT{i}")
-                terms.append(f"TEXT{i}: /[^\\[\\]\\s][^\\[\\]]{{0,{m - 1}}}/")
+                terms.append(f"TEXT{i}: /[^\\[\\]\\s(][^\\[\\]]{{0,{m - 1}}}/")
         body.append(lark_literal(self.END))
         opts = " | ".join(lark_literal(f'"{o}"\n') for o in self.options)
         head = [f"start: {' '.join(body)}"] + ([f"OPTION: {opts}"] if self.options else [])
@@ -185,7 +187,7 @@ class SectionReply(Constraint):
                 body.append("option")
             else:
                 body.append(f"text{i}")
-                rules.append(f"text{i} ::= [^\\[\\] \\t\\n\\r] [^\\[\\]]{{0,{m - 1}}}")
+                rules.append(f"text{i} ::= [^\\[\\] \\t\\n\\r(] [^\\[\\]]{{0,{m - 1}}}")
         body.append(gbnf_literal(self.END))
         opts = " | ".join(gbnf_literal(f'"{o}"\n') for o in self.options)
         head = [f"root ::= {' '.join(body)}"] + ([f"option ::= {opts}"] if self.options else [])
@@ -251,6 +253,9 @@ class SectionReply(Constraint):
                                      f"found {s[end:end + 40]!r}")
                 if not body.strip():
                     raise ValueError(f"section [{n}] is empty")
+                if body.startswith("("):
+                    raise ValueError(f"section [{n}] opens with '(': a copied format hint, "
+                                     "not an answer")
                 if len(body) > m:
                     raise ValueError(f"section [{n}] has {len(body)} characters, limit {m}")
                 out[n] = body.strip()

@@ -241,20 +241,21 @@ def test_fill_rejects_unknown_slots_and_impossible_tasks(train_world):
 
 # --------------------------------------------------------------------------- selection
 
-def test_fills_use_known_ids_and_lower_case_types(kitchen):
+def test_fills_name_things_as_the_curriculum_poses_them(kitchen):
     _env, _agent, sit, apple, counter = kitchen
+    types = {o.type.lower() for o in sit.env.objects.values()}
     objs = fills(FIND, sit)
-    assert f"find a/an {apple}" in objs and "find a/an apple" in objs
-    assert all("<" not in t for t in objs)
-    assert all(t.removeprefix("find a/an ") in sit.env.objects
-               or t.removeprefix("find a/an ") in {o.type.lower() for o in
-                                                   sit.env.objects.values()} for t in objs)
+    assert "find a/an apple" in objs and f"find a/an {apple}" not in objs
+    assert sorted(t.removeprefix("find a/an ") for t in objs) == sorted(types)
+    # an explore task is one place, an id (as fill_family poses it), never a type
     recs = fills("explore a/an <receptacle>", sit)
-    assert f"explore a/an {counter}" in recs and "explore a/an countertop" in recs
-    assert not any(r.removeprefix("explore a/an ") in sit.env.objects for r in recs)
+    assert f"explore a/an {counter}" in recs and "explore a/an countertop" not in recs
+    assert sorted(r.removeprefix("explore a/an ") for r in recs) == sorted(sit.env.receptacles)
     two = fills("pick and place a/an <object> in/on a/an <receptacle>", sit)
-    assert f"pick and place a/an apple in/on a/an {counter}" in two
-    assert len(two) == len(objs) * len(recs)
+    assert "pick and place a/an apple in/on a/an countertop" in two
+    assert not any(counter in t or apple in t for t in two)
+    rtypes = {r.type.lower() for r in sit.env.receptacles.values()}
+    assert len(two) == len(types) * len(rtypes)
     assert fills("clear the countertops", sit) == ["clear the countertops"]
 
 
@@ -285,7 +286,7 @@ def test_options_show_each_family_once_with_its_end_condition(options):
 def test_concrete_fills_are_legal_and_blacklisted_ones_are_not(options, kitchen):
     _req, o, _moves, blocked = options
     apple = kitchen[3]
-    assert SUBTASK_PREFIX + f"find a/an {apple}" in o.legal
+    assert SUBTASK_PREFIX + f"find a/an {apple}" not in o.legal  # tasks name types
     assert SUBTASK_PREFIX + "find a/an bowl" in o.legal
     assert SUBTASK_PREFIX + "clear the countertops" in o.legal
     for b in blocked:
@@ -358,15 +359,16 @@ def test_rule_reply_grammar_compiles_in_both_forms(action):
 
 
 def test_action_shape_strings():
+    # a motor action's arguments are variables: a rule never names an id
     fams = PAPER_CURRICULUM
     assert action_shape("motor action: pick up Apple_1", fams, form="lark") \
-        == '"motor action: pick up " ent'
+        == '"motor action: pick up " VAR'
     assert action_shape("motor action: put A_1 in Fridge_1", fams, form="gbnf") \
-        == '"motor action: put " ent " in " ent'
+        == '"motor action: put " var " in " var'
     assert action_shape("motor action: put A_1 on CounterTop_1", fams, form="lark") \
-        == '"motor action: put " ent " on " ent'
+        == '"motor action: put " VAR " on " VAR'
     assert action_shape("motor action: toggle off Faucet_1", fams, form="gbnf") \
-        == '"motor action: toggle off " ent'
+        == '"motor action: toggle off " var'
     assert action_shape(DONE, fams, form="lark") == json.dumps(DONE)
     sub = action_shape("attend to subtask: explore a/an Fridge_1", fams, form="gbnf")
     assert sub == '"attend to subtask: " ("explore a/an " (ent | word))'
@@ -390,7 +392,8 @@ def test_narrowed_action_really_narrows(form):
 
     narrow, wide = grammar(act), grammar(None)
     for then, ok in [("motor action: pick up <o>", True),
-                     ("motor action: pick up Apple_da2a7bac", True),
+                     ("motor action: pick up Apple_da2a7bac", False),  # an id
+                         ("motor action: pick up Apple", False),  # a type
                      ("motor action: open <o>", False), (DONE, False),
                      ("attend to subtask: find a/an <o>", False),
                      ("motor action: pick up <o> and run", False)]:

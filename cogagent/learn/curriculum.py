@@ -46,6 +46,12 @@ def _props(type_name: str) -> catalog.ObjectType:
     return catalog.OBJECT_TYPES.get(type_name, catalog.ObjectType())
 
 
+def named_by_id(family: str, slot: str) -> bool:
+    """How the curriculum fills a slot: the receptacle of an explore family is one place,
+    an id; every other slot is a lower-case type, as the paper's tasks name things."""
+    return slot == "receptacle" and family.lower().startswith("explore")
+
+
 def fill_family(family: str, world: WorldState, rng: random.Random) -> str:
     """A task instance of `family` that can be achieved in `world`.
 
@@ -83,7 +89,6 @@ def fill_family(family: str, world: WorldState, rng: random.Random) -> str:
         if slot not in values:
             raise ValueError(f"cannot fill <{slot}> of {family!r}: only <object> and "
                              "<receptacle> are known slots")
-        v = values[slot] if slot == "receptacle" and fam.startswith("explore") \
-            else values[slot].lower()
+        v = values[slot] if named_by_id(family, slot) else values[slot].lower()
         task = task.replace(f"<{slot}>", v, 1)
     return task

@@ -91,46 +91,74 @@ def situation_line(situation: Situation) -> str:
             + (", ".join(seen) if seen else "nothing"))
 
 
-NEGATED_SHOWN = ("at", "holding", "explored", "fully_explored", "is_open", "is_empty",
-                 "visible", "sliced", "toggled_on")
-"""Predicates whose falsity is listed too (a rule often needs NOT of one of them)."""
+SHOWN = {"object": ("holding", "visible", "pickupable", "sliceable", "sliced"),
+         "receptacle": ("at", "explored", "openable", "is_open")}
+"""The predicates facts_now states for an object and for a receptacle, true or NOT: the
+ones the paper's tasks turn on (a longer list is copied whole into over-specific rules)."""
 ID_RE = re.compile(r"\b[A-Z][A-Za-z0-9]*_[0-9a-f]{8}\b|\b[A-Z][A-Za-z]*[0-9]+\b")
 
 
-def facts_now(situation: Situation, action: str, family: str) -> str:
-    """The knowledge about the things the task and the chosen option name, written as
-    rule-language atoms that hold now (and a few that do not), plus what the family's
-    variables stand for. This is the knowledge rendered in the rule language's terms, not
-    advice: which atoms matter is left to the model."""
+def lifted_names(situation: Situation, action: str, family: str) -> dict[str, str]:
+    """A <variable> for each thing the task or the chosen option names (and the gripper's
+    object, the robot's place, where those objects lie): the family's slot for an id the
+    task names (<receptacle>), `<slot>_id` for a thing of the type a task slot names
+    (<object_id> for an apple in "find a/an apple"), else the thing's type
+    (<cabinet>, then <cabinet_2>)."""
     env = situation.env
     values = family_regex(family).fullmatch(situation.task.strip())
     task_vars = {k: v.strip() for k, v in (values.groupdict() if values else {}).items()}
     known = {k.lower(): k for k in [*env.receptacles, *env.objects]}
-    things = [known.get(v.lower(), "") for v in task_vars.values()]
-    things += [t for t in ID_RE.findall(action) if t in env.receptacles or t in env.objects]
+    names: dict[str, str] = {}
+    for slot, v in task_vars.items():
+        if v.lower() in known:
+            names[known[v.lower()]] = f"<{slot}>"
+    things = [t for t in ID_RE.findall(action) if t in env.receptacles or t in env.objects]
     things += [x for x in (env.gripper, env.location) if x]
+    things += [o.location for t in list(things) if (o := env.objects.get(t)) and o.location]
+    by_type = {v.lower(): slot for slot, v in task_vars.items() if v.lower() not in known}
+    taken = set(names.values())
+    for t in things:
+        if t in names:
+            continue
+        kind = env.type_of(t).lower()
+        base = f"<{by_type[kind]}_id" if kind in by_type else f"<{kind}"
+        name, n = base + ">", 2
+        while name in taken:
+            name, n = f"{base}_{n}>", n + 1
+        names[t] = name
+        taken.add(name)
+    return names
+
+
+def facts_now(situation: Situation, action: str, family: str) -> str:
+    """The knowledge about the things the task and the chosen option name, written as
+    rule-language atoms that hold now (and a few that do not), each thing already
+    written as a <variable> (see lifted_names), and what each variable stands for here.
+    This is the knowledge in the rule language's terms, not advice: which atoms matter is
+    left to the model; the variables spare a small model the step it fails most, writing
+    a general rule from ids."""
+    env = situation.env
+    values = family_regex(family).fullmatch(situation.task.strip())
+    task_vars = {k: v.strip() for k, v in (values.groupdict() if values else {}).items()}
+    by_type = {v.lower(): f"<{slot}>" for slot, v in task_vars.items()}
+    names = lifted_names(situation, action, family)
     lines = ["gripper_empty()" if env.gripper is None else "NOT gripper_empty()"]
-    for e in dict.fromkeys(t for t in things if t):
-        lines.append(f"is_a({e}, {env.type_of(e)})")
-        for name, p in sorted(PREDICATES.items()):
-            if p.kinds not in (("R",), ("O",), ("E",)) or name in ("receptacle", "object"):
-                continue
-            if (p.kinds == ("R",) and e not in env.receptacles) or (
-                    p.kinds == ("O",) and e not in env.objects):
-                continue
+    for e, n in names.items():
+        kind = env.type_of(e)
+        lines.append(f"is_a({n}, {by_type.get(kind.lower(), kind)})")
+        for name in SHOWN["object" if e in env.objects else "receptacle"]:
             try:
-                holds = bool(p.test(situation, (e,)))
+                holds = bool(PREDICATES[name].test(situation, (e,)))
             except Exception:  # a predicate that cannot judge this thing says nothing
                 continue
-            if holds:
-                lines.append(f"{name}({e})")
-            elif name in NEGATED_SHOWN:
-                lines.append(f"NOT {name}({e})")
+            lines.append(f"{name}({n})" if holds else f"NOT {name}({n})")
         obj = env.objects.get(e)
-        if obj is not None and obj.location:
-            lines.append(f"located_in({e}, {obj.location})")
-    shown = "; ".join(f"<{k}> is {known.get(v.lower(), v)}" for k, v in task_vars.items())
-    return "\n".join(lines) + ("\nIn this task " + shown + "." if shown else "")
+        if obj is not None and obj.location in names:
+            lines.append(f"located_in({n}, {names[obj.location]})")
+    here = [f"{n} is {e}" for e, n in names.items()]
+    here += [f"<{k}> is {v}" for k, v in task_vars.items()
+             if f"<{k}>" not in names.values()]
+    return "\n".join(lines) + ("\nHere " + "; ".join(here) + "." if here else "")
 
 
 def predicate_reference() -> str:

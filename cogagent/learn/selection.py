@@ -14,6 +14,7 @@ from ..backends import Message, SectionReply
 from ..engine.agent import DecisionRequest
 from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Situation
 from .caller import ModelCaller
+from .curriculum import named_by_id
 from .prompts import bullet, knowledge_fields, render, section_hint, system_prompt
 from .rulegen import scaled
 
@@ -43,14 +44,16 @@ def reply_tokens(sections: list[tuple[str, int]]) -> int:
 
 
 def fills(family: str, situation: Situation) -> list[str]:
-    """A parameterised subtask with every slot filled by a known id or lower-case type:
-    receptacles for slots named like receptacles, objects otherwise."""
+    """A parameterised subtask with every slot filled the way the curriculum poses the
+    family's tasks (so its learned rules serve it): known receptacles for slots named like
+    receptacles, known objects otherwise; by id or by lower-case type as
+    curriculum.named_by_id says."""
     env = situation.env
-    rec = sorted(env.receptacles) + sorted({r.type.lower() for r in env.receptacles.values()})
-    obj = sorted(env.objects) + sorted({o.type.lower() for o in env.objects.values()})
     out = [family]
     for slot in SLOT_RE.findall(family):
-        values = rec if "recept" in slot or "location" in slot else obj
+        things = env.receptacles if "recept" in slot or "location" in slot else env.objects
+        values = (sorted(things) if named_by_id(family, slot)
+                  else sorted({t.type.lower() for t in things.values()}))
         out = [t.replace(f"<{slot}>", v, 1) for t in out for v in values][:MAX_FILLS]
     return [t for t in out if not SLOT_RE.search(t)]
 

@@ -54,11 +54,12 @@ _MOTOR_VERBS = ("move to", "open", "close", "pick up", "put", "slice", "toggle o
 
 def action_shape(action: str, families: list[str], *, form: str) -> str:
     """A grammar body for THEN actions of the same shape as `action` (the option the
-    model chose): same kind, verb and preposition, each argument a variable or a
-    constant. Validation then checks the bound values; the shape keeps a small model
-    from writing a rule that could never reproduce its own choice."""
+    model chose): same kind, verb and preposition, each argument a <variable> (a motor
+    action acts on one thing, which a type cannot name). Validation then checks the
+    bound values; the shape keeps a small model from writing a rule that could never
+    reproduce its own choice."""
     upper = form == "lark"
-    ent = "ent"
+    ent = "VAR" if upper else "var"
     if action.startswith(("special action:", "attend to subtask: ")) is False and \
             not action.startswith("motor action: "):
         raise ValueError(f"not an option: {action!r}")
@@ -108,8 +109,9 @@ def rule_grammar(family: str, families: list[str], *, form: str,
 
 def rule_reply_grammar(sections: list[tuple[str, int]], family: str, families: list[str],
                        *, form: str, action: str | None = None) -> str:
-    """Bounded free-text `[Section]` blocks, then `[Rule]` holding one rule, then
-    `[End]`: the second rule-generation step's whole reply as one grammar."""
+    """Bounded free-text `[Section]` blocks (not opening with "(", as SectionReply), then
+    `[Rule]` holding one rule, then `[End]`: the second rule-generation step's whole
+    reply as one grammar."""
     upper = form == "lark"
     rule = rule_grammar(family, families, form=form, action=action)
     rule = rule.replace("start:", "rule:", 1) if upper else rule.replace("root ::=", "rule ::=", 1)
@@ -118,10 +120,10 @@ def rule_reply_grammar(sections: list[tuple[str, int]], family: str, families: l
         body.append(_lit(f"[{name}]\n"))
         if upper:
             body.append(f"SECT{i}")
-            terms.append(f"SECT{i}: /[^\\[\\]\\s][^\\[\\]]{{0,{m - 1}}}/")
+            terms.append(f"SECT{i}: /[^\\[\\]\\s(][^\\[\\]]{{0,{m - 1}}}/")
         else:
             body.append(f"sect{i}")
-            terms.append(f"sect{i} ::= [^\\[\\] \\t\\n\\r] [^\\[\\]]{{0,{m - 1}}}")
+            terms.append(f"sect{i} ::= [^\\[\\] \\t\\n\\r(] [^\\[\\]]{{0,{m - 1}}}")
     body += [_lit("[Rule]\n"), "rule", _lit("\n[End]")]
     start = ("start: " if upper else "root ::= ") + " ".join(body)
     return "\n".join([start, *terms]) + "\n" + rule
