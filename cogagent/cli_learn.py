@@ -43,19 +43,20 @@ def bootstrap(curriculum_file, scene, model, out, seed, max_attempts, max_steps,
               no_critic, record, as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum."""
     from .learn.bootstrap import Bootstrap, BootstrapError, Settings
-    from .learn.curriculum import load_curriculum
+    from .learn.curriculum import load_curriculum, load_descriptions
     from .learn.selection import DEFAULT_SCALE
     from .sim.scene_file import SceneError
 
     try:
         families = load_curriculum(curriculum_file)
+        descriptions = load_descriptions(curriculum_file)
     except (OSError, ValueError) as e:
         raise click.ClickException(str(e)) from None
     backend = open_backend(model, record)
     settings = Settings(scene=scene, model=backend.config.id, curriculum=families, seed=seed,
                         max_attempts=max_attempts, max_steps=max_steps,
                         scale=DEFAULT_SCALE if section_scale is None else section_scale,
-                        critic=not no_critic)
+                        critic=not no_critic, descriptions=descriptions)
     try:
         run = Bootstrap(out, backend, settings,
                         progress=lambda s: click.echo(s, err=True))

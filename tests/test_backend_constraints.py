@@ -54,6 +54,7 @@ def test_prefix_options_resolve_to_the_full_line():
     (section_text("x", task="y" * 61), "limit 60"),
     (section_text("x", task="   "), "empty"),
     (section_text("x", purpose="has ] bracket"), "]"),
+    (section_text("x", purpose="(why the chosen option helps)"), "copied format hint"),
     ("just some words", "Current Task"),
     (section_text("x") + " trailing", "End"),
 ])

@@ -11,6 +11,7 @@ import json
 import random
 import re
 import shutil
+from dataclasses import replace
 
 import pytest
 from click.testing import CliRunner
@@ -24,8 +25,15 @@ from cogagent.engine.tasks import TaskStack
 from cogagent.learn.bootstrap import Bootstrap, BootstrapError, Settings
 from cogagent.learn.caller import ModelCaller
 from cogagent.learn.critic import critic_grammar, critique_family, parse_critique
-from cogagent.learn.curriculum import fill_family, load_curriculum, parse_curriculum
+from cogagent.learn.curriculum import (
+    describe_task,
+    fill_family,
+    load_curriculum,
+    load_descriptions,
+    parse_curriculum,
+)
 from cogagent.learn.log import RunLog
+from cogagent.learn.prompts import facts_now, lifted_names, section_hint
 from cogagent.learn.rulegen import (
     CODE_SECTIONS,
     ENGLISH_SECTIONS,
@@ -153,6 +161,21 @@ GRAB = ('RULE grab_it\nFAMILY "find a/an <object>"\nDESCRIPTION "pick up what wa
 def test_parse_curriculum_skips_comments_and_blanks():
     text = "# a comment\n\nexplore a/an <receptacle>   # trailing\n  \nfind a/an <object>\n"
     assert parse_curriculum(text) == ["explore a/an <receptacle>", "find a/an <object>"]
+
+
+def test_curriculum_descriptions_explain_tasks_with_slots_filled(tmp_path):
+    f = tmp_path / "c.txt"
+    f.write_text("# mine\nfind a/an <object> -- see a/an <object>  # comment\n"
+                 "clear the countertops\n", encoding="utf-8")
+    assert load_curriculum(f) == ["find a/an <object>", "clear the countertops"]
+    d = load_descriptions(f)
+    assert d == {"find a/an <object>": "see a/an <object>"}
+    assert describe_task("find a/an mug", d) == "see a/an mug"
+    assert describe_task("clear the countertops", d) == ""
+    default = load_descriptions()
+    assert set(default) == set(load_curriculum())  # every default family explained
+    assert "Cabinet_1941c8ae has been explored" in describe_task(
+        "explore a/an Cabinet_1941c8ae", default)
 
 
 def test_parse_curriculum_errors():
@@ -331,11 +354,14 @@ def test_section_reply_from_the_options(options, kitchen):
     lark_compiles(c.lark())
     gbnf_compiles(c.gbnf())
     # The prompt shows the shown options and the blacklist; the system prompt is fixed.
-    msgs = action_messages(req, [("move to X", "to look")], o, c)
+    msgs = action_messages(req, [("move to X", "to look")], o, c, {})
     assert msgs[0].role == "system" and msgs[1].role == "user"
     assert o.shown[0] in msgs[1].content and blocked[1] in msgs[1].content
-    again = action_messages(req, [], o, c)
+    assert "[Current Task] find a/an apple\n" in msgs[1].content  # no description given
+    again = action_messages(req, [], o, c, load_descriptions())
     assert again[0].content == msgs[0].content
+    # the curriculum's description of the family follows the task, its slot filled
+    assert "[Current Task] find a/an apple (get a/an apple into view;" in again[1].content
 
 
 # --------------------------------------------------------------------------- grammars
@@ -393,7 +419,7 @@ def test_narrowed_action_really_narrows(form):
     narrow, wide = grammar(act), grammar(None)
     for then, ok in [("motor action: pick up <o>", True),
                      ("motor action: pick up Apple_da2a7bac", False),  # an id
-                         ("motor action: pick up Apple", False),  # a type
+                     ("motor action: pick up Apple", False),  # a type
                      ("motor action: open <o>", False), (DONE, False),
                      ("attend to subtask: find a/an <o>", False),
                      ("motor action: pick up <o> and run", False)]:
@@ -403,6 +429,35 @@ def test_narrowed_action_really_narrows(form):
     sub = grammar("attend to subtask: explore a/an Fridge_d90c928b")
     assert accepts(sub, RULE_HEAD + "THEN attend to subtask: explore a/an <r>\n")
     assert not accepts(sub, RULE_HEAD + "THEN attend to subtask: find a/an <o>\n")
+
+
+def test_reply_sections_may_not_open_with_a_copied_hint():
+    act = "motor action: pick up Apple_da2a7bac"
+    g = rule_reply_grammar(CODE_SECTIONS, FIND, PAPER_CURRICULUM, form="lark", action=act)
+    good = code_reply(GRAB)
+    assert accepts(g, good)
+    assert not accepts(g, good.replace("something about", "(something about", 1))
+    hint = section_hint(CODE_SECTIONS)
+    assert "\n(" in hint  # what the model would copy
+
+
+def test_facts_name_things_by_variables_and_say_what_they_stand_for(kitchen):
+    _env, _agent, sit, apple, counter = kitchen
+    text = facts_now(sit, f"motor action: pick up {apple}", FIND)
+    atoms, here = text.rsplit("\n", 1)
+    assert apple not in atoms and counter not in atoms  # no id in any atom
+    assert "is_a(<object_id>, <object>)" in atoms and "visible(<object_id>)" in atoms
+    assert "located_in(<object_id>, <countertop>)" in atoms and "at(<countertop>)" in atoms
+    assert here == (f"Here <object_id> is {apple}; <countertop> is {counter}; "
+                    "<object> is apple.")
+    # an explore task's receptacle is the family's own variable; another place its type
+    fridge = next(r for r, k in sit.env.receptacles.items() if k.type == "Fridge")
+    sit2 = replace(sit, task=f"explore a/an {fridge}")
+    text = facts_now(sit2, f"motor action: move to {fridge}", "explore a/an <receptacle>")
+    assert "is_a(<receptacle>, Fridge)" in text and "NOT at(<receptacle>)" in text
+    assert "at(<countertop>)" in text and fridge not in text.rsplit("\n", 1)[0]
+    names = lifted_names(sit2, f"motor action: move to {fridge}", "explore a/an <receptacle>")
+    assert names == {fridge: "<receptacle>", counter: "<countertop>"}
 
 
 def test_narrowed_lark_grammar_under_python_lark():

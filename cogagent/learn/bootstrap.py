@@ -36,7 +36,7 @@ from ..sim.kitchen import KitchenSim
 from ..sim.types import Environment
 from .caller import ModelCaller
 from .critic import critique_family
-from .curriculum import fill_family
+from .curriculum import fill_family, load_descriptions
 from .log import RunLog
 from .oracle import llm_oracle
 from .rulegen import DEFAULT_MAX_REVISIONS
@@ -61,6 +61,8 @@ class Settings:
     scale: float = DEFAULT_SCALE
     max_revisions: int = DEFAULT_MAX_REVISIONS
     critic: bool = True
+    descriptions: dict[str, str] = field(default_factory=load_descriptions)
+    """Family -> what its tasks mean (the curriculum file's ` -- ` part)."""
 
     def identity(self) -> dict[str, Any]:
         """What must match for a folder to be resumed (budgets may change)."""
@@ -137,7 +139,8 @@ class Bootstrap:
         families = s.curriculum
         source = LearningSource(self.call, families, learn=True,
                                 end_conditions=self.end_conditions, scale=s.scale,
-                                max_revisions=s.max_revisions, log=self.log)
+                                max_revisions=s.max_revisions, log=self.log,
+                                descriptions=s.descriptions)
         self._save_state()  # the folder says what run it holds from the first moment
         if self.state["episodes"]:
             self.progress(f"resuming {self.out}: {len(self.state['episodes'])} episodes "

@@ -11,35 +11,65 @@ import re
 from importlib import resources
 from pathlib import Path
 
+from ..productions.base import family_regex
 from ..sim import catalog
 from ..sim.world_state import WorldState
 
 SLOT_RE = re.compile(r"<([a-z_][a-z0-9_]*)>")
 
 
-def parse_curriculum(text: str, source: str = "curriculum") -> list[str]:
-    """One task family per line; blank lines and # comments ignored."""
-    out = []
+DESCRIPTION_SEP = " -- "
+"""Between a family and its optional one-line description on a curriculum line."""
+
+
+def _entries(text: str, source: str) -> list[tuple[str, str]]:
+    """(family, description) per line; blank lines and # comments ignored."""
+    out: list[tuple[str, str]] = []
     for n, line in enumerate(text.splitlines(), 1):
         line = line.split("#", 1)[0].strip()
         if not line:
             continue
-        if line in out:
-            raise ValueError(f"{source}:{n}: family {line!r} appears twice")
-        out.append(line)
+        family, _, description = (x.strip() for x in line.partition(DESCRIPTION_SEP))
+        if family in (f for f, _ in out):
+            raise ValueError(f"{source}:{n}: family {family!r} appears twice")
+        out.append((family, description))
     if not out:
         raise ValueError(f"{source}: the curriculum has no task family")
     return out
 
 
-def load_curriculum(path: str | Path | None = None) -> list[str]:
-    """A curriculum file, or the paper's default (prompts/curriculum.txt)."""
+def parse_curriculum(text: str, source: str = "curriculum") -> list[str]:
+    """One task family per line, optionally followed by ` -- ` and what it means."""
+    return [f for f, _ in _entries(text, source)]
+
+
+def _read(path: str | Path | None) -> tuple[str, str]:
     if path is None:
-        text = resources.files("cogagent.prompts").joinpath("curriculum.txt").read_text(
-            encoding="utf-8")
-        return parse_curriculum(text, "default curriculum")
-    p = Path(path)
-    return parse_curriculum(p.read_text(encoding="utf-8"), str(p))
+        return (resources.files("cogagent.prompts").joinpath("curriculum.txt").read_text(
+            encoding="utf-8"), "default curriculum")
+    return Path(path).read_text(encoding="utf-8"), str(path)
+
+
+def load_curriculum(path: str | Path | None = None) -> list[str]:
+    """A curriculum file's families, or the paper's default (prompts/curriculum.txt)."""
+    return parse_curriculum(*_read(path))
+
+
+def load_descriptions(path: str | Path | None = None) -> dict[str, str]:
+    """Family -> what its tasks mean, from a curriculum file (default: the paper's)."""
+    return {f: d for f, d in _entries(*_read(path)) if d}
+
+
+def describe_task(task: str, descriptions: dict[str, str]) -> str:
+    """The description of the family `task` belongs to, its <slots> filled from the
+    task; "" when no family with a description matches."""
+    for family, text in descriptions.items():
+        m = family_regex(family).fullmatch(task.strip())
+        if m:
+            for slot, value in m.groupdict().items():
+                text = text.replace(f"<{slot}>", value.strip())
+            return text
+    return ""
 
 
 def _props(type_name: str) -> catalog.ObjectType:

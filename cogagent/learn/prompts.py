@@ -87,7 +87,9 @@ def situation_line(situation: Situation) -> str:
     env = situation.env
     held = env.gripper or "nothing"
     seen = sorted(o for o, k in env.objects.items() if k.visible)
-    return (f"the robot is {env.render_location()}; its gripper holds {held}; in view: "
+    # not "at the starting position": a small model writes at(<starting_position>)
+    place = f"in front of {env.location}" if env.location else "not at any receptacle yet"
+    return (f"the robot is {place}; its gripper holds {held}; in view: "
             + (", ".join(seen) if seen else "nothing"))
 
 
@@ -170,9 +172,11 @@ def bullet(lines: list[str], empty: str = " * none") -> str:
     return "\n".join(lines) if lines else empty
 
 
-def knowledge_fields(situation: Situation, history: list[tuple[str, str]]) -> dict[str, str]:
+def knowledge_fields(situation: Situation, history: list[tuple[str, str]],
+                     description: str = "") -> dict[str, str]:
     """[Current Task] ... [Action History] of the paper's action-selection prompt.
-    `history` is (action, purpose) pairs, oldest first; only the last few are shown."""
+    `history` is (action, purpose) pairs, oldest first; only the last few are shown.
+    `description` (what the task means, from the curriculum) follows the task."""
     env = situation.env
     prev = [f" * {t}: {ok}" for t, ok in situation.previous_tasks[-5:]]
     start = max(0, len(history) - HISTORY_SHOWN)
@@ -183,7 +187,7 @@ def knowledge_fields(situation: Situation, history: list[tuple[str, str]]) -> di
             p = p[:PURPOSE_SHOWN - 3] + "..."
         hist.append(f" * (time {i}) {action}" + (f" (purpose: {p})" if p else ""))
     return {
-        "task": situation.task,
+        "task": situation.task + (f" ({description})" if description else ""),
         "location": env.render_location(),
         "spatial": bullet(env.render_spatial()),
         "objects": bullet(env.render_objects()),

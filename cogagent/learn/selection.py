@@ -14,7 +14,7 @@ from ..backends import Message, SectionReply
 from ..engine.agent import DecisionRequest
 from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Situation
 from .caller import ModelCaller
-from .curriculum import named_by_id
+from .curriculum import describe_task, named_by_id
 from .prompts import bullet, knowledge_fields, render, section_hint, system_prompt
 from .rulegen import scaled
 
@@ -104,8 +104,10 @@ class ActionChoice:
 
 
 def action_messages(request: DecisionRequest, history: list[tuple[str, str]],
-                    options: Options, constraint: SectionReply) -> list[Message]:
-    fields = knowledge_fields(request.situation, history)
+                    options: Options, constraint: SectionReply,
+                    descriptions: dict[str, str]) -> list[Message]:
+    fields = knowledge_fields(request.situation, history,
+                              describe_task(request.situation.task, descriptions))
     user = render("action_user", **fields, options=bullet(options.shown),
                   blacklisted=bullet([f" * {b}" for b in request.blacklisted]),
                   format=section_hint(constraint.sections, OPTION_SECTION) + "\n[End]")
@@ -113,13 +115,15 @@ def action_messages(request: DecisionRequest, history: list[tuple[str, str]],
 
 
 def select_action(call: ModelCaller, request: DecisionRequest, history: list[tuple[str, str]],
-                  end_conditions: dict[str, str], *, scale: float = 1.0,
-                  purpose: str = "action_selection") -> ActionChoice | None:
-    """Ask for one option; None when the reply broke its constraint every time."""
+                  end_conditions: dict[str, str], descriptions: dict[str, str], *,
+                  scale: float = 1.0, purpose: str = "action_selection"
+                  ) -> ActionChoice | None:
+    """Ask for one option; None when the reply broke its constraint every time.
+    `descriptions` (family -> meaning, from the curriculum) explain [Current Task]."""
     options = build_options(request, end_conditions)
     sections = scaled_sections(scale)
     constraint = SectionReply(sections, OPTION_SECTION, options.legal)
-    messages = action_messages(request, history, options, constraint)
+    messages = action_messages(request, history, options, constraint, descriptions)
     c = call(purpose, request.situation.task, messages, constraint, reply_tokens(sections))
     if c is None:
         return None

@@ -1,5 +1,8 @@
 """Action sources the agent consults when no rule applies or a cycle is found.
 
+Both show the model what the current task means (the curriculum's descriptions; by
+default the paper's families' ones), so the baseline and the learner see one prompt.
+
 * LearningSource (bootstrapping): LLM action selection, then two-step rule generation;
   a validated rule goes into procedural memory, and the chosen action is taken either way.
 * LearningSource(learn=False) (test time with --model): one immediate action, no learning.
@@ -12,6 +15,7 @@ from __future__ import annotations
 
 from ..engine.agent import Decision, DecisionRequest
 from .caller import ModelCaller
+from .curriculum import load_descriptions
 from .log import RunLog
 from .rulegen import DEFAULT_MAX_REVISIONS, family_of, write_rule
 from .selection import select_action
@@ -30,9 +34,11 @@ def _usage_decision(call: ModelCaller, **kwargs) -> Decision:
 class LearningSource:
     def __init__(self, call: ModelCaller, families: list[str], *, learn: bool = True,
                  end_conditions: dict[str, str] | None = None, scale: float = 1.0,
-                 max_revisions: int = DEFAULT_MAX_REVISIONS, log: RunLog | None = None):
+                 max_revisions: int = DEFAULT_MAX_REVISIONS, log: RunLog | None = None,
+                 descriptions: dict[str, str] | None = None):
         self.call = call
         self.families = families
+        self.descriptions = load_descriptions() if descriptions is None else descriptions
         self.learn = learn
         self.end_conditions = end_conditions if end_conditions is not None else {}
         self.scale = scale
@@ -42,7 +48,7 @@ class LearningSource:
 
     def __call__(self, request: DecisionRequest) -> Decision:
         choice = select_action(self.call, request, _history(request), self.end_conditions,
-                               scale=self.scale)
+                               self.descriptions, scale=self.scale)
         if choice is None:
             return _usage_decision(self.call, action="", end="no_reply",
                                    purpose="the model's action selection broke its format "
@@ -70,8 +76,10 @@ class LearningSource:
 
 
 class ActionOnlySource:
-    def __init__(self, call: ModelCaller, *, retries: int = 2, scale: float = 1.0):
+    def __init__(self, call: ModelCaller, *, retries: int = 2, scale: float = 1.0,
+                 descriptions: dict[str, str] | None = None):
         self.call = call
+        self.descriptions = load_descriptions() if descriptions is None else descriptions
         self.retries = retries
         self.scale = scale
         self.failures = 0
@@ -84,7 +92,7 @@ class ActionOnlySource:
                                    purpose=f"the chosen action failed {self.failures} times "
                                    f"in a row: {hist[-1].error}")
         choice = select_action(self.call, request, _history(request), {},
-                               scale=self.scale, purpose="baseline_action")
+                               self.descriptions, scale=self.scale, purpose="baseline_action")
         if choice is None:
             return _usage_decision(self.call, action="", end="no_reply",
                                    purpose="the model's reply broke its format on every "
