@@ -9,6 +9,16 @@ from pathlib import Path
 from typing import Any
 
 
+def _plain_mode() -> int:
+    """The mode open() would give a new file: 0666 less the process umask."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_PLAIN_MODE = _plain_mode()
+
+
 def write_text(path: str | Path, text: str) -> None:
     """Write to a temporary file in the same folder, fsync, then rename over the target."""
     p = Path(path)
@@ -19,6 +29,7 @@ def write_text(path: str | Path, text: str) -> None:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, _PLAIN_MODE)  # mkstemp makes 0600; a rules folder is shared
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -8,6 +8,7 @@ import sys
 import click
 
 from .backends import BOOTSTRAP_MODEL, BackendError
+from .learn.rulegen import DEFAULT_MAX_REVISIONS
 
 
 def open_backend(model: str, record: str | None = None):
@@ -35,12 +36,14 @@ def open_backend(model: str, record: str | None = None):
 @click.option("--section-scale", type=float, default=None,
               help="Scale the length bound of every free-text reply section "
               "(default 0.5: small models write less).")
+@click.option("--max-revisions", type=int, default=DEFAULT_MAX_REVISIONS, show_default=True,
+              help="Revisions of a rule that fails its replay check before it is discarded.")
 @click.option("--no-critic", is_flag=True, help="Skip the critic after each family.")
 @click.option("--record", default=None,
               help="Also record every model call to this JSONL file (for the replay backend).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def bootstrap(curriculum_file, scene, model, out, seed, max_attempts, max_steps, section_scale,
-              no_critic, record, as_json) -> None:
+              max_revisions, no_critic, record, as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum."""
     from .learn.bootstrap import Bootstrap, BootstrapError, Settings
     from .learn.curriculum import load_curriculum, load_descriptions
@@ -55,6 +58,7 @@ def bootstrap(curriculum_file, scene, model, out, seed, max_attempts, max_steps,
     backend = open_backend(model, record)
     settings = Settings(scene=scene, model=backend.config.id, curriculum=families, seed=seed,
                         max_attempts=max_attempts, max_steps=max_steps,
+                        max_revisions=max_revisions,
                         scale=DEFAULT_SCALE if section_scale is None else section_scale,
                         critic=not no_critic, descriptions=descriptions)
     try:

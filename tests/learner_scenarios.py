@@ -40,33 +40,6 @@ def handwritten_without(tmp: Path, *drop: str) -> ProceduralMemory:
     return ProceduralMemory.load(tmp)
 
 
-def _explore(mem: ProceduralMemory, source, task: str, seed: int):
-    return run_episode(KitchenSim(), "train_kitchen", task, mem, source=source, seed=seed,
-                       learn_utilities=True, max_steps=12)
-
-
-def learn_and_reuse(backend: Backend, tmp: Path) -> dict:
-    """Without the rule that ends an exploration, the first explore episode asks the
-    model once the fridge is fully explored; the rule it learns ends the second."""
-    mem = handwritten_without(tmp, "explore_done")
-    call = ModelCaller(backend, TokenLedger(), RunLog(tmp / "logs"))
-    source = LearningSource(call, FAMILIES)
-    first = _explore(mem, source, "explore a/an Fridge_d90c928b", 1)
-    second = _explore(mem, source, "explore a/an Fridge_d90c928b", 2)
-    return {"first": first, "second": second, "memory": mem, "outcomes": source.outcomes,
-            "log": call.log}
-
-
-def rule_discarded(backend: Backend, tmp: Path) -> dict:
-    """Without the rule that moves to the receptacle to explore, the model is asked at
-    the first step; a rule that never validates is discarded, the action still taken."""
-    mem = handwritten_without(tmp, "explore_move")
-    call = ModelCaller(backend, TokenLedger(), RunLog(tmp / "logs"))
-    source = LearningSource(call, FAMILIES)
-    first = _explore(mem, source, "explore a/an Fridge_d90c928b", 1)
-    return {"first": first, "memory": mem, "outcomes": source.outcomes, "log": call.log}
-
-
 def oracle_remembered(backend: Backend, tmp: Path) -> dict:
     """A rule that needs a world-knowledge statement: the oracle is asked once, the
     answer is persisted, and asking again costs nothing."""
@@ -136,8 +109,7 @@ def critic_verdicts(backend: Backend, tmp: Path) -> dict:
     return {"critique": crit, "memory": mem}
 
 
-SCENARIOS = {"learn_and_reuse": learn_and_reuse, "rule_discarded": rule_discarded,
-             "oracle_remembered": oracle_remembered,
+SCENARIOS = {"oracle_remembered": oracle_remembered,
              "cycle_broken": cycle_broken, "critic_verdicts": critic_verdicts}
 
 

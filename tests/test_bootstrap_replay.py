@@ -11,7 +11,7 @@ import pytest
 from cogagent.backends import TokenLedger, replay_backend
 
 from cogagent.learn.bootstrap import Bootstrap, BootstrapError, Settings
-from cogagent.learn.curriculum import load_curriculum
+from cogagent.learn.curriculum import load_curriculum, load_descriptions
 from cogagent.productions.memory import ProceduralMemory
 
 DATA = Path(__file__).parent / "data" / "bootstrap"
@@ -21,7 +21,8 @@ MODEL = "smollm2-135m"
 def settings() -> Settings:
     return Settings(scene="train_kitchen", model=MODEL,
                     curriculum=load_curriculum(DATA / "curriculum.txt"), seed=0,
-                    max_attempts=2, max_steps=3)
+                    max_attempts=2, max_steps=3,
+                    descriptions=load_descriptions(DATA / "curriculum.txt"))
 
 
 def backend():

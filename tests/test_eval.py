@@ -141,6 +141,27 @@ def test_score_absent_object_wants_quit_and_clearing_counts_objects():
     assert (s["success"], s["achieved"], s["units"]) == (False, 0, 5)
 
 
+def test_score_wants_done_when_the_goal_holds_without_the_agent_claiming_it():
+    """An object in view from the start satisfies the find checker; an agent that then
+    stopped for want of a rule (or ran out of steps) still found nothing."""
+    env = KitchenSim()
+    env.reset("test_kitchen", 0)
+    step = None
+    for rid in sorted(env.world_state().receptacles):
+        step = env.step(f"move to {rid}")
+        seen = [o.type for o in step.observation.objects]
+        if seen:
+            break
+    assert step is not None and seen, "no object in view anywhere"
+    task = f"find a/an {seen[0].lower()}"
+    start, end = env.start_state, env.world_state()
+    assert score(task, "done", start, end)["success"] is True
+    for ended in ("no_rule", "max_steps", "quit"):
+        s = score(task, ended, start, end)
+        assert s["success"] is False and s["achieved"] == 0, ended
+        assert "not done" in s["scored_by"]
+
+
 # ------------------------------------------------------------------------- protocol
 def test_kitchen_protocol_is_the_papers():
     tg = kitchen_targets("test_kitchen")

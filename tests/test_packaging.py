@@ -66,7 +66,7 @@ def test_every_source_package_and_data_file_is_in_the_wheel(names: set[str]) -> 
     """A package or data file added to the tree but not to pyproject.toml would be
     missing only from installs; catch it here. Code folders must ship every module, the
     data folders every file, the kitchens every .json."""
-    data_folders = {"prompts", "grammars", "models"}
+    data_folders = {"prompts", "grammars", "models", "examples/rules"}  # rule sets whole
     for folder, dest in MAPPED.items():
         for f in sorted((ROOT / folder).rglob("*")):
             rel = f.relative_to(ROOT / folder)

@@ -18,7 +18,7 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from .protocol import FAMILIES, family_name
+from .protocol import FAMILIES, family_name, family_of
 
 BASELINE = "action-only"
 OURS = "bootstrapped"
@@ -31,8 +31,9 @@ def score(task: str, ended_by: str, start: Any, end: Any,
 
     `start`/`end` are the environment's ground-truth WorldStates before and after the
     episode (never shown to the agent). A find or slice task whose object does not exist
-    in the kitchen is achieved by ending with `quit` (the paper's absent targets); the
-    checker decides everything else."""
+    in the kitchen is achieved by ending with `quit` (the paper's absent targets); one
+    whose object exists (and a pick and place) needs the checker's yes and `done`; the checker
+    alone scores `clear the countertops`, per object relocated, however it ended."""
     from ..sim.goals import check_goal, object_exists
 
     present = target_present
@@ -51,6 +52,12 @@ def score(task: str, ended_by: str, start: Any, end: Any,
         return {"success": False, "achieved": 0, "units": 1, "target_present": present,
                 "scored_by": str(e)}
     units = max(g.total, 1)
+    if family_of(task) in ("find", "slice", "place") and ended_by != "done":
+        # The agent must claim the goal: a find that stops (no rule, out of steps) where
+        # the object happens to be in view at the start has found nothing.
+        return {"success": False, "achieved": 0, "units": units, "target_present": present,
+                "scored_by": f"goal checker says {bool(g.success)}, but ended by {ended_by}, "
+                             "not done"}
     return {"success": bool(g.success), "achieved": min(int(g.achieved), units), "units": units,
             "target_present": present, "scored_by": "goal checker"}
 
