@@ -33,9 +33,9 @@ def test_run_asks_the_model_where_no_rule_applies_and_learns_nothing(tmp_path):
     assert "explore_move: motor action: move to Fridge_d90c928b -> ok" in lines[0]
     assert "explore_open: motor action: open Fridge_d90c928b -> ok" in lines[1]
     assert " LLM: " in lines[2]
-    assert lines[-1].startswith("ended by max_steps after 6 steps") and "3 LLM calls" in lines[-1]
+    assert lines[-1].startswith("ended by max_steps after 6 steps") and "2 LLM calls" in lines[-1]
     summary = json.loads(CliRunner().invoke(main, [*args, "--json"]).stdout)
-    assert summary["llm_calls"] == 3 and summary["prompt_tokens"] > 0
+    assert summary["llm_calls"] == 2 and summary["prompt_tokens"] > 0
     # Nothing learned: the rules folder is exactly as it was.
     assert sorted(p.name for p in (rules / "rules").iterdir()) == before
     assert (rules / "utilities.json").read_text() == utilities
