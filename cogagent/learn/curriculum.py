@@ -11,7 +11,7 @@ import re
 from importlib import resources
 from pathlib import Path
 
-from ..productions.base import family_regex
+from ..productions.base import family_regex, task_variables
 from ..sim import catalog
 from ..sim.world_state import WorldState
 
@@ -64,10 +64,9 @@ def describe_task(task: str, descriptions: dict[str, str]) -> str:
     """The description of the family `task` belongs to, its <slots> filled from the
     task; "" when no family with a description matches."""
     for family, text in descriptions.items():
-        m = family_regex(family).fullmatch(task.strip())
-        if m:
-            for slot, value in m.groupdict().items():
-                text = text.replace(f"<{slot}>", value.strip())
+        if family_regex(family).fullmatch(task.strip()):
+            for slot, value in task_variables(task, family).items():
+                text = text.replace(f"<{slot}>", value)
             return text
     return ""
 

@@ -12,7 +12,7 @@ from functools import cache
 from importlib import resources
 from string import Template
 
-from ..productions.base import Situation, family_regex
+from ..productions.base import Situation, task_variables
 from ..productions.predicates import PREDICATES
 
 HISTORY_SHOWN = 8
@@ -107,8 +107,7 @@ def lifted_names(situation: Situation, action: str, family: str) -> dict[str, st
     (<object_id> for an apple in "find a/an apple"), else the thing's type
     (<cabinet>, then <cabinet_2>)."""
     env = situation.env
-    values = family_regex(family).fullmatch(situation.task.strip())
-    task_vars = {k: v.strip() for k, v in (values.groupdict() if values else {}).items()}
+    task_vars = task_variables(situation.task, family)
     known = {k.lower(): k for k in [*env.receptacles, *env.objects]}
     names: dict[str, str] = {}
     for slot, v in task_vars.items():
@@ -140,8 +139,7 @@ def facts_now(situation: Situation, action: str, family: str) -> str:
     left to the model; the variables spare a small model the step it fails most, writing
     a general rule from ids."""
     env = situation.env
-    values = family_regex(family).fullmatch(situation.task.strip())
-    task_vars = {k: v.strip() for k, v in (values.groupdict() if values else {}).items()}
+    task_vars = task_variables(situation.task, family)
     by_type = {v.lower(): f"<{slot}>" for slot, v in task_vars.items()}
     names = lifted_names(situation, action, family)
     lines = ["gripper_empty()" if env.gripper is None else "NOT gripper_empty()"]

@@ -57,6 +57,12 @@ def family_regex(family: str) -> re.Pattern[str]:
     return re.compile("".join(out), re.IGNORECASE)
 
 
+def task_variables(task: str, family: str) -> dict[str, str]:
+    """What each of the family's <slots> is in `task` ({} when it is not of the family)."""
+    m = family_regex(family).fullmatch(task.strip())
+    return {k: v.strip() for k, v in (m.groupdict() if m else {}).items()}
+
+
 class Production:
     """Base class of every rule. Rules written by people may subclass it in Python;
     rules written by an LLM are RuleProductions compiled from the rule language."""

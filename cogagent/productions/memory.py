@@ -165,8 +165,9 @@ def load_python_rules(path: Path) -> list[Production]:
 
 
 DEFAULT_RULESET = "handwritten"
-"""The rule set `cogagent run` uses without --rules. It becomes the shipped bootstrapped
-set once one has been learned (see the bootstrapping issue)."""
+"""The rule set `cogagent run` uses without --rules. The shipped `bootstrapped` set (a
+real Qwen2.5-Coder-1.5B run) solves no evaluation task, so it is not the default; one
+bootstrapped by a capable model should replace this (see its README)."""
 
 
 def ruleset_path(name_or_path: str | Path | None) -> Path:
