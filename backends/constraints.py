@@ -108,6 +108,15 @@ class SectionParse:
     option: str
 
 
+def section_text_term(name: str, bound: int, form: str) -> str:
+    """The grammar rule of one bounded free-text section, `form` "lark" or "gbnf": 1 to
+    `bound` characters, no square brackets, not opening with whitespace or "(" (see
+    SectionReply). Shared by SectionReply and the rule-reply grammar."""
+    if form == "lark":
+        return f"{name}: /[^\\[\\]\\s(][^\\[\\]]{{0,{bound - 1}}}/"
+    return f"{name} ::= [^\\[\\] \\t\\n\\r(] [^\\[\\]]{{0,{bound - 1}}}"
+
+
 class SectionReply(Constraint):
     """`[Name]\\n<text>` sections in order, closed by `[End]`; one section holds an option.
 
@@ -173,7 +182,7 @@ class SectionReply(Constraint):
                 body.append("OPTION")
             else:
                 body.append(f"TEXT{i}")
-                terms.append(f"TEXT{i}: /[^\\[\\]\\s(][^\\[\\]]{{0,{m - 1}}}/")
+                terms.append(section_text_term(f"TEXT{i}", m, "lark"))
         body.append(lark_literal(self.END))
         opts = " | ".join(lark_literal(f'"{o}"\n') for o in self.options)
         head = [f"start: {' '.join(body)}"] + ([f"OPTION: {opts}"] if self.options else [])
@@ -187,7 +196,7 @@ class SectionReply(Constraint):
                 body.append("option")
             else:
                 body.append(f"text{i}")
-                rules.append(f"text{i} ::= [^\\[\\] \\t\\n\\r(] [^\\[\\]]{{0,{m - 1}}}")
+                rules.append(section_text_term(f"text{i}", m, "gbnf"))
         body.append(gbnf_literal(self.END))
         opts = " | ".join(gbnf_literal(f'"{o}"\n') for o in self.options)
         head = [f"root ::= {' '.join(body)}"] + ([f"option ::= {opts}"] if self.options else [])

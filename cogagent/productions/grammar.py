@@ -10,6 +10,7 @@ import re
 from importlib import resources
 from string import Template
 
+from ..backends.constraints import section_text_term
 from .base import family_regex
 from .predicates import PREDICATES
 
@@ -120,10 +121,10 @@ def rule_reply_grammar(sections: list[tuple[str, int]], family: str, families: l
         body.append(_lit(f"[{name}]\n"))
         if upper:
             body.append(f"SECT{i}")
-            terms.append(f"SECT{i}: /[^\\[\\]\\s(][^\\[\\]]{{0,{m - 1}}}/")
+            terms.append(section_text_term(f"SECT{i}", m, "lark"))
         else:
             body.append(f"sect{i}")
-            terms.append(f"sect{i} ::= [^\\[\\] \\t\\n\\r(] [^\\[\\]]{{0,{m - 1}}}")
+            terms.append(section_text_term(f"sect{i}", m, "gbnf"))
     body += [_lit("[Rule]\n"), "rule", _lit("\n[End]")]
     start = ("start: " if upper else "root ::= ") + " ".join(body)
     return "\n".join([start, *terms]) + "\n" + rule
