@@ -145,6 +145,18 @@ RETRY_NOTE = (
 )
 
 
+def _generate_fitting(generate, msgs, constraint, params: GenerationParams,
+                      base: GenerationParams) -> Completion:
+    """One attempt; a retry whose raised token budget no longer fits the context window
+    falls back to the caller's budget."""
+    try:
+        return generate(msgs, constraint, params)
+    except ContextLengthError:
+        if params.max_tokens == base.max_tokens:
+            raise
+        return generate(msgs, constraint, base)
+
+
 def complete_validated(
     generate: Callable[[list[Message], Constraint | None, GenerationParams], Completion],
     messages: Sequence[Message | dict[str, str]],
@@ -163,8 +175,9 @@ def complete_validated(
     attempt_msgs = list(msgs)
     last: Completion | None = None
     error = ""
+    attempt_params = params
     for attempt in range(1, params.max_retries + 2):
-        c = generate(attempt_msgs, constraint, params)
+        c = _generate_fitting(generate, attempt_msgs, constraint, attempt_params, params)
         total_prompt += c.prompt_tokens
         total_completion += c.completion_tokens
         total_cached = None if (c.cached_tokens is None or total_cached is None) else (
@@ -181,6 +194,10 @@ def complete_validated(
             c.parsed = constraint.parse(c.text)
             return c
         error = err
+        if c.finish_reason == "length":
+            # A cut reply asked again with the same budget comes back cut the same way
+            # (greedy decoding): give the retry twice the room.
+            attempt_params = attempt_params.with_(max_tokens=attempt_params.max_tokens * 2)
         attempt_msgs = [
             *msgs,
             Message("assistant", c.text),

@@ -110,20 +110,23 @@ class SectionParse:
 
 def section_text_term(name: str, bound: int, form: str) -> str:
     """The grammar rule of one bounded free-text section, `form` "lark" or "gbnf": 1 to
-    `bound` characters, no square brackets, not opening with whitespace or "(" (see
-    SectionReply). Shared by SectionReply and the rule-reply grammar."""
+    `bound` characters, no square brackets, not opening with whitespace or "(", closed by
+    a newline (see SectionReply). Shared by SectionReply and the rule-reply grammar."""
     if form == "lark":
-        return f"{name}: /[^\\[\\]\\s(][^\\[\\]]{{0,{bound - 1}}}/"
-    return f"{name} ::= [^\\[\\] \\t\\n\\r(] [^\\[\\]]{{0,{bound - 1}}}"
+        return f"{name}: /[^\\[\\]\\s(][^\\[\\]]{{0,{bound - 1}}}\\n/"
+    return f"{name} ::= [^\\[\\] \\t\\n\\r(] [^\\[\\]]{{0,{bound - 1}}} \"\\n\""
 
 
 class SectionReply(Constraint):
     """`[Name]\\n<text>` sections in order, closed by `[End]`; one section holds an option.
 
-    Free-text sections are bounded to N characters and may not contain square brackets
-    (that is what lets a section end unambiguously at the next header) nor open with "("
-    (prompts describe each section in parentheses, and a small model copying that
-    description instead of answering would otherwise pass); the option section
+    Free-text sections are bounded to N characters, end with a newline before the next
+    header, and may not contain square brackets (that is what lets a section end
+    unambiguously at the next header) nor open with "(" (prompts describe each section in
+    parentheses, and a small model copying that description instead of answering would
+    otherwise pass). The closing newline matters to small models: when a section ran to
+    its bound and the next header was forced mid-sentence, Qwen2.5-Coder-1.5B lost its
+    place and wrote each section's answer under the next header. The option section
     holds exactly one of `options`, verbatim, in double quotes, on one line. Options may
     contain any characters but newlines: they are matched as literals, not re-parsed.
     With `option_section=None` every section is free text.
@@ -262,11 +265,15 @@ class SectionReply(Constraint):
                                      f"found {s[end:end + 40]!r}")
                 if not body.strip():
                     raise ValueError(f"section [{n}] is empty")
+                if not body.endswith("\n"):
+                    raise ValueError(f"section [{n}] must end with a newline before "
+                                     f"{nxt.strip()!r}")
                 if body.startswith("("):
                     raise ValueError(f"section [{n}] opens with '(': a copied format hint, "
                                      "not an answer")
-                if len(body) > m:
-                    raise ValueError(f"section [{n}] has {len(body)} characters, limit {m}")
+                if len(body) - 1 > m:
+                    raise ValueError(f"section [{n}] has {len(body) - 1} characters, "
+                                     f"limit {m}")
                 out[n] = body.strip()
                 pos = end
         if s[pos:].strip() != self.END:

@@ -16,7 +16,7 @@ from cogagent.backends import (
     SectionReply,
     TriState,
 )
-from cogagent.backends.base import complete_validated
+from cogagent.backends.base import ContextLengthError, complete_validated
 
 NASTY = ['motor action: open Fridge_683c888d', "special action: 'done'",
          'attend to subtask: find a/an <object>', 'say "hi" \\ now', 'a/b/c <x> [y]',
@@ -148,6 +148,38 @@ def test_broken_constraint_is_caught_with_raw_reply():
     e = ei.value
     assert e.raw == "nope" and "rule must start IF" in e.error
     assert e.completion.attempts == 3 and "nope" in str(e)
+
+
+def test_a_cut_reply_is_retried_with_twice_the_room():
+    """Greedy decoding cuts the same reply at the same place again: the retry of a reply
+    that ran out of tokens gets twice the budget; one that would not fit the context
+    falls back to the caller's budget."""
+    budgets: list[int] = []
+    replies = [("unkn", "length"), ("unknown", "stop")]
+
+    def gen(messages, constraint, params):
+        budgets.append(params.max_tokens)
+        text, finish = replies.pop(0)
+        return Completion(text, 10, 5, 0, 0.01, finish, "fake", "fake")
+
+    c = complete_validated(gen, [Message("user", "q")], TriState(), GenerationParams(
+        max_tokens=50))
+    assert c.parsed == "unknown" and budgets == [50, 100]
+
+    budgets.clear()
+    replies[:] = [("unkn", "length"), ("unknown", "stop")]
+
+    def small_window(messages, constraint, params):
+        if params.max_tokens > 50:
+            raise ContextLengthError("does not fit")
+        return gen(messages, constraint, params)
+
+    c = complete_validated(small_window, [Message("user", "q")], TriState(),
+                           GenerationParams(max_tokens=50))
+    assert c.parsed == "unknown" and budgets == [50, 50]
+    with pytest.raises(ContextLengthError):
+        complete_validated(small_window, [Message("user", "q")], TriState(),
+                           GenerationParams(max_tokens=60))
 
 
 def test_validator_exception_counts_as_failure():

@@ -397,7 +397,7 @@ def test_action_shape_strings():
         == '"motor action: toggle off " var'
     assert action_shape(DONE, fams, form="lark") == json.dumps(DONE)
     sub = action_shape("attend to subtask: explore a/an Fridge_1", fams, form="gbnf")
-    assert sub == '"attend to subtask: " ("explore a/an " (ent | word))'
+    assert sub == '"attend to subtask: " ("explore a/an " (var | const | word))'
     assert "WORD" in action_shape("attend to subtask: find a/an apple", fams, form="lark")
     with pytest.raises(ValueError, match="unknown motor action"):
         action_shape("motor action: fly to Fridge_1", fams, form="lark")
@@ -426,6 +426,11 @@ def test_narrowed_action_really_narrows(form):
         assert accepts(narrow, RULE_HEAD + f"THEN {then}\n") is ok, then
     assert accepts(wide, RULE_HEAD + "THEN motor action: open <o>\n")
     assert accepts(wide, RULE_HEAD + "THEN attend to subtask: find a/an <o>\n")
+    # A thing is a variable in conditions too; a type goes only where types go.
+    assert not accepts(wide, 'RULE grab\nFAMILY "find a/an <object>"\nIF at(Cabinet)\n'
+                       "THEN motor action: open <o>\n")
+    assert accepts(wide, 'RULE grab\nFAMILY "find a/an <object>"\nIF at(<c>)\n'
+                   "AND is_a(<c>, Cabinet)\nTHEN motor action: open <c>\n")
     sub = grammar("attend to subtask: explore a/an Fridge_d90c928b")
     assert accepts(sub, RULE_HEAD + "THEN attend to subtask: explore a/an <r>\n")
     assert not accepts(sub, RULE_HEAD + "THEN attend to subtask: find a/an <o>\n")
@@ -439,6 +444,29 @@ def test_reply_sections_may_not_open_with_a_copied_hint():
     assert not accepts(g, good.replace("something about", "(something about", 1))
     hint = section_hint(CODE_SECTIONS)
     assert "\n(" in hint  # what the model would copy
+
+
+def test_free_text_sections_end_with_a_newline_in_grammars_and_parser():
+    """Each free-text section must close with a newline before the next header: a
+    section cut at its bound gets "\n[Next]" forced, not "[Next]" mid-sentence."""
+    act = "motor action: pick up Apple_da2a7bac"
+    rule_g = rule_reply_grammar(CODE_SECTIONS, FIND, PAPER_CURRICULUM, form="lark",
+                                action=act)
+    good = code_reply(GRAB)
+    glued = good.replace("bindings\n[", "bindings[", 1)
+    assert accepts(rule_g, good) and not accepts(rule_g, glued)
+    reply = SectionReply([("A", 20), ("O", 1)], "O", ["x"])
+    ok = '[A]\nline one\nline two\n[O]\n"x"\n[End]'
+    cut = '[A]\nline one[O]\n"x"\n[End]'
+    for g in (reply.lark(), gbnf_as_lark(reply.gbnf())):
+        assert accepts(g, ok) and not accepts(g, cut)
+    assert reply.validate(ok) is None
+    assert "must end with a newline" in reply.validate(cut)
+    # The bound counts the text, not its closing newline.
+    assert accepts(reply.lark(), '[A]\n' + "y" * 20 + '\n[O]\n"x"\n[End]')
+    assert not accepts(reply.lark(), '[A]\n' + "y" * 21 + '\n[O]\n"x"\n[End]')
+    crit = critic_grammar(NAMES, "lark")
+    assert not accepts(crit, CRIT.replace("\n[Verdicts]", "[Verdicts]"))
 
 
 def test_facts_name_things_by_variables_and_say_what_they_stand_for(kitchen):
@@ -556,6 +584,36 @@ def test_check_rule_wrong_action_shows_what_the_rule_gives(kitchen):
     assert check_rule(code_reply(GRAB), FIND, sit2, f"motor action: pick up {bowl}").error == ""
     assert check_rule(code_reply(GRAB), FIND, sit, DONE).error.startswith(
         "precondition holds, action: ")
+
+
+MOVE_TO_COUNTER = ('RULE to_counter\nFAMILY "find a/an <object>"\nDESCRIPTION "go to a counter"\n'
+                   "IF is_a(<c>, CounterTop)\nAND NOT at(<c>)\n"
+                   "THEN motor action: move to <c>\n")
+
+
+def test_check_rule_accepts_another_thing_of_the_chosen_type_first(kitchen):
+    """The engine binds the nearest thing first; a rule that holds for the chosen thing
+    and would first act on another of its type explains the choice. One that would
+    first act on a thing of another type, or does not hold for the chosen one, does not."""
+    _env, _agent, sit, _apple, counter = kitchen
+    counters = [r for r in sit.receptacles_by_distance
+                if sit.env.type_of(r) == "CounterTop" and r != counter]
+    assert len(counters) >= 2, "the training kitchen has three countertops"
+    near, far = counters[0], counters[-1]
+    assert check_rule(code_reply(MOVE_TO_COUNTER), FIND, sit,
+                      f"motor action: move to {near}").error == ""
+    c = check_rule(code_reply(MOVE_TO_COUNTER), FIND, sit, f"motor action: move to {far}")
+    assert c.error == "" and c.production is not None
+    assert c.production.apply() == f"motor action: move to {near}"  # first binding kept
+    # The counter the robot stands at fails NOT at(<c>): no binding gives that choice.
+    assert check_rule(code_reply(MOVE_TO_COUNTER), FIND, sit,
+                      f"motor action: move to {counter}").error == \
+        f"precondition holds, action: motor action: move to {near}"
+    anything = MOVE_TO_COUNTER.replace("is_a(<c>, CounterTop)", "receptacle(<c>)")
+    nearest = next(r for r in sit.receptacles_by_distance if r != counter)
+    assert sit.env.type_of(nearest) != "CounterTop", "the nearest receptacle is no counter"
+    assert check_rule(code_reply(anything), FIND, sit, f"motor action: move to {far}").error \
+        == f"precondition holds, action: motor action: move to {nearest}"
 
 
 def test_family_of():

@@ -13,12 +13,13 @@ import re
 from dataclasses import dataclass, field, replace
 
 from ..backends import Grammar, Message
+from ..backends.constraints import section_text_term
 from ..productions.base import DONE
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import RuleProduction
 from .caller import ModelCaller
 from .log import RunLog
-from .prompts import render, system_prompt
+from .prompts import render, section_tokens, system_prompt
 from .rulegen import (
     CODE_SECTIONS,
     code_messages,
@@ -38,18 +39,19 @@ def _lit(s: str) -> str:
 
 
 def critic_grammar(names: list[str], form: str) -> str:
-    """[End Condition] text, then one verdict line per rule, in the order given."""
+    """[End Condition] text (a bounded section, as in SectionReply), then one verdict line
+    per rule, in the order given."""
     lines = [_lit(f"{n}: ") + (" verdict " if form == "gbnf" else " VERDICT ") + _lit("\n")
              for n in names]
     if form == "lark":
         return "\n".join([
             'start: "[End Condition]\\n" ENDTEXT "[Verdicts]\\n" ' + " ".join(lines)
             + ' "[End]"',
-            f"ENDTEXT: /[^\\[\\]\\s][^\\[\\]]{{0,{END_MAX - 1}}}/",
+            section_text_term("ENDTEXT", END_MAX, "lark"),
             f'VERDICT: "keep" | "remove" | /modify: [^\\[\\]\\n]{{1,{MODIFY_MAX}}}/']) + "\n"
     return "\n".join([
         'root ::= "[End Condition]\\n" endtext "[Verdicts]\\n" ' + " ".join(lines) + ' "[End]"',
-        f"endtext ::= [^\\[\\] \\t\\n\\r] [^\\[\\]]{{0,{END_MAX - 1}}}",
+        section_text_term("endtext", END_MAX, "gbnf"),
         f'verdict ::= "keep" | "remove" | "modify: " [^\\[\\]\\n]{{1,{MODIFY_MAX}}}']) + "\n"
 
 
@@ -118,7 +120,7 @@ def critique_family(call: ModelCaller, family: str, families: list[str],
                                        rules="\n".join(_describe(p) for p in prods),
                                        format=fmt))]
     c = call("critic", family, messages, critic_constraint(names),
-             END_MAX // 3 + len(names) * 20 + 60)
+             section_tokens([("End Condition", END_MAX)]) + len(names) * 40 + 60)
     if c is None:
         log.event("critic_failed", family=family)
         return None

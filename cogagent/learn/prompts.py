@@ -81,6 +81,13 @@ def section_hint(sections: list[tuple[str, int]], option_section: str | None = N
     return "\n".join(out)
 
 
+def section_tokens(sections: list[tuple[str, int]]) -> int:
+    """A max_tokens that fits free-text `sections` at their bounds, with headers: about 2
+    characters a token, since ids such as Cabinet_1941c8ae cost a token per 2-3 characters
+    (at 3 characters a token Qwen's English rules were cut off)."""
+    return sum(m for _, m in sections) // 2 + 10 * len(sections)
+
+
 def situation_line(situation: Situation) -> str:
     """The situation in one line, for the rule-code and revision prompts (the full
     knowledge is in the action-selection exchange; this keeps those prompts short)."""

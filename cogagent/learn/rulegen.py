@@ -8,9 +8,11 @@ the state the rule came from, and bounded revision — the paper's Method and ap
    [Precondition Test] and the rule, constrained by the grammar generated from the live
    vocabulary, with the THEN part narrowed to the shape of the chosen option.
 The rule is compiled (never executed as code) and must hold on the current situation and
-give exactly the chosen option. If not, the model sees the expected and the actual
-return (the appendix's code revision) up to `max_revisions` times; a rule that never
-validates is discarded and logged, and the caller still takes the chosen action.
+give the chosen option (or, bound to the nearest thing first, the same action on another
+thing of the same type, provided the chosen one satisfies the rule too). If not, the
+model sees the expected and the actual return (the appendix's code revision) up to
+`max_revisions` times; a rule that never validates is discarded and logged, and the
+caller still takes the chosen action.
 """
 
 from __future__ import annotations
@@ -23,7 +25,14 @@ from ..productions.grammar import rule_reply_grammar
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import RuleError, RuleProduction, compile_rules
 from .caller import ModelCaller
-from .prompts import facts_now, render, section_hint, situation_line, system_prompt
+from .prompts import (
+    facts_now,
+    render,
+    section_hint,
+    section_tokens,
+    situation_line,
+    system_prompt,
+)
 
 ENGLISH_SECTIONS = [("Relevant Information", 400), ("Specific Rule", 300),
                     ("Generalizable Constants", 300), ("Generalized Rule", 300),
@@ -51,7 +60,7 @@ def scaled(sections: list[tuple[str, int]], scale: float) -> list[tuple[str, int
 
 def rule_tokens(sections: list[tuple[str, int]]) -> int:
     """max_tokens for a reply of free-text `sections` and then one rule."""
-    return sum(m for _, m in sections) // 3 + RULE_TOKENS
+    return section_tokens(sections) + RULE_TOKENS
 
 
 def code_messages(task: str, family: str, action: str, english: str, correspondence: str,
@@ -133,9 +142,22 @@ def check_rule(reply: str, family: str, situation: Situation, action: str) -> Ch
     if not ok:
         return Check(p, f"precondition does not hold: {reason}")
     got = p.apply()
-    if got != action:
-        return Check(p, f"precondition holds, action: {got}")
-    return Check(p, "")
+    if got == action:
+        return Check(p, "")
+    # The engine fires the nearest binding first. A rule whose conditions hold for the
+    # chosen thing, and whose first binding differs from it only by another thing of the
+    # same type, explains the choice (ids differ from kitchen to kitchen anyway); one that
+    # would first act on a thing of another type does not.
+    if same_up_to_type(got, action, situation) and p.can_give(situation, action):
+        return Check(p, "")
+    return Check(p, f"precondition holds, action: {got}")
+
+
+def same_up_to_type(a: str, b: str, situation: Situation) -> bool:
+    """Whether two actions are equal once every id in them is replaced by its type."""
+    def typed(action: str) -> list[str]:
+        return [situation.env.type_of(w) or w for w in action.split()]
+    return typed(a) == typed(b)
 
 
 @dataclass
@@ -164,7 +186,7 @@ def write_rule(call: ModelCaller, exchange: list[Message], situation: Situation,
         "rule_english", family=family, action=action,
         format=section_hint(en_sections) + "\n[End]"))]
     en = call("rule_description", task, en_messages, en_constraint,
-              sum(m for _, m in en_sections) // 3 + 80)
+              section_tokens(en_sections))
     if en is None:
         return RuleOutcome("no_reply", errors=["the English rule broke its format"])
     parts = en.parsed.sections

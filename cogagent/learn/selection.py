@@ -15,7 +15,14 @@ from ..engine.agent import DecisionRequest
 from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Situation
 from .caller import ModelCaller
 from .curriculum import describe_task, named_by_id
-from .prompts import bullet, knowledge_fields, render, section_hint, system_prompt
+from .prompts import (
+    bullet,
+    knowledge_fields,
+    render,
+    section_hint,
+    section_tokens,
+    system_prompt,
+)
 from .rulegen import scaled
 
 SECTIONS: tuple[tuple[str, int], ...] = (
@@ -39,8 +46,8 @@ def scaled_sections(scale: float) -> list[tuple[str, int]]:
 
 
 def reply_tokens(sections: list[tuple[str, int]]) -> int:
-    """A max_tokens that fits every section at its bound (about 3 characters a token)."""
-    return sum(m for _, m in sections) // 3 + 120
+    """A max_tokens that fits every section at its bound, the option line included."""
+    return section_tokens([s for s in sections if s[0] != OPTION_SECTION]) + 120
 
 
 def fills(family: str, situation: Situation) -> list[str]:

@@ -49,6 +49,10 @@ def _subtask(families: list[str], var: str, upper: bool) -> str:
     return ("\n    | " if upper else " | ").join(alts)
 
 
+SUBTASK_SLOT = {True: "(VAR | CONST | WORD)", False: "(var | const | word)"}
+"""A subtask's <slot> holds a variable or a type (Cabinet, or lower-case as the
+curriculum poses tasks: apple), in Lark (True) and GBNF (False)."""
+
 _MOTOR_VERBS = ("move to", "open", "close", "pick up", "put", "slice", "toggle on",
                 "toggle off")
 
@@ -69,7 +73,7 @@ def action_shape(action: str, families: list[str], *, form: str) -> str:
     if action.startswith("attend to subtask: "):
         sub = action[len("attend to subtask: "):]
         fams = [f for f in families if family_regex(f).fullmatch(sub)] or families
-        slot = "(ent | WORD)" if upper else "(ent | word)"
+        slot = SUBTASK_SLOT[upper]
         return f'{_lit("attend to subtask: ")} ({_subtask(fams, slot, upper)})'
     motor = action[len("motor action: "):]
     for verb in sorted(_MOTOR_VERBS, key=len, reverse=True):
@@ -93,7 +97,7 @@ def rule_grammar(family: str, families: list[str], *, form: str,
     upper = form == "lark"
     tmpl = resources.files("cogagent.grammars").joinpath(f"rule.{form}.tmpl").read_text(
         encoding="utf-8")
-    slot = "(ent | WORD)" if upper else "(ent | word)"
+    slot = SUBTASK_SLOT[upper]
     text = Template(tmpl).substitute(
         atoms=_atoms(upper),
         subtasks=_subtask(families, slot, upper),

@@ -286,6 +286,7 @@ class RuleProduction(Production):
         self._check(source)
         self.unknown_statements: list[str] = []
         self._env: EnvironmentKnowledge | None = None
+        self._start: dict[str, str] = {}
         # Precomputed per condition (by identity): the positive form of a negated one,
         # and a text key under which its groundings are shared across rules in a step.
         self._reasons = [f"condition {i} does not hold: {c.text()}"
@@ -360,6 +361,7 @@ class RuleProduction(Production):
         ids = situation.__dict__.get("_id_index") or situation.__dict__.setdefault(
             "_id_index", _id_index(situation))
         start = {k: ids.get(v.lower(), v) for k, v in task_vars.items()}
+        self._start = start
         furthest = [0]
         for b in self._solve(situation, 0, start, furthest):
             self.bindings = b
@@ -368,6 +370,22 @@ class RuleProduction(Production):
         if self.unknown_statements:
             return False, f"got unknown statement: {self.unknown_statements[0]}"
         return False, self._reasons[furthest[0]]
+
+    def can_give(self, situation: Situation, action: str, limit: int = 1000) -> bool:
+        """Whether some binding under which the precondition holds (not only the first,
+        which the engine fires) gives `action`; call after a successful precondition on
+        the same situation. The first binding is kept."""
+        first = self.bindings
+        try:
+            for n, b in enumerate(self._solve(situation, 0, self._start, [0])):
+                self.bindings = b
+                if self.apply() == action:
+                    return True
+                if n + 1 >= limit:
+                    break
+            return False
+        finally:
+            self.bindings = first
 
     def _solve(self, s: Situation, i: int, b: dict[str, str],
                furthest: list[int]) -> Iterator[dict[str, str]]:
