@@ -3,15 +3,17 @@ on the default curriculum (examples/rules/bootstrapped/README.md has the command
 recording is tests/data/bootstrap/qwen2.5-coder-1.5b.jsonl).
 
 Replaying it reproduces the shipped folder exactly, which proves where each shipped rule
-came from; and it shows, on a real model's replies, a rule learned after a revision and
-then reused without the model, rules discarded after failing their replay check with the
-chosen action still taken, and the critic's end condition. What the 1.5B model chose is
-often wrong (see benchmarks/RESULTS.md); these tests assert the learner's handling of it.
+came from; and it shows, on a real model's replies, a rule learned after a revision that
+then serves a new task in the other kitchen without the model, rules discarded after
+failing their replay check with the chosen action still taken, and the critic writing
+end conditions and removing a rule. What the 1.5B model chose is often wrong (see
+benchmarks/RESULTS.md); these tests assert the learner's handling of it.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -19,7 +21,9 @@ from cogagent.backends import replay_backend
 
 from cogagent.learn.bootstrap import Bootstrap, Settings
 from cogagent.learn.curriculum import load_curriculum
+from cogagent.learn.runner import run_task
 from cogagent.productions.memory import ProceduralMemory, ruleset_path
+from cogagent.sim.kitchen import KitchenSim
 
 DATA = Path(__file__).parent / "data" / "bootstrap"
 MODEL = "qwen2.5-coder-1.5b"
@@ -29,7 +33,7 @@ SHIPPED = ruleset_path("bootstrapped")
 def settings() -> Settings:
     """Exactly the shipped run's command line (its README)."""
     return Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(),
-                    seed=0, max_attempts=1, max_steps=8, max_revisions=1)
+                    seed=0, max_attempts=1, max_steps=4, max_revisions=1)
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +66,7 @@ def test_replaying_the_recording_reproduces_the_shipped_rule_set(replayed):
         [x["reply"] for x in lines(SHIPPED / "logs" / "llm.jsonl")]
 
 
-def test_a_rule_learned_after_a_revision_is_reused_without_the_model(replayed):
+def test_a_rule_learned_after_a_revision_serves_a_new_task_without_the_model(replayed):
     learned = [e for e in lines(replayed / "logs" / "events.jsonl")
                if e["event"] == "rule_learned"]
     revised = [e for e in learned if e["errors"]]
@@ -75,7 +79,15 @@ def test_a_rule_learned_after_a_revision_is_reused_without_the_model(replayed):
     steps = lines(replayed / "logs" / "steps.jsonl")
     fired = [s for s in steps if s["production"] == p.name]
     assert fired[0]["llm"]  # the step that learned it took its action
-    assert any(not s["llm"] and s["success"] for s in fired[1:])  # reused, no model call
+    # Another task of the family, in the other kitchen, on the learned rules alone.
+    obs = KitchenSim().reset("test_kitchen", 0)
+    target = next(r.id for r in obs.receptacles if r.type == "Fridge")
+    result = run_task(KitchenSim(), "test_kitchen", f"explore a/an {target}",
+                      rules_dir=replayed, seed=0, max_steps=5)
+    first = result.trace[0]
+    assert (first.production, first.action, first.success, first.llm) == (
+        p.name, f"motor action: move to {target}", True, False)
+    assert result.llm_calls == 0
 
 
 def test_discarded_rules_leave_memory_alone_and_their_action_is_taken(replayed):
@@ -99,7 +111,8 @@ def test_discarded_rules_leave_memory_alone_and_their_action_is_taken(replayed):
     for e in lost:  # the model's choice was taken all the same
         assert (e["task"], e["action"]) in llm_steps
     n_learned = sum(e["event"] == "rule_learned" for e in events)
-    assert len(ProceduralMemory.load(replayed)) == n_learned
+    n_removed = sum(e["event"] == "rule_removed" for e in events)
+    assert len(ProceduralMemory.load(replayed)) == n_learned - n_removed
 
 
 def test_every_call_is_logged_and_the_critic_wrote_end_conditions(replayed):
@@ -110,6 +123,10 @@ def test_every_call_is_logged_and_the_critic_wrote_end_conditions(replayed):
                                               "rule_code", "revision", "critic"}
     ends = json.loads((replayed / "end_conditions.json").read_text())
     assert ends and all(f in load_curriculum() and text for f, text in ends.items())
+    assert not any(re.search(r"_[0-9a-f]{8}\b", text) for text in ends.values()), ends
+    removed = [e["rule"] for e in lines(replayed / "logs" / "events.jsonl")
+               if e["event"] == "rule_removed"]
+    assert removed and not set(removed) & {p.name for p in ProceduralMemory.load(replayed)}
     state = json.loads((replayed / "state.json").read_text())
     assert sorted(state["families"]) == sorted(load_curriculum())
     assert all(f["critic_done"] for f in state["families"].values())

@@ -89,10 +89,15 @@ class Stop(KeyboardInterrupt):
     pass
 
 
-def stop_at(marker: str):
+def stop_at(marker: str, nth: int = 1):
+    """A progress callback that stops the run at the nth line holding `marker`."""
+    seen = [0]
+
     def progress(line: str) -> None:
         if marker in line:
-            raise Stop
+            seen[0] += 1
+            if seen[0] == nth:
+                raise Stop
     return progress
 
 
@@ -109,13 +114,14 @@ def test_interrupted_between_episodes_resumes_to_the_same_result(reference, tmp_
 
 
 def test_killed_inside_an_episode_keeps_what_it_learned(reference, tmp_path):
-    """Killed after the first model-chosen step: the episode is not checkpointed, but the
-    rule learned in it, and the calls it cost, are on disk, and a new run starts from them.
+    """Killed after the second model-chosen step (the recording's first rule is learned
+    there): the episode is not checkpointed, but the rule learned in it, and the calls it
+    cost, are on disk, and a new run starts from them.
     (Resuming then asks the model other questions than the recording holds, since the
     rule now applies; so the resumed run itself is not replayed here.)"""
     out = tmp_path / "c"
     with pytest.raises(Stop):
-        run(out, stop_at("(LLM)"))  # printed after the first model-chosen step
+        run(out, stop_at("(LLM)", 2))  # printed after each model-chosen step
     assert episodes(out) == []
     spent = TokenLedger.load(out / "ledger.jsonl").entries
     assert spent and spent[0].purpose == "action_selection"
