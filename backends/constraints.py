@@ -111,7 +111,8 @@ class SectionParse:
 def section_text_term(name: str, bound: int, form: str) -> str:
     """The grammar rule of one bounded free-text section, `form` "lark" or "gbnf": 1 to
     `bound` characters, no square brackets, not opening with whitespace or "(", closed by
-    a newline (see SectionReply). Shared by SectionReply and the rule-reply grammar."""
+    a newline (see SectionReply). Shared by SectionReply, the rule-reply grammar and the
+    critic's grammar."""
     if form == "lark":
         return f"{name}: /[^\\[\\]\\s(][^\\[\\]]{{0,{bound - 1}}}\\n/"
     return f"{name} ::= [^\\[\\] \\t\\n\\r(] [^\\[\\]]{{0,{bound - 1}}} \"\\n\""
