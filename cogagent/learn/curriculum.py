@@ -11,7 +11,7 @@ import re
 from importlib import resources
 from pathlib import Path
 
-from ..productions.base import family_regex, task_variables
+from ..productions.base import family_regex, task_match
 from ..sim import catalog
 from ..sim.world_state import WorldState
 
@@ -64,8 +64,9 @@ def describe_task(task: str, descriptions: dict[str, str]) -> str:
     """The description of the family `task` belongs to, its <slots> filled from the
     task; "" when no family with a description matches."""
     for family, text in descriptions.items():
-        if family_regex(family).fullmatch(task.strip()):
-            for slot, value in task_variables(task, family).items():
+        slots = task_match(task, family_regex(family))
+        if slots is not None:
+            for slot, value in slots.items():
                 text = text.replace(f"<{slot}>", value)
             return text
     return ""

@@ -57,10 +57,16 @@ def family_regex(family: str) -> re.Pattern[str]:
     return re.compile("".join(out), re.IGNORECASE)
 
 
+def task_match(task: str, pattern: re.Pattern[str]) -> dict[str, str] | None:
+    """What each <slot> of the family compiled as `pattern` is in `task`; None when the
+    task is not of the family."""
+    m = pattern.fullmatch(task.strip())
+    return None if m is None else {k: v.strip() for k, v in m.groupdict().items()}
+
+
 def task_variables(task: str, family: str) -> dict[str, str]:
     """What each of the family's <slots> is in `task` ({} when it is not of the family)."""
-    m = family_regex(family).fullmatch(task.strip())
-    return {k: v.strip() for k, v in (m.groupdict() if m else {}).items()}
+    return task_match(task, family_regex(family)) or {}
 
 
 class Production:
@@ -82,8 +88,7 @@ class Production:
         return family_regex(self.family)
 
     def match_task(self, task: str) -> dict[str, str] | None:
-        m = self.family_re.fullmatch(task.strip())
-        return None if m is None else {k: v.strip() for k, v in m.groupdict().items()}
+        return task_match(task, self.family_re)
 
     def precondition(self, situation: Situation) -> tuple[bool, str]:
         raise NotImplementedError
