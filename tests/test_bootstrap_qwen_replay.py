@@ -6,8 +6,8 @@ Replaying it reproduces the shipped folder exactly, which proves where each ship
 came from; and it shows, on a real model's replies, a rule learned after a revision that
 then serves a new task in the other kitchen without the model, rules discarded after
 failing their replay check with the chosen action still taken, and the critic writing
-end conditions and removing a rule. What the 1.5B model chose is often wrong (see
-benchmarks/RESULTS.md); these tests assert the learner's handling of it.
+end conditions and keeping the two correct rules. What the 1.5B model chose is often
+wrong (see benchmarks/RESULTS.md); these tests assert the learner's handling of it.
 """
 
 from __future__ import annotations
@@ -87,7 +87,12 @@ def test_a_rule_learned_after_a_revision_serves_a_new_task_without_the_model(rep
     first = result.trace[0]
     assert (first.production, first.action, first.success, first.llm) == (
         p.name, f"motor action: move to {target}", True, False)
-    assert result.llm_calls == 0
+    # then the open rule (learned at step 2, kept by the critic) opens it; no rule says
+    # done, so the rules run out there
+    second = result.trace[1]
+    assert (second.production, second.action, second.success, second.llm) == (
+        "explore_a_an_receptacle_2", f"motor action: open {target}", True, False)
+    assert (result.ended_by, result.steps, result.llm_calls) == ("no_rule", 2, 0)
 
 
 def test_discarded_rules_leave_memory_alone_and_their_action_is_taken(replayed):
@@ -124,9 +129,14 @@ def test_every_call_is_logged_and_the_critic_wrote_end_conditions(replayed):
     ends = json.loads((replayed / "end_conditions.json").read_text())
     assert ends and all(f in load_curriculum() and text for f, text in ends.items())
     assert not any(re.search(r"_[0-9a-f]{8}\b", text) for text in ends.values()), ends
-    removed = [e["rule"] for e in lines(replayed / "logs" / "events.jsonl")
-               if e["event"] == "rule_removed"]
-    assert removed and not set(removed) & {p.name for p in ProceduralMemory.load(replayed)}
+    # The critic, asked for a reason with each removal, kept both explore rules (in the
+    # run before, asked for a bare verdict, it removed the correct open rule); the find
+    # family learned no rule, so it had nothing to judge there.
+    events = lines(replayed / "logs" / "events.jsonl")
+    assert not [e for e in events if e["event"] in ("rule_removed", "rule_modified")]
+    learned = {e["family"] for e in events if e["event"] == "rule_learned"}
+    assert set(ends) == learned == {"explore a/an <receptacle>"}
+    assert [x["purpose"] for x in ledger].count("critic") == len(learned)
     state = json.loads((replayed / "state.json").read_text())
     assert sorted(state["families"]) == sorted(load_curriculum())
     assert all(f["critic_done"] for f in state["families"].values())

@@ -616,6 +616,23 @@ def test_check_rule_accepts_another_thing_of_the_chosen_type_first(kitchen):
         == f"precondition holds, action: motor action: move to {nearest}"
 
 
+def test_check_rule_rejects_a_first_binding_that_cannot_be_taken_now(kitchen):
+    """Without NOT at(<c>) the first binding is the counter the robot stands at: moving
+    there is no option now, so the rule does not explain moving to another counter."""
+    env, agent, sit, _apple, counter = kitchen
+    legal = agent.options(env)
+    here = MOVE_TO_COUNTER.replace("AND NOT at(<c>)\n", "")
+    far = [r for r in sit.receptacles_by_distance if sit.env.type_of(r) == "CounterTop"][-1]
+    assert f"motor action: move to {counter}" not in legal
+    assert f"motor action: move to {far}" in legal
+    assert check_rule(code_reply(here), FIND, sit, f"motor action: move to {far}").error == ""
+    c = check_rule(code_reply(here), FIND, sit, f"motor action: move to {far}", legal)
+    assert c.error == (f"precondition holds, action: motor action: move to {counter}, "
+                       "which cannot be taken now")
+    assert check_rule(code_reply(MOVE_TO_COUNTER), FIND, sit, f"motor action: move to {far}",
+                      legal).error == ""
+
+
 def test_family_of():
     assert family_of("find a/an apple", PAPER_CURRICULUM) == FIND
     assert family_of("  Find a/an Apple ", PAPER_CURRICULUM) == FIND
@@ -630,7 +647,8 @@ def test_family_of():
 # --------------------------------------------------------------------------- critic
 
 CRIT = ("[End Condition]\nthe object is in view\n[Verdicts]\nfind_done: keep\n"
-        "find_quit: remove\nfind_move: modify: IF it is known THEN move there\n[End]")
+        "find_quit: remove: quitting ends a task that can be done\n"
+        "find_move: modify: IF it is known THEN move there\n[End]")
 NAMES = ["find_done", "find_quit", "find_move"]
 
 
@@ -640,6 +658,8 @@ def test_critic_grammar_compiles_and_accepts_its_replies():
     for g in (critic_grammar(NAMES, "lark"), gbnf_as_lark(critic_grammar(NAMES, "gbnf"))):
         assert accepts(g, CRIT)
         assert not accepts(g, CRIT.replace("find_quit: remove", "find_quit: maybe"))
+        # a removal must say why
+        assert not accepts(g, CRIT.replace(": quitting ends a task that can be done", ""))
         assert not accepts(g, CRIT.replace("find_done: keep\n", ""))
         assert not accepts(g, CRIT.replace("find_done", "find_gone"))
 
@@ -647,7 +667,8 @@ def test_critic_grammar_compiles_and_accepts_its_replies():
 def test_parse_critique():
     c = parse_critique(CRIT, NAMES)
     assert c.end_condition == "the object is in view"
-    assert c.verdicts == {"find_done": ("keep", ""), "find_quit": ("remove", ""),
+    assert c.verdicts == {"find_done": ("keep", ""),
+                          "find_quit": ("remove", "quitting ends a task that can be done"),
                           "find_move": ("modify", "IF it is known THEN move there")}
 
 
@@ -655,12 +676,13 @@ def test_parse_critique():
     (CRIT.replace("find_done: keep\n", ""), r"no verdict for rule\(s\) \['find_done'\]"),
     (CRIT.replace("find_quit: remove", "find_quit: maybe"), "bad verdict line"),
     (CRIT.replace("find_quit: remove", "find_quit: modify:"), "bad verdict line"),
+    (CRIT.replace(": quitting ends a task that can be done", ""), "bad verdict line"),
     (CRIT.replace("[Verdicts]\n", ""), r"\[Verdicts\]"),
     (CRIT.removesuffix("[End]"), r"\[End\]"),
     (CRIT.replace("the object is in view", " "), "end condition is empty"),
-    (CRIT.replace("find_quit: remove", "find_quit: remove\nslice_done: remove"),
+    (CRIT.replace("find_quit: remove", "find_quit: remove: no\nslice_done: remove"),
      "'slice_done': give one verdict for each of"),
-    (CRIT.replace("find_quit: remove", "find_quit: remove\nfind_quit: keep"),
+    (CRIT.replace("find_quit: remove", "find_quit: keep\nfind_quit: remove"),
      "'find_quit': give one verdict"),
 ])
 def test_parse_critique_errors(text, match):
@@ -824,7 +846,7 @@ def test_learning_source_learns_a_rule_that_serves_the_next_task():
     assert not backend.replies
 
 
-def test_critic_verdicts_are_applied():
+def test_critic_verdicts_are_applied(tmp_path):
     mem = ProceduralMemory.load(ruleset_path("handwritten"))
     mem.path = None
     names = sorted(p.name for p in mem if p.family == FIND)
@@ -832,17 +854,20 @@ def test_critic_verdicts_are_applied():
     reply = ("[End Condition]\nan object of the type is in view or in the gripper\n[Verdicts]\n"
              "find_done: keep\nfind_explore_nearest: keep\n"
              "find_move_to_known: modify: IF it is known where it is THEN move there\n"
-             "find_quit: remove\n[End]")
+             "find_quit: remove: the robot can always look further\n[End]")
     new = ('RULE go_there\nFAMILY "find a/an <object>"\nIF is_a(<o>, <object>)\n'
            "AND located_in(<o>, <l>)\nAND receptacle(<l>)\nTHEN motor action: move to <l>\n")
     call, backend = _caller([reply, code_reply(new)])
-    crit = critique_family(call, FIND, PAPER_CURRICULUM, mem, RunLog())
+    crit = critique_family(call, FIND, PAPER_CURRICULUM, mem, RunLog(tmp_path))
     assert crit.end_condition == "an object of the type is in view or in the gripper"
     after = sorted(p.name for p in mem if p.family == FIND)
     assert after == ["find_done", "find_explore_nearest", "find_move_to_known_m"]
     assert mem.productions["find_move_to_known_m"].provenance["modified_from"] \
         == "find_move_to_known"
     assert "clear_done" in mem.productions and not backend.replies
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    assert {"event": "rule_removed", "family": FIND, "rule": "find_quit",
+            "reason": "the robot can always look further"} in events
 
 
 def test_bootstrap_checkpoint_and_resume(tmp_path):

@@ -93,3 +93,6 @@ def test_the_critic_writes_an_end_condition_and_removes_rules(tmp_path):
     assert "slice_done" in mem.productions
     logged = [e for e in events(tmp_path) if e["event"] == "rule_removed"]
     assert sorted(e["rule"] for e in logged) == removed
+    # each removal says why (the grammar makes it); the wrong rule's reason is right
+    assert all(e["reason"] == crit.verdicts[e["rule"]][1] != "" for e in logged)
+    assert "should not quit" in crit.verdicts["find_quit_at_fridge"][1]

@@ -63,6 +63,9 @@ def test_round_trip_text():
      "<q> is used before it is bound"),
     ("RULE x\nFAMILY \"find a/an <object>\"\nTHEN motor action: fly to <object>\n",
      "unknown motor action"),
+    ("RULE x\nFAMILY \"find a/an <object>\"\nIF NOT at(<r>)\nTHEN motor action: move to <r>\n",
+     "the action uses <r>, which no family pattern or positive condition binds; add a "
+     "condition without NOT that is true of it, such as is_a(<r>, CounterTop)"),
 ])
 def test_compile_errors_name_rule_line_and_problem(text, problem):
     with pytest.raises(RuleError) as e:

@@ -31,7 +31,10 @@ from .rulegen import (
 
 END_MAX = 200
 MODIFY_MAX = 300
-VERDICT_RE = re.compile(r"^([a-z][a-z0-9_]*): (keep|remove|modify: (.+))$")
+REASON_MAX = 200
+VERDICT_RE = re.compile(r"^([a-z][a-z0-9_]*): (keep|remove: (.+)|modify: (.+))$")
+"""A removal names its reason: asked for a bare keep or remove, Qwen 1.5B removed a
+correct rule with nothing said (the shipped run's open rule)."""
 
 
 def _lit(s: str) -> str:
@@ -48,18 +51,20 @@ def critic_grammar(names: list[str], form: str) -> str:
             'start: "[End Condition]\\n" ENDTEXT "[Verdicts]\\n" ' + " ".join(lines)
             + ' "[End]"',
             section_text_term("ENDTEXT", END_MAX, "lark"),
-            f'VERDICT: "keep" | "remove" | /modify: [^\\[\\]\\n]{{1,{MODIFY_MAX}}}/']) + "\n"
+            f'VERDICT: "keep" | /remove: [^\\[\\]\\n]{{1,{REASON_MAX}}}/'
+            f' | /modify: [^\\[\\]\\n]{{1,{MODIFY_MAX}}}/']) + "\n"
     return "\n".join([
         'root ::= "[End Condition]\\n" endtext "[Verdicts]\\n" ' + " ".join(lines) + ' "[End]"',
         section_text_term("endtext", END_MAX, "gbnf"),
-        f'verdict ::= "keep" | "remove" | "modify: " [^\\[\\]\\n]{{1,{MODIFY_MAX}}}']) + "\n"
+        f'verdict ::= "keep" | "remove: " [^\\[\\]\\n]{{1,{REASON_MAX}}}'
+        f' | "modify: " [^\\[\\]\\n]{{1,{MODIFY_MAX}}}']) + "\n"
 
 
 @dataclass
 class Critique:
     end_condition: str
     verdicts: dict[str, tuple[str, str]] = field(default_factory=dict)
-    """rule name -> ('keep' | 'remove' | 'modify', new English or '')."""
+    """rule name -> ('keep', ''), ('remove', the reason) or ('modify', new English)."""
 
 
 def parse_critique(text: str, names: list[str]) -> Critique:
@@ -72,15 +77,15 @@ def parse_critique(text: str, names: list[str]) -> Critique:
     for line in rest[:-len("[End]")].strip().splitlines():
         m = VERDICT_RE.match(line.strip())
         if not m:
-            raise ValueError(f"bad verdict line {line!r}; write '<rule>: keep|remove|modify: "
-                             "<English>'")
-        kind = "modify" if m.group(3) else m.group(2)
+            raise ValueError(f"bad verdict line {line!r}; write '<rule>: keep', '<rule>: "
+                             "remove: <why>' or '<rule>: modify: <English>'")
+        kind = "modify" if m.group(4) else "remove" if m.group(3) else "keep"
         # critique_family applies every verdict: one for a rule of another family (or none)
         # would remove that rule, or raise KeyError.
         if m.group(1) not in names or m.group(1) in out.verdicts:
             raise ValueError(f"verdict for {m.group(1)!r}: give one verdict for each of "
                              f"{names} and no other")
-        out.verdicts[m.group(1)] = (kind, (m.group(3) or "").strip())
+        out.verdicts[m.group(1)] = (kind, (m.group(3) or m.group(4) or "").strip())
     missing = [n for n in names if n not in out.verdicts]
     if missing:
         raise ValueError(f"no verdict for rule(s) {missing}")
@@ -115,12 +120,13 @@ def critique_family(call: ModelCaller, family: str, families: list[str],
         return None
     names = [p.name for p in prods]
     fmt = "[End Condition]\n<one sentence>\n[Verdicts]\n" + "".join(
-        f"{n}: keep | remove | modify: <English rule>\n" for n in names) + "[End]"
+        f"{n}: keep | remove: <why it is wrong> | modify: <English rule>\n" for n in names) \
+        + "[End]"
     messages = [Message("system", system_prompt()), Message("user", render("critic", family=family,
                                        rules="\n".join(_describe(p) for p in prods),
                                        format=fmt))]
     c = call("critic", family, messages, critic_constraint(names),
-             section_tokens([("End Condition", END_MAX)]) + len(names) * 40 + 60)
+             section_tokens([("End Condition", END_MAX)]) + len(names) * (MODIFY_MAX // 2 + 10))
     if c is None:
         log.event("critic_failed", family=family)
         return None
@@ -128,7 +134,7 @@ def critique_family(call: ModelCaller, family: str, families: list[str],
     for name, (kind, english) in sorted(crit.verdicts.items()):
         if kind == "remove":
             memory.remove(name)
-            log.event("rule_removed", family=family, rule=name)
+            log.event("rule_removed", family=family, rule=name, reason=english)
         elif kind == "modify":
             new = rewrite_rule(call, memory.productions[name], english, families, memory,
                                scale)

@@ -8,19 +8,20 @@ the state the rule came from, and bounded revision — the paper's Method and ap
    [Precondition Test] and the rule, constrained by the grammar generated from the live
    vocabulary, with the THEN part narrowed to the shape of the chosen option.
 The rule is compiled (never executed as code) and must hold on the current situation and
-give the chosen option (or, bound to the nearest thing first, the same action on another
-thing of the same type, provided the chosen one satisfies the rule too). If not, the
-model sees the expected and the actual return (the appendix's code revision) up to
-`max_revisions` times; a rule that never validates is discarded and logged, and the
+give the chosen option (or, bound to the nearest thing first, the same action, legal
+now, on another thing of the same type, provided the chosen one satisfies the rule too).
+If not, the model sees the expected and the actual return (the appendix's code revision)
+up to `max_revisions` times; a rule that never validates is discarded and logged, and the
 caller still takes the chosen action.
 """
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field, replace
 
 from ..backends import Grammar, Message, SectionReply
-from ..productions.base import Situation, family_regex
+from ..productions.base import MOTOR_PREFIX, Situation, family_regex
 from ..productions.grammar import rule_reply_grammar
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import RuleError, RuleProduction, compile_rules
@@ -131,8 +132,11 @@ def compile_reply(reply: str, family: str) -> Check:
     return Check(p, "")
 
 
-def check_rule(reply: str, family: str, situation: Situation, action: str) -> Check:
-    """Compile the reply's rule and replay it on the situation it was written for."""
+def check_rule(reply: str, family: str, situation: Situation, action: str,
+               legal: Collection[str] | None = None) -> Check:
+    """Compile the reply's rule and replay it on the situation it was written for.
+    `legal` is the options the agent had (DecisionRequest.options): a first binding on
+    another thing must be one of them."""
     compiled = compile_reply(reply, family)
     if compiled.error:
         return compiled
@@ -147,9 +151,13 @@ def check_rule(reply: str, family: str, situation: Situation, action: str) -> Ch
     # The engine fires the nearest binding first. A rule whose conditions hold for the
     # chosen thing, and whose first binding differs from it only by another thing of the
     # same type, explains the choice (ids differ from kitchen to kitchen anyway); one that
-    # would first act on a thing of another type does not.
+    # would first act on a thing of another type does not, nor one whose first action
+    # cannot be taken now (moving to the receptacle the robot stands at: the shipped
+    # run's find rule lacked NOT at(...) and fired that at test time).
     if same_up_to_type(got, action, situation) and p.can_give(situation, action):
-        return Check(p, "")
+        if legal is None or not got.startswith(MOTOR_PREFIX) or got in legal:
+            return Check(p, "")
+        return Check(p, f"precondition holds, action: {got}, which cannot be taken now")
     return Check(p, f"precondition holds, action: {got}")
 
 
@@ -177,8 +185,10 @@ def _same_rule(a: RuleProduction, b: RuleProduction) -> bool:
 def write_rule(call: ModelCaller, exchange: list[Message], situation: Situation, action: str,
                family: str, families: list[str], memory: ProceduralMemory, *,
                scale: float = 1.0, max_revisions: int = DEFAULT_MAX_REVISIONS,
-               provenance: dict | None = None) -> RuleOutcome:
-    """Turn one action-selection exchange into a validated rule, or say why not."""
+               provenance: dict | None = None,
+               legal: Collection[str] | None = None) -> RuleOutcome:
+    """Turn one action-selection exchange into a validated rule, or say why not.
+    `legal`: the options the agent had (see check_rule)."""
     task = situation.task
     en_sections = scaled(ENGLISH_SECTIONS, scale)
     en_constraint = SectionReply(en_sections)
@@ -204,7 +214,7 @@ def write_rule(call: ModelCaller, exchange: list[Message], situation: Situation,
         if c is None:
             errors.append("the rule reply broke its format")
             break
-        check = check_rule(c.text, family, situation, action)
+        check = check_rule(c.text, family, situation, action, legal)
         if not check.error and check.production is not None:
             p = check.production
             for q in memory.productions.values():

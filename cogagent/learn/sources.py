@@ -62,7 +62,8 @@ class LearningSource:
                                                                   .families())),
                                  request.agent.memory, scale=self.scale,
                                  max_revisions=self.max_revisions,
-                                 provenance={"reason": request.reason})
+                                 provenance={"reason": request.reason},
+                                 legal=request.options)
             self.outcomes.append(outcome.status)
             self.log.event(f"rule_{outcome.status}", task=sit.task, family=family,
                            action=choice.option, english=outcome.english,

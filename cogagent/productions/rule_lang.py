@@ -315,8 +315,12 @@ class RuleProduction(Production):
                 bound = local
         for v, _ in VAR_RE.findall(r.action):
             if v not in bound:
+                # The fix is said with the error: told only what is wrong, Qwen 1.5B
+                # dropped the action's variable or renamed it, never bound it.
                 raise RuleError(r.name, r.line, f"the action uses <{v}>, which no family "
-                                "pattern or positive condition binds", source)
+                                "pattern or positive condition binds; add a condition "
+                                f"without NOT that is true of it, such as is_a(<{v}>, "
+                                "CounterTop) with its type", source)
 
     def _check_condition(self, c: Condition, bound: set[str], source: str) -> set[str]:
         """Check one predicate condition; return the variables bound after it."""
