@@ -125,8 +125,9 @@ def critique_family(call: ModelCaller, family: str, families: list[str],
     messages = [Message("system", system_prompt()), Message("user", render("critic", family=family,
                                        rules="\n".join(_describe(p) for p in prods),
                                        format=fmt))]
+    # each verdict line sized as a section of MODIFY_MAX characters (the longest verdict)
     c = call("critic", family, messages, critic_constraint(names),
-             section_tokens([("End Condition", END_MAX)]) + len(names) * (MODIFY_MAX // 2 + 10))
+             section_tokens([("End Condition", END_MAX), *((n, MODIFY_MAX) for n in names)]))
     if c is None:
         log.event("critic_failed", family=family)
         return None
