@@ -13,6 +13,7 @@ import hashlib
 import random
 from dataclasses import dataclass
 
+from . import action_checks as checks
 from . import catalog
 from .actions import ActionParseError, MotorAction, format_action, parse_action
 from .scene_file import Scene, load_scene
@@ -221,50 +222,32 @@ class KitchenSim:
 
     def _check(self, a: MotorAction) -> str | None:
         """The reason the action would fail now, or None if it would succeed."""
-        for ident in (a.target, a.receptacle):
-            if ident is not None and not self._known(ident):
-                return f"unknown object id {ident!r}: there is no such object in this kitchen"
+        if error := checks.unknown_id(a, self._known):
+            return error
         t = a.target
         if a.verb == "move":
-            if t not in self._rec_type:
-                return f"{t} is not a receptacle the robot can move to"
-            if t == self.location:
-                return f"robot is already at {t}"
-            return None
+            return checks.move_error(a, self._rec_type, self.location)
         if not self._visible(t):
             return self._not_visible(t)
         if a.verb in ("open", "close"):
             if t in self._rec_type:
-                if not catalog.RECEPTACLE_TYPES[self._rec_type[t]]:
-                    return f"{t} is not openable"
-                is_open = self._rec_open[t]
-            else:
-                o = self._objs[t]
-                if not o.props.openable:
-                    return f"{t} is not openable"
-                is_open = o.is_open
-            if a.verb == "open" and is_open:
-                return f"{t} is already open"
-            if a.verb == "close" and not is_open:
-                return f"{t} is already closed"
-            return None
+                openable = catalog.RECEPTACLE_TYPES[self._rec_type[t]]
+                return checks.open_close_error(a, openable, openable and self._rec_open[t])
+            o = self._objs[t]
+            return checks.open_close_error(a, o.props.openable, o.is_open)
         if t in self._rec_type:
-            return f"{t} is a receptacle; it cannot be {_VERB_PAST[a.verb]}"
+            return checks.receptacle_error(a)
         o = self._objs[t]
         if a.verb == "pickup":
-            if self.gripper == t:
-                return f"{t} is already in the gripper"
-            if self.gripper is not None:
-                return f"gripper is not empty: it holds {self.gripper}"
+            if error := checks.pickup_error(a, self.gripper):
+                return error
             if not o.props.pickupable or o.is_sliced:
                 return f"{t} is not pickupable"
             return None
         if a.verb == "put":
             r = a.receptacle or ""
-            if self.gripper is None:
-                return "gripper is empty"
-            if self.gripper != t:
-                return f"{t} is not in the gripper"
+            if error := checks.put_error(a, self.gripper):
+                return error
             if not self._visible(r):
                 return self._not_visible(r)
             if r in self._rec_type:
@@ -286,18 +269,9 @@ class KitchenSim:
                 return f"{t} is not sliceable"
             if o.is_sliced:
                 return f"{t} is already sliced"
-            held = self.gripper and self._objs[self.gripper].type
-            if held not in catalog.KNIFE_TYPES:
-                return f"a knife must be in the gripper to slice {t}"
-            return None
+            return checks.knife_error(a, self.gripper and self._objs[self.gripper].type)
         if a.verb in ("toggle_on", "toggle_off"):
-            if not o.props.toggleable:
-                return f"{t} is not toggleable"
-            if a.verb == "toggle_on" and o.is_toggled:
-                return f"{t} is already on"
-            if a.verb == "toggle_off" and not o.is_toggled:
-                return f"{t} is already off"
-            return None
+            return checks.toggle_error(a, o.props.toggleable, o.is_toggled)
         return f"unsupported action {a.verb}"
 
     def _apply(self, a: MotorAction) -> None:
@@ -375,7 +349,5 @@ class KitchenSim:
 
 _IN_TYPES = {"Cabinet", "Drawer", "Fridge", "SinkBasin", "Microwave", "GarbageCan", "Mug",
              "Cup", "Bowl", "Pot", "Pan", "CoffeeMachine", "Toaster"}
-_VERB_PAST = {"pickup": "picked up", "put": "put anywhere", "slice": "sliced",
-              "toggle_on": "toggled", "toggle_off": "toggled"}
 
 __all__ = ["KitchenSim"]

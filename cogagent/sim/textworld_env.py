@@ -33,6 +33,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from . import action_checks as checks
 from . import catalog
 from .actions import ActionParseError, MotorAction, format_action, parse_action
 from .types import (
@@ -367,35 +368,25 @@ class TextWorldEnv:
     def _check(self, a: MotorAction) -> str | None:
         """Adapter rules (known ids, one-object gripper, knife to slice); TextWorld judges
         the rest."""
-        for ident in (a.target, a.receptacle):
-            if ident is not None and ident not in self._names:
-                return f"unknown object id {ident!r}: there is no such object in this kitchen"
+        if error := checks.unknown_id(a, self._names.__contains__):
+            return error
         t = a.target
         if a.verb == "move":
-            if t not in self._rec_pos:
-                return f"{t} is not a receptacle the robot can move to"
-            if t == self.location:
-                return f"robot is already at {t}"
-            return None
+            return checks.move_error(a, self._rec_pos, self.location)
         if a.verb in ("toggle_on", "toggle_off"):
-            return f"{t} is not toggleable"
+            return checks.toggle_error(a, False, False)
         if a.verb in ("pickup", "put", "slice") and t in self._rec_pos:
-            return f"{t} is a receptacle; it cannot be {_VERB_PAST[a.verb]}"
+            return checks.receptacle_error(a)
         if a.verb == "pickup":
-            if self.gripper == t:
-                return f"{t} is already in the gripper"
-            if self.gripper is not None:
-                return f"gripper is not empty: it holds {self.gripper}"
+            return checks.pickup_error(a, self.gripper)
         if a.verb == "put":
-            if self.gripper is None:
-                return "gripper is empty"
-            if self.gripper != t:
-                return f"{t} is not in the gripper"
+            if error := checks.put_error(a, self.gripper):
+                return error
             if a.receptacle not in self._rec_pos:
                 return f"{a.receptacle} is not a receptacle"
         if a.verb == "slice":
-            if self.gripper is None or self._types[self.gripper] not in catalog.KNIFE_TYPES:
-                return f"a knife must be in the gripper to slice {t}"
+            if error := checks.knife_error(a, self.gripper and self._types[self.gripper]):
+                return error
             if t == self.gripper:
                 return f"{t} cannot slice itself"
         return None
@@ -528,6 +519,5 @@ class TextWorldEnv:
         return self._names[ident]
 
 
-_VERB_PAST = {"pickup": "picked up", "put": "put anywhere", "slice": "sliced"}
 
 __all__ = ["TextWorldEnv", "TextWorldState", "read_facts", "kitchen_type", "make_id"]

@@ -18,6 +18,7 @@ import os
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from . import action_checks as checks
 from . import catalog
 from .actions import ActionParseError, MotorAction, format_action, parse_action
 from .kitchen import _IN_TYPES
@@ -364,44 +365,30 @@ class ThorEnv:
 
     def _check(self, a: MotorAction) -> str | None:
         """The reason the action fails before it reaches AI2THOR, or None. Mirrors
-        KitchenSim's checks, including the two rules AI2THOR itself does not enforce."""
-        for ident in (a.target, a.receptacle):
-            if ident is not None and not self._known(ident):
-                return f"unknown object id {ident!r}: there is no such object in this kitchen"
+        KitchenSim's checks, including the two rules AI2THOR itself does not enforce
+        (one object in the gripper, a knife to slice)."""
+        if error := checks.unknown_id(a, self._known):
+            return error
         t = a.target
         if a.verb == "move":
-            if t not in self._recs:
-                return f"{t} is not a receptacle the robot can move to"
-            if t == self.location:
-                return f"robot is already at {t}"
-            return None
+            return checks.move_error(a, self._recs, self.location)
         if not self._visible(t):
             return self._not_visible(t)
         o = self._objs[t]
         if a.verb in ("open", "close"):
-            if not o["openable"]:
-                return f"{t} is not openable"
-            if a.verb == "open" and o["isOpen"]:
-                return f"{t} is already open"
-            if a.verb == "close" and not o["isOpen"]:
-                return f"{t} is already closed"
-            return None
+            return checks.open_close_error(a, o["openable"], o["isOpen"])
         if t in self._recs:
-            return f"{t} is a receptacle; it cannot be {_VERB_PAST[a.verb]}"
+            return checks.receptacle_error(a)
         if a.verb == "pickup":
-            if self.gripper == t:
-                return f"{t} is already in the gripper"
-            if self.gripper is not None:  # the paper's rule: one object at a time
-                return f"gripper is not empty: it holds {self.gripper}"
+            if error := checks.pickup_error(a, self.gripper):
+                return error
             if not o["pickupable"] or self._is_sliced(t):
                 return f"{t} is not pickupable"
             return None
         if a.verb == "put":
             r = a.receptacle or ""
-            if self.gripper is None:
-                return "gripper is empty"
-            if self.gripper != t:
-                return f"{t} is not in the gripper"
+            if error := checks.put_error(a, self.gripper):
+                return error
             if not self._visible(r):
                 return self._not_visible(r)
             ro = self._objs[r]
@@ -417,18 +404,9 @@ class ThorEnv:
                 return f"{t} is not sliceable"
             if self._is_sliced(t):
                 return f"{t} is already sliced"
-            held = self.gripper and self._objs[self.gripper]["objectType"]
-            if held not in catalog.KNIFE_TYPES:  # AI2THOR would slice bare-handed
-                return f"a knife must be in the gripper to slice {t}"
-            return None
+            return checks.knife_error(a, self.gripper and self._objs[self.gripper]["objectType"])
         if a.verb in ("toggle_on", "toggle_off"):
-            if not o["toggleable"]:
-                return f"{t} is not toggleable"
-            if a.verb == "toggle_on" and o["isToggled"]:
-                return f"{t} is already on"
-            if a.verb == "toggle_off" and not o["isToggled"]:
-                return f"{t} is already off"
-            return None
+            return checks.toggle_error(a, o["toggleable"], o["isToggled"])
         return f"unsupported action {a.verb}"
 
     def _translate(self, message: str) -> str:
@@ -578,7 +556,5 @@ class ThorEnv:
         )
 
 
-_VERB_PAST = {"pickup": "picked up", "put": "put anywhere", "slice": "sliced",
-              "toggle_on": "toggled", "toggle_off": "toggled"}
 
 __all__ = ["ThorEnv", "ThorUnavailableError", "cog_id", "simulator_cached", "INSTALL_HINT"]
