@@ -3,8 +3,9 @@
     python benchmarks/bench_matching.py [--reps N]
 
 The situation is real: the hand-written rules run `slice a/an apple` in the testing
-kitchen for 20 steps, and the timed work is one decision in that state (every
-production matched against the knowledge, then softmax selection). Rule sets:
+kitchen, and the timed work is one decision in that state (every production matched
+against the knowledge, the matches whose motor action is not possible now dropped, then
+softmax selection). Rule sets:
   30      the 26 hand-written rules plus 4 copies in the current task's family;
   1000/spread   the 26 plus 974 rules spread over 200 other task families (realistic:
                 a large memory serves many tasks);
@@ -49,32 +50,36 @@ def memory_with(extra: int, same_family: bool) -> ProceduralMemory:
     return mem
 
 
-def mid_episode_agent(mem: ProceduralMemory) -> Agent:
+def mid_episode_agent(mem: ProceduralMemory) -> tuple[Agent, KitchenSim]:
     """An agent whose knowledge and task stack are those of a real slicing episode at
     its last decision in the `slice a/an apple` frame before `done`."""
-    def fresh(max_steps: int) -> Agent:
+    def fresh(max_steps: int) -> tuple[Agent, KitchenSim]:
         env = KitchenSim()
         obs = env.reset("test_kitchen", 1)
         agent = Agent(ProceduralMemory.load(ruleset_path("handwritten")), seed=0,
                       learn_utilities=False)
         agent.memory.path = None
         agent.run(env, "slice a/an apple", observation=obs, max_steps=max_steps)
-        return agent
+        return agent, env
 
-    trace = fresh(200).history
+    trace = fresh(200)[0].history
     last = max(r.step for r in trace if r.stack == "slice a/an apple"
                and not r.action.startswith("special action"))
-    agent = fresh(last - 1)
+    agent, env = fresh(last - 1)
     agent.memory = mem  # same knowledge and task stack; swap in the rule set under test
-    return agent
+    return agent, env
 
 
-def time_decision(agent: Agent, reps: int) -> list[float]:
+def time_decision(agent: Agent, env: KitchenSim, reps: int, possible: bool = True
+                  ) -> list[float]:
+    """Seconds per decision; `possible=False` skips dropping the matches whose action is
+    not possible now (the matching alone, as the engine did before it dropped them)."""
     times = []
     for _ in range(reps):
         t0 = time.perf_counter()
         sit = agent.situation()
-        applicable = agent.memory.applicable(sit)
+        applicable = (agent.applicable(env, sit, set()) if possible
+                      else agent.memory.applicable(sit))
         if applicable:
             agent.select(applicable)
         times.append(time.perf_counter() - t0)
@@ -91,17 +96,21 @@ def main() -> None:
     for label, extra, same in [("30", 4, True), ("1000/spread", 974, False),
                                ("1000/same", 974, True)]:
         mem = memory_with(extra, same)
-        agent = mid_episode_agent(mem)
-        time_decision(agent, 20)  # warm up
-        t = time_decision(agent, args.reps)
+        agent, env = mid_episode_agent(mem)
+        time_decision(agent, env, 20)  # warm up
+        t = time_decision(agent, env, args.reps)
+        m = time_decision(agent, env, args.reps, possible=False)
         rows.append((label, len(mem), statistics.median(t) * 1e3, max(t) * 1e3,
-                     len(agent.memory.candidates(agent.stack.top.task))))
+                     len(agent.memory.candidates(agent.stack.top.task)),
+                     statistics.median(m) * 1e3))
     base = rows[0][2]
     print(f"task at the timed step: {agent.stack.top.task!r}")
-    print("| rules | count | candidates for the task | median ms/step | max ms | vs 30 rules |")
-    print("|---|---|---|---|---|---|")
-    for label, n, med, mx, cands in rows:
-        print(f"| {label} | {n} | {cands} | {med:.3f} | {mx:.3f} | {med / base:.1f}x |")
+    print("| rules | count | candidates for the task | median ms/step | max ms | vs 30 rules "
+          "| matching alone, median ms | step vs matching alone |")
+    print("|---|---|---|---|---|---|---|---|")
+    for label, n, med, mx, cands, alone in rows:
+        print(f"| {label} | {n} | {cands} | {med:.3f} | {mx:.3f} | {med / base:.1f}x "
+              f"| {alone:.3f} | {med / alone:.2f}x |")
 
 
 if __name__ == "__main__":

@@ -251,3 +251,53 @@ def test_learned_rule_from_the_source_is_added_and_saved(tmp_path):
     assert res.ended_by == "quit" and calls == ["no_rule"]
     assert (tmp_path / "rules" / "give_up.rule").read_text() == rule.source_text()
     assert "give_up" in ProceduralMemory.load(tmp_path).productions
+
+
+OVER_GENERAL = compile_rules(
+    # learned by Qwen2.5-Coder-1.5B (a revision dropped at(...) instead of negating it):
+    # right where it came from, but in front of the closed cabinet it moves there again
+    'RULE explore_move\nFAMILY "explore a/an <receptacle>"\n'
+    "IF NOT explored(<receptacle>)\nTHEN motor action: move to <receptacle>\n")
+
+
+def test_a_rule_whose_action_cannot_be_taken_now_does_not_fire():
+    cab = "Cabinet_1941c8ae"
+    asked = []
+
+    def source(req):
+        asked.append(req)
+        return Decision(DONE, "seen")
+
+    env = KitchenSim()
+    res = Agent(ProceduralMemory(list(OVER_GENERAL)), source=source).run(
+        env, f"explore a/an {cab}", observation=env.reset("train_kitchen"), max_steps=5)
+    # step 1: the rule moves to the cabinet; step 2 it would move there again (the
+    # environment would refuse: already there), so no rule applies and the source is asked
+    assert [(r.production, r.action, r.success) for r in res.trace] == [
+        ("explore_move", f"motor action: move to {cab}", True), (None, DONE, True)]
+    assert [r.reason for r in asked] == ["no_rule"]
+    assert asked[0].situation.env.location == cab
+
+    env = KitchenSim()
+    res = Agent(ProceduralMemory(list(OVER_GENERAL))).run(
+        env, f"explore a/an {cab}", observation=env.reset("train_kitchen"), max_steps=5)
+    assert res.ended_by == "no_rule" and res.steps == 1
+
+
+def test_a_rule_action_is_compared_with_the_possible_options_parsed():
+    env = KitchenSim()
+    env.reset("train_kitchen")
+    assert env.step("move to CounterTop_baf361f8").success
+    pick = next(a for a in env.legal_actions() if a.startswith("pick up "))
+    held = pick.removeprefix("pick up ")
+    cab = "Cabinet_1941c8ae"
+    for a in (pick, f"move to {cab}", f"open {cab}"):
+        assert env.step(a).success, a
+    # the kitchen words it `put <held> in <cabinet>`; the rule says `on`
+    assert f"put {held} in {cab}" in env.legal_actions()
+    (put,) = compile_rules(
+        'RULE put_here\nFAMILY "t"\nIF holding(<o>)\nAND at(<r>)\n'
+        "THEN motor action: put <o> on <r>\n")
+    res = Agent(ProceduralMemory([put])).run(env, "t", observation=env.observe(), max_steps=1)
+    assert [(r.production, r.action, r.success) for r in res.trace] == [
+        ("put_here", f"motor action: put {held} on {cab}", True)]

@@ -18,7 +18,7 @@ from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
 from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation
 from ..productions.memory import ProceduralMemory
-from ..sim.actions import strip_prefix
+from ..sim.actions import ActionParseError, parse_action, strip_prefix
 from ..sim.types import Environment
 from .tasks import TaskStack
 from .utility import GAMMA, reward_path
@@ -169,8 +169,7 @@ class Agent:
         state = self.state()
         sit = self.situation()
         blocked = frame.blacklist.get(state, set())
-        applicable = [(p, a) for p, a in self.memory.applicable(sit)
-                      if a not in blocked and not self._refused_subtask(a)]
+        applicable = self.applicable(env, sit, blocked)
         production: Production | None = None
         purpose = ""
         llm = False
@@ -204,6 +203,29 @@ class Agent:
             production, action = self.select(applicable)
             purpose = production.description
         return self._execute(env, result, state, production, action, purpose, llm)
+
+    def applicable(self, env: Environment, sit: Situation, blocked: set[str]
+                   ) -> list[tuple[Production, str]]:
+        """The rules that may fire now, with their actions: the precondition holds, the
+        option is not blacklisted here, a subtask is not refused, and a motor action is
+        one of the options possible now (the ones the model chooses from). A rule whose
+        action is not possible would only fail in the environment, and that step would
+        then be a cycle; so where only such rules match, no rule applies. Motor actions
+        compare parsed, so a rule's `put X on Y` is the environment's `put X in Y`."""
+        out = [(p, a) for p, a in self.memory.applicable(sit)
+               if a not in blocked and not self._refused_subtask(a)]
+        if not any(a.startswith(MOTOR_PREFIX) for _, a in out):
+            return out
+        possible = {parse_action(a) for a in env.legal_actions()}
+
+        def possible_now(action: str) -> bool:
+            if not action.startswith(MOTOR_PREFIX):
+                return True
+            try:
+                return parse_action(action) in possible
+            except ActionParseError:
+                return False
+        return [(p, a) for p, a in out if possible_now(a)]
 
     def _refused_subtask(self, action: str) -> bool:
         return action.startswith(SUBTASK_PREFIX) and self.stack.blacklisted_subtask(
