@@ -301,3 +301,20 @@ def test_a_rule_action_is_compared_with_the_possible_options_parsed():
     res = Agent(ProceduralMemory([put])).run(env, "t", observation=env.observe(), max_steps=1)
     assert [(r.production, r.action, r.success) for r in res.trace] == [
         ("put_here", f"motor action: put {held} on {cab}", True)]
+
+
+def test_a_rule_binds_the_nearest_thing_whose_action_can_be_taken_now():
+    (to_counter,) = compile_rules('RULE to_counter\nFAMILY "t"\nIF is_a(<c>, CounterTop)\n'
+                                  "THEN motor action: move to <c>\n")
+    env = KitchenSim()
+    agent = Agent(ProceduralMemory([to_counter]), learn_utilities=False)
+    agent.run(env, "t", observation=env.reset("train_kitchen"), max_steps=1)
+    here = env.location
+    assert here in counters()
+    # the nearest counter is the one it stands at; moving there is not possible, so the
+    # rule binds the next nearest instead of failing in the environment
+    nearest = [c for c in agent.situation().receptacles_by_distance if c in counters()]
+    assert nearest[0] == here
+    res = agent.run(env, "t", max_steps=1)
+    assert [(r.action, r.success) for r in res.trace[-1:]] == [
+        (f"motor action: move to {nearest[1]}", True)]

@@ -616,21 +616,28 @@ def test_check_rule_accepts_another_thing_of_the_chosen_type_first(kitchen):
         == f"precondition holds, action: motor action: move to {nearest}"
 
 
-def test_check_rule_rejects_a_first_binding_that_cannot_be_taken_now(kitchen):
-    """Without NOT at(<c>) the first binding is the counter the robot stands at: moving
-    there is no option now, so the rule does not explain moving to another counter."""
+def test_check_rule_binds_the_nearest_thing_whose_action_can_be_taken_now(kitchen):
+    """Without NOT at(<c>) the nearest counter is the one the robot stands at: moving
+    there is no option now, so the rule binds the next counter, as the engine does; a rule
+    whose every binding is such a move does not give the choice."""
     env, agent, sit, _apple, counter = kitchen
     legal = agent.options(env)
     here = MOVE_TO_COUNTER.replace("AND NOT at(<c>)\n", "")
-    far = [r for r in sit.receptacles_by_distance if sit.env.type_of(r) == "CounterTop"][-1]
+    others = [r for r in sit.receptacles_by_distance
+              if sit.env.type_of(r) == "CounterTop" and r != counter]
+    near, far = others[0], others[-1]
     assert f"motor action: move to {counter}" not in legal
     assert f"motor action: move to {far}" in legal
-    assert check_rule(code_reply(here), FIND, sit, f"motor action: move to {far}").error == ""
     c = check_rule(code_reply(here), FIND, sit, f"motor action: move to {far}", legal)
-    assert c.error == (f"precondition holds, action: motor action: move to {counter}, "
-                       "which cannot be taken now")
-    assert check_rule(code_reply(MOVE_TO_COUNTER), FIND, sit, f"motor action: move to {far}",
-                      legal).error == ""
+    assert c.error == "" and c.production is not None
+    assert c.production.apply() == f"motor action: move to {near}"
+    # without the options (a situation of unknown possibilities) the first binding is here
+    c = check_rule(code_reply(here), FIND, sit, f"motor action: move to {far}")
+    assert c.error == "" and c.production.apply() == f"motor action: move to {counter}"
+    stay = here.replace("IF is_a(<c>, CounterTop)", "IF at(<c>)")
+    assert "IF at(<c>)" in stay
+    assert check_rule(code_reply(stay), FIND, sit, f"motor action: move to {far}", legal
+                      ).error == f"precondition holds, action: motor action: move to {counter}"
 
 
 def test_family_of():

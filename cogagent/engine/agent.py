@@ -18,7 +18,7 @@ from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
 from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation
 from ..productions.memory import ProceduralMemory
-from ..sim.actions import ActionParseError, parse_action, strip_prefix
+from ..sim.actions import parse_action, strip_prefix
 from ..sim.types import Environment
 from .tasks import TaskStack
 from .utility import GAMMA, reward_path
@@ -206,26 +206,16 @@ class Agent:
 
     def applicable(self, env: Environment, sit: Situation, blocked: set[str]
                    ) -> list[tuple[Production, str]]:
-        """The rules that may fire now, with their actions: the precondition holds, the
-        option is not blacklisted here, a subtask is not refused, and a motor action is
-        one of the options possible now (the ones the model chooses from). A rule whose
-        action is not possible would only fail in the environment, and that step would
-        then be a cycle; so where only such rules match, no rule applies. Motor actions
-        compare parsed, so a rule's `put X on Y` is the environment's `put X in Y`."""
-        out = [(p, a) for p, a in self.memory.applicable(sit)
-               if a not in blocked and not self._refused_subtask(a)]
-        if not any(a.startswith(MOTOR_PREFIX) for _, a in out):
-            return out
-        possible = {parse_action(a) for a in env.legal_actions()}
-
-        def possible_now(action: str) -> bool:
-            if not action.startswith(MOTOR_PREFIX):
-                return True
-            try:
-                return parse_action(action) in possible
-            except ActionParseError:
-                return False
-        return [(p, a) for p, a in out if possible_now(a)]
+        """The rules that may fire now, with their actions. A motor action must be one of
+        the options possible now, the ones the model would choose from: the environment's
+        legal actions less those the cycle check blacklisted here. A rule-language rule
+        binds the nearest things whose action is possible; any other rule whose action is
+        not possible is dropped (it would only fail in the environment, and that step
+        would then be a cycle). Subtasks must not be blacklisted or refused."""
+        sit.possible = frozenset(parse_action(a) for a in env.legal_actions()
+                                 if MOTOR_PREFIX + a not in blocked)
+        return [(p, a) for p, a in self.memory.applicable(sit)
+                if a not in blocked and not self._refused_subtask(a) and sit.can_take(a)]
 
     def _refused_subtask(self, action: str) -> bool:
         return action.startswith(SUBTASK_PREFIX) and self.stack.blacklisted_subtask(

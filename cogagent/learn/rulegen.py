@@ -25,6 +25,7 @@ from ..productions.base import MOTOR_PREFIX, Situation, family_regex
 from ..productions.grammar import rule_reply_grammar
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import RuleError, RuleProduction, compile_rules
+from ..sim.actions import parse_action
 from .caller import ModelCaller
 from .prompts import (
     facts_now,
@@ -134,30 +135,34 @@ def compile_reply(reply: str, family: str) -> Check:
 
 def check_rule(reply: str, family: str, situation: Situation, action: str,
                legal: Collection[str] | None = None) -> Check:
-    """Compile the reply's rule and replay it on the situation it was written for.
-    `legal` is the options the agent had (DecisionRequest.options): a first binding on
-    another thing must be one of them."""
+    """Compile the reply's rule and replay it on the situation it was written for, as the
+    engine would match it there: `legal` is the options the agent had
+    (DecisionRequest.options), and the rule binds the nearest things whose action is one
+    of them."""
     compiled = compile_reply(reply, family)
     if compiled.error:
         return compiled
     p = compiled.production
     assert p is not None
+    if legal is not None:
+        situation = replace(situation, possible=frozenset(
+            parse_action(o) for o in legal if o.startswith(MOTOR_PREFIX)))
     ok, reason = p.precondition(situation)
+    if not ok and p.impossible:
+        # Every binding's action cannot be taken now (`IF at(<r>) THEN move to <r>`): the
+        # return is reported as for any other wrong action, expected against actual.
+        return Check(p, f"precondition holds, action: {p.impossible}")
     if not ok:
         return Check(p, f"precondition does not hold: {reason}")
     got = p.apply()
     if got == action:
         return Check(p, "")
-    # The engine fires the nearest binding first. A rule whose conditions hold for the
-    # chosen thing, and whose first binding differs from it only by another thing of the
-    # same type, explains the choice (ids differ from kitchen to kitchen anyway); one that
-    # would first act on a thing of another type does not, nor one whose first action
-    # cannot be taken now (moving to the receptacle the robot stands at: the shipped
-    # run's find rule lacked NOT at(...) and fired that at test time).
+    # A rule whose conditions hold for the chosen thing, and whose first binding differs
+    # from it only by another thing of the same type, explains the choice (ids differ
+    # from kitchen to kitchen anyway); one that would first act on a thing of another
+    # type does not.
     if same_up_to_type(got, action, situation) and p.can_give(situation, action):
-        if legal is None or not got.startswith(MOTOR_PREFIX) or got in legal:
-            return Check(p, "")
-        return Check(p, f"precondition holds, action: {got}, which cannot be taken now")
+        return Check(p, "")
     return Check(p, f"precondition holds, action: {got}")
 
 

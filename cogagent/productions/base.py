@@ -10,6 +10,7 @@ from typing import Any
 
 from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
+from ..sim.actions import ActionParseError, MotorAction, parse_action
 
 DONE = "special action: 'done'"
 QUIT = "special action: 'quit'"
@@ -30,6 +31,19 @@ class Situation:
     env: EnvironmentKnowledge
     world: WorldKnowledge
     previous_tasks: list[tuple[str, bool]] = field(default_factory=list)
+    possible: frozenset[MotorAction] | None = None
+    """The motor actions the environment allows now (parsed); None: not known, every
+    binding counts. A rule binds the nearest things whose action is one of them."""
+
+    def can_take(self, action: str) -> bool:
+        """Whether `action` may be chosen now: any option but a motor action outside
+        `possible` (compared parsed, so `put X on Y` is the environment's `put X in Y`)."""
+        if self.possible is None or not action.startswith(MOTOR_PREFIX):
+            return True
+        try:
+            return parse_action(action) in self.possible
+        except ActionParseError:
+            return False
 
     @property
     def location(self) -> str | None:

@@ -271,6 +271,9 @@ def _parse_action(rule: str, no: int, text: str, source: str) -> str:
 
 # ----------------------------------------------------------------- compiling
 _UNBOUND = object()
+MAX_BINDINGS = 1000
+"""Bindings tried per precondition for one whose action can be taken now (the nearest
+first); a rule whose first thousand all cannot be taken does not apply."""
 
 
 class RuleProduction(Production):
@@ -285,6 +288,9 @@ class RuleProduction(Production):
         self.provenance = {"source": "rule", "file": source}
         self._check(source)
         self.unknown_statements: list[str] = []
+        self.impossible = ""
+        """After a failed precondition: the action of the first binding under which the
+        conditions held but whose action the situation says cannot be taken now."""
         self._env: EnvironmentKnowledge | None = None
         self._start: dict[str, str] = {}
         # Precomputed per condition (by identity): the positive form of a negated one,
@@ -367,10 +373,17 @@ class RuleProduction(Production):
         start = {k: ids.get(v.lower(), v) for k, v in task_vars.items()}
         self._start = start
         furthest = [0]
-        for b in self._solve(situation, 0, start, furthest):
+        self._env = situation.env
+        self.impossible = ""
+        for n, b in enumerate(self._solve(situation, 0, start, furthest)):
             self.bindings = b
-            self._env = situation.env
-            return True, ""
+            if situation.can_take(action := self.apply()):
+                return True, ""
+            self.impossible = self.impossible or action
+            if n + 1 >= MAX_BINDINGS:
+                break
+        if self.impossible:
+            return False, f"it holds, but its action cannot be taken now: {self.impossible}"
         if self.unknown_statements:
             return False, f"got unknown statement: {self.unknown_statements[0]}"
         return False, self._reasons[furthest[0]]
