@@ -3,14 +3,14 @@
     python benchmarks/bench_matching.py [--reps N]
 
 The situation is real: the hand-written rules run `slice a/an apple` in the testing
-kitchen, and the timed work is one decision in that state (every production matched
-against the knowledge, the matches whose motor action is not possible now dropped, then
-softmax selection). Rule sets:
-  30      the 26 hand-written rules plus 4 copies in the current task's family;
-  1000/spread   the 26 plus 974 rules spread over 200 other task families (realistic:
-                a large memory serves many tasks);
-  1000/same     the 26 plus 974 rules all in the current task's family (worst case:
-                every rule's precondition is evaluated).
+kitchen, and the timed work is one decision in that state (the engine's
+Agent.applicable: every candidate production matched, binding only actions possible
+now; then softmax selection). Rule sets, the hand-written rules (27) plus generated ones:
+  30            generated ones in the current task's family;
+  1000/spread   generated ones over 200 other task families (realistic: a large memory
+                serves many tasks);
+  1000/same     generated ones all in the current task's family (worst case: every
+                rule's precondition is evaluated).
 """
 
 from __future__ import annotations
@@ -39,10 +39,11 @@ THEN motor action: move to <l>
 TOOLS = ["Knife", "ButterKnife", "Spatula", "Fork", "Spoon", "Ladle"]
 
 
-def memory_with(extra: int, same_family: bool) -> ProceduralMemory:
+def memory_with(total: int, same_family: bool) -> ProceduralMemory:
+    """The hand-written rules and generated ones, `total` in all."""
     mem = ProceduralMemory.load(ruleset_path("handwritten"))
     mem.path = None
-    for i in range(extra):
+    for i in range(total - len(mem)):
         family = "slice a/an <object>" if same_family else f"task{i % 200} a/an <object>"
         (p,) = compile_rules(TEMPLATE.format(name=f"gen_{i}", family=family,
                                              tool=TOOLS[i % len(TOOLS)]))
@@ -93,9 +94,9 @@ def main() -> None:
     print(f"machine: {platform.machine()} {platform.processor() or ''} python "
           f"{platform.python_version()}")
     rows = []
-    for label, extra, same in [("30", 4, True), ("1000/spread", 974, False),
-                               ("1000/same", 974, True)]:
-        mem = memory_with(extra, same)
+    for label, total, same in [("30", 30, True), ("1000/spread", 1000, False),
+                               ("1000/same", 1000, True)]:
+        mem = memory_with(total, same)
         agent, env = mid_episode_agent(mem)
         time_decision(agent, env, 20)  # warm up
         t = time_decision(agent, env, args.reps)
