@@ -245,8 +245,11 @@ def test_handwritten_rules_run_on_textworld(env: TextWorldEnv, game: Path) -> No
     from cogagent.productions.memory import ProceduralMemory, ruleset_path
 
     tasks = game_tasks(game)
-    chosen = [*tasks.find, *tasks.slice, *tasks.place[:8]]
+    # clear: the one room has no cabinet; the rules put things away elsewhere
+    chosen = [*tasks.find, *tasks.slice, *tasks.place[:8], "clear the countertops"]
     assert len(tasks.find) >= 3 and tasks.slice and tasks.place
+    assert not any(env.world_state().type_of(r) == "Cabinet"
+                   for r in env.world_state().receptacles)
     for task in chosen:
         obs = env.reset(str(game))
         agent = Agent(ProceduralMemory.load(ruleset_path(None)), learn_utilities=False)
