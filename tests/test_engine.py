@@ -153,7 +153,14 @@ def test_no_applicable_production_is_reported():
     res = Agent(ProceduralMemory()).run(env, "find a/an apple",
                                         observation=env.reset("train_kitchen"))
     assert res.ended_by == "no_rule"
-    assert res.detail == "no applicable production for task 'find a/an apple'"
+    assert res.detail == ("no applicable production for task 'find a/an apple'; there are "
+                          "no rules")
+    env = KitchenSim()
+    res = Agent(ProceduralMemory(list(OVER_GENERAL))).run(
+        env, "find a/an apple", observation=env.reset("train_kitchen"))
+    assert res.detail == ("no applicable production for task 'find a/an apple'; no rule is "
+                          "for this kind of task (the rules' task families: explore a/an "
+                          "<receptacle>)")
 
 
 def test_subtask_cannot_recurse_into_itself():

@@ -197,7 +197,8 @@ class Agent:
             else:
                 result.ended_by = "no_rule"
                 result.detail = (f"no applicable production for task '{frame.task}'"
-                                 + (" (every option here loops)" if blocked else ""))
+                                 + (" (every option here loops)" if blocked else "")
+                                 + self._no_family(frame.task))
                 return False
         else:
             production, action = self.select(applicable)
@@ -216,6 +217,15 @@ class Agent:
                                  if MOTOR_PREFIX + a not in blocked)
         return [(p, a) for p, a in self.memory.applicable(sit)
                 if a not in blocked and not self._refused_subtask(a) and sit.can_take(a)]
+
+    def _no_family(self, task: str) -> str:
+        """Where no rule at all serves the task, what the rules do serve (a rules folder
+        learned for other tasks, a task misspelled)."""
+        if self.memory.candidates(task):
+            return ""
+        families = self.memory.families()
+        return ("; no rule is for this kind of task (the rules' task families: "
+                + "; ".join(families) + ")" if families else "; there are no rules")
 
     def _refused_subtask(self, action: str) -> bool:
         return action.startswith(SUBTASK_PREFIX) and self.stack.blacklisted_subtask(
