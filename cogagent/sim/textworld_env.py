@@ -374,7 +374,7 @@ class TextWorldEnv:
         if a.verb == "move":
             return checks.move_error(a, self._rec_pos, self.location)
         if a.verb in ("toggle_on", "toggle_off"):
-            return checks.toggle_error(a, False, False)
+            return checks.toggle_error(a, False, False)  # TextWorld has nothing to toggle
         if a.verb in ("pickup", "put", "slice") and t in self._rec_pos:
             return checks.receptacle_error(a)
         if a.verb == "pickup":
