@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import click
 
@@ -32,6 +33,23 @@ def _open_env(kind: str):
         return open_env(kind)
     except (ImportError, ThorUnavailableError) as e:
         raise click.ClickException(f"--env {kind}: {e}") from None
+
+
+ID_LIKE = re.compile(r"\b[A-Z][A-Za-z]*_[0-9A-Za-z]+\b")
+"""What reads as a thing's id in a task (`Fridge_d90c928b`): ids differ between kitchens."""
+
+
+def _unknown_ids(task: str, scene: str) -> list[str]:
+    """The ids the task names that the embedded kitchen `scene` does not have (a task
+    written for another kitchen never succeeds, and would only end with no_rule)."""
+    from .sim.scene_file import load_scene
+
+    try:
+        kitchen = load_scene(scene)
+    except SceneError:
+        return []  # run_task reports a bad scene
+    known = {r.id for r in kitchen.receptacles} | {o.id for o in kitchen.objects}
+    return [t for t in ID_LIKE.findall(task) if t not in known]
 
 
 @click.command()
@@ -69,6 +87,10 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
         scene = game
     elif game is not None:
         raise click.UsageError("--game is only for --env textworld")
+    if env_kind == "kitchen" and (unknown := _unknown_ids(task, scene)):
+        raise click.ClickException(
+            f"the task names {', '.join(unknown)}, which the kitchen {scene} does not have "
+            f"(`cogagent scenes` lists each kitchen's receptacles and objects)")
     backend = None
     if model is not None:
         from .cli_learn import open_backend

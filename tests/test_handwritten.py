@@ -82,6 +82,15 @@ def test_cli_run_prints_each_step():
     assert "ended by max_steps after 3 steps" in lines[-1]
 
 
+def test_cli_run_refuses_an_id_the_kitchen_does_not_have():
+    out = cli("run", "explore a/an Fridge_d90c928b", "--scene", "test_kitchen")
+    assert out.returncode == 1
+    assert ("the task names Fridge_d90c928b, which the kitchen test_kitchen does not have"
+            in out.stderr)
+    out = cli("run", "explore a/an Fridge_d90c928b", "--scene", "train_kitchen", "--json")
+    assert out.returncode == 0 and json.loads(out.stdout)["ended_by"] == "done"
+
+
 def test_cli_run_with_no_rules_reports_no_rule(tmp_path):
     (tmp_path / "rules").mkdir()
     out = cli("run", "find a/an egg", "--rules", str(tmp_path), "--json")
