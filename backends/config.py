@@ -14,8 +14,10 @@ import hashlib
 import importlib.metadata as md
 import importlib.resources
 import importlib.util
+import math
 import os
 import socket
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +42,42 @@ _WEIGHT_KEYS = {"path", "package", "file", "chunks", "sha256", "filename", "hf_d
 _CHUNK_KEYS = {"package", "file", "count", "first"}
 _GEN_KEYS = set(GenerationParams.__dataclass_fields__)
 _PRICE_KEYS = {"input_per_million", "output_per_million"}
+
+_STR, _BOOL, _NUM, _POSITIVE = "a string", "true or false", "a number", "a number > 0"
+_INT, _COUNT, _POS_INT = "a whole number", "a whole number >= 0", "a whole number >= 1"
+_WEIGHT_TYPES = dict.fromkeys(_WEIGHT_KEYS - {"chunks"}, _STR)
+_GEN_TYPES = {"temperature": _NUM, "seed": _INT, "max_tokens": _POS_INT, "top_p": _NUM,
+              "max_retries": _COUNT}
+_PRICE_TYPES = dict.fromkeys(_PRICE_KEYS, _NUM)
+_OPTION_TYPES = {
+    "model": _STR, "base_url": _STR, "structured": _STR, "api_key": _STR,
+    "api_key_env": _STR, "timeout": _POSITIVE, "max_retries": _COUNT, "check_model": _BOOL,
+    "local": _BOOL, "path": _STR, "constraint_engine": _STR, "threads": _POS_INT,
+    "threads_batch": _POS_INT, "n_batch": _POS_INT, "extra_buffers": _BOOL,
+    "verbose": _BOOL, "dtype": _STR, "chat_template": _STR, "convert_cache": _BOOL,
+}
+"""The type of every option a backend reads (others pass through unchecked): a wrong one
+would otherwise fail deep inside the first request."""
+
+
+def _is(value: Any, kind: str) -> bool:
+    if kind == _STR:
+        return isinstance(value, str)
+    if kind == _BOOL:
+        return isinstance(value, bool)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    if kind in (_INT, _COUNT, _POS_INT):
+        return isinstance(value, int) and value >= {_INT: value, _COUNT: 0, _POS_INT: 1}[kind]
+    if isinstance(value, float) and not math.isfinite(value):
+        return False
+    return value > 0 if kind == _POSITIVE else True
+
+
+def _check_types(source: str, table: str, d: dict[str, Any], types: dict[str, str]) -> None:
+    for key, kind in types.items():
+        if key in d and not _is(d[key], kind):
+            raise _err(source, f"[{table}] {key} must be {kind}, got {d[key]!r}")
 
 
 def cache_dir() -> Path:
@@ -128,17 +166,24 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
         if not isinstance(w, dict):
             raise _err(source, "[weights] must be a table")
         _check_keys(source, "weights", w, _WEIGHT_KEYS)
+        _check_types(source, "weights", w, _WEIGHT_TYPES)
         chunks = None
         if "chunks" in w:
             c = w["chunks"]
             if not isinstance(c, dict):
                 raise _err(source, "[weights.chunks] must be a table")
             _check_keys(source, "weights.chunks", c, _CHUNK_KEYS)
+            missing = [k for k in ("package", "file", "count") if k not in c]
+            if missing:
+                raise _err(source, f"[weights.chunks] needs {missing[0]!r}")
+            _check_types(source, "weights.chunks", c, {"package": _STR, "file": _STR,
+                                                       "count": _POS_INT, "first": _COUNT})
+            chunks = ChunkSpec(c["package"], c["file"], int(c["count"]), int(c.get("first", 1)))
             try:
-                chunks = ChunkSpec(str(c["package"]), str(c["file"]), int(c["count"]),
-                                   int(c.get("first", 1)))
-            except KeyError as e:
-                raise _err(source, f"[weights.chunks] needs {e.args[0]!r}") from None
+                chunks.parts()
+            except (KeyError, IndexError, ValueError) as e:
+                raise _err(source, f"[weights.chunks] package and file may use only {{n}} "
+                                   f"and {{k}}: {type(e).__name__} {e}") from None
             if not w.get("filename"):
                 raise _err(source, "[weights] with chunks needs 'filename' for the result")
         kinds = [k for k in ("path", "package", "chunks", "hf_dir") if k in w]
@@ -155,13 +200,22 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
     if not isinstance(gen, dict):
         raise _err(source, "[generation] must be a table")
     _check_keys(source, "generation", gen, _GEN_KEYS)
+    _check_types(source, "generation", gen, _GEN_TYPES)
     price = data.get("price", {})
     if not isinstance(price, dict):
         raise _err(source, "[price] must be a table")
     _check_keys(source, "price", price, _PRICE_KEYS)
+    _check_types(source, "price", price, _PRICE_TYPES)
     options = data.get("options", {})
     if not isinstance(options, dict):
         raise _err(source, "[options] must be a table")
+    _check_types(source, "options", options, _OPTION_TYPES)
+    for key in ("description", "chat_format"):
+        if key in data and not isinstance(data[key], str):
+            raise _err(source, f"'{key}' must be a string, got {data[key]!r}")
+    if "context_length" in data and not _is(data["context_length"], _COUNT):
+        raise _err(source, f"'context_length' must be a whole number, got "
+                           f"{data['context_length']!r}")
     try:
         ctx = int(data.get("context_length", 4096))
         cfg = ModelConfig(
@@ -172,7 +226,7 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
             price_in_per_million=float(price.get("input_per_million", 0.0)),
             price_out_per_million=float(price.get("output_per_million", 0.0)),
             options=dict(options))
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, OverflowError) as e:
         raise _err(source, f"bad value: {e}") from None
     if cfg.context_length < 16:
         raise _err(source, f"context_length {cfg.context_length} is too small")
@@ -183,12 +237,21 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
 
 def load_config_file(path: str | Path) -> ModelConfig:
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise ConfigError(f"model config file {p} does not exist")
     try:
+        if not p.is_file():
+            raise ConfigError(f"model config {p} is not a plain file")
         data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"model config {p} is not UTF-8 text (byte {e.start})") from None
+    except OSError as e:
+        raise ConfigError(f"model config {p} cannot be read: {e.strerror or e}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"model config {p} is not valid TOML: {e}") from None
+    except ValueError:  # Python refuses integers of more than 4300 digits
+        raise ConfigError(f"model config {p}: a number has more than "
+                          f"{sys.get_int_max_str_digits()} digits") from None
     return parse_config(data, str(p), base_dir=str(p.parent))
 
 

@@ -103,15 +103,23 @@ class ReplayBackend:
             raise BackendError(f"replay recording {self.path} does not exist; record one "
                                f"with load_backend(ID, record_to=PATH)")
         self.records: dict[str, dict[str, Any]] = {}
-        with open(self.path, encoding="utf-8") as f:
-            for n, line in enumerate(f, 1):
-                if not line.strip():
-                    continue
-                try:
-                    rec = json.loads(line)
-                    self.records[rec["key"]] = rec["completion"]
-                except (json.JSONDecodeError, KeyError) as e:
-                    raise BackendError(f"{self.path}:{n}: bad replay record: {e}") from None
+        try:
+            text = self.path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise BackendError(f"replay recording {self.path} cannot be read: {e}") from None
+        for n, line in enumerate(text.splitlines(), 1):
+            if not line.strip():
+                continue
+            try:
+                rec = json.loads(line)
+            except (ValueError, RecursionError) as e:
+                raise BackendError(f"{self.path}:{n}: bad replay record: not JSON: {e}"
+                                   ) from None
+            if (not isinstance(rec, dict) or not isinstance(rec.get("key"), str)
+                    or not isinstance(rec.get("completion"), dict)):
+                raise BackendError(f"{self.path}:{n}: bad replay record: not an object with "
+                                   '"key" and "completion", as --record writes')
+            self.records[rec["key"]] = rec["completion"]
 
     def generate_once(self, messages: list[Message], constraint: Constraint | None,
                       params: GenerationParams) -> Completion:

@@ -11,9 +11,43 @@ from .cli_eval import eval_cmd, report
 from .cli_learn import bootstrap
 from .cli_models import models
 from .cli_sim import play, scenes
+from .terminal import safe
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def _message(e: BaseException) -> str:
+    if isinstance(e, OSError) and e.filename is not None:
+        return f"{e.filename}: {e.strerror or e}"
+    return str(e) or type(e).__name__
+
+
+def _input_errors() -> tuple[type[BaseException], ...]:
+    """What a bad file or value a user gives raises, wherever it is found (imported only
+    when an error is raised, so a command starts without them)."""
+    from .backends import BackendError
+    from .learn.bootstrap import BootstrapError
+    from .productions.rule_lang import RuleError
+    from .sim.scene_file import SceneError
+    from .sim.thor import ThorUnavailableError
+    from .userfile import UserFileError
+
+    return (UserFileError, RuleError, SceneError, BackendError, BootstrapError,
+            ThorUnavailableError, OSError)
+
+
+class _Main(click.Group):
+    """The command group: each input error ends a command with one line and exit code 1."""
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except click.ClickException as e:
+            e.message = safe(e.message)
+            raise
+        except _input_errors() as e:
+            raise click.ClickException(safe(_message(e))) from None
+
+
+@click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="cogagent")
 def main() -> None:
     """Bootstrap a cognitive agent from a language model, and run it."""

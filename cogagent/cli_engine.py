@@ -13,16 +13,22 @@ from .productions.explain import to_dot, to_mermaid
 from .productions.memory import ProceduralMemory
 from .productions.rule_lang import RuleError
 from .sim.scene_file import SceneError
+from .terminal import safe
 
 
 def _load_memory(rules: str | None) -> ProceduralMemory:
-    """The rules of a rules folder (read-only), with click-friendly errors."""
+    """The rules of a rules folder (read-only) to show: Python rules are code, never run
+    to be shown; a note says which were left out."""
     from .learn.runner import load_ruleset
 
     try:
-        return load_ruleset(rules)[0]
+        memory = load_ruleset(rules, python="skip")[0]
     except (FileNotFoundError, RuleError) as e:
         raise click.ClickException(str(e)) from None
+    for f in memory.skipped_python:
+        click.echo(f"note: {f} not loaded: Python rules are code, run only by `cogagent "
+                   "run/eval --allow-python`", err=True)
+    return memory
 
 
 def _open_env(kind: str):
@@ -69,12 +75,14 @@ def _unknown_ids(task: str, scene: str) -> list[str]:
 @click.option("--model", default=None, help="A model config id or TOML path (see `cogagent "
               "models`). Without it the bootstrapped agent runs on rules alone.")
 @click.option("--record", default=None, help="Record every model call to this JSONL file.")
+@click.option("--allow-python", is_flag=True, help="Run the rules folder's Python rules "
+              "(python/*.py): code, so only for a folder you trust.")
 @click.option("--seed", type=int, default=None, help="Shuffle where small objects start.")
-@click.option("--max-steps", type=int, default=100, show_default=True)
+@click.option("--max-steps", type=click.IntRange(min=1), default=100, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON summary at the end.")
 def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | None, agent: str,
-        model: str | None, record: str | None, seed: int | None, max_steps: int,
-        as_json: bool) -> None:
+        model: str | None, record: str | None, allow_python: bool, seed: int | None,
+        max_steps: int, as_json: bool) -> None:
     """Run one episode of TASK (e.g. "slice a/an apple") with a rule set or the baseline."""
     from .backends import BackendError
     from .learn.runner import run_task
@@ -99,7 +107,8 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
     on_step = None if as_json else (lambda r: click.echo(format_step(r)))
     try:
         result = run_task(env, scene, task, agent=agent, rules_dir=rules, backend=backend,
-                          seed=seed, max_steps=max_steps, on_step=on_step)
+                          seed=seed, max_steps=max_steps, on_step=on_step,
+                          python="run" if allow_python else "refuse")
     except (FileNotFoundError, RuleError, SceneError, BackendError, ValueError) as e:
         raise click.ClickException(str(e)) from None
     finally:
@@ -137,8 +146,8 @@ def rules_show(rules_dir: str, as_json: bool) -> None:
     for p in items:
         if p.family != family:
             family = p.family
-            click.echo(f"\n== {family}")
-        click.echo(f"{p.name}  U={p.utility:.3f}  N={p.count}\n  {p.description}")
+            click.echo(f"\n== {safe(family)}")
+        click.echo(f"{p.name}  U={p.utility:.3f}  N={p.count}\n  {safe(p.description)}")
 
 
 @rules.command("tree")
@@ -148,4 +157,5 @@ def rules_show(rules_dir: str, as_json: bool) -> None:
 def rules_tree(rules_dir: str, fmt: str) -> None:
     """The rules of each family as a decision tree, and the task hierarchy."""
     memory = _load_memory(rules_dir)
-    click.echo(to_dot(memory) if fmt == "dot" else to_mermaid(memory), nl=False)
+    text = to_dot(memory) if fmt == "dot" else to_mermaid(memory)
+    click.echo("".join(safe(line) + "\n" for line in text.splitlines()), nl=False)

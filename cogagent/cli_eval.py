@@ -64,11 +64,13 @@ def _progress(i: int, n: int, rec: dict, resumed: bool) -> None:
 @click.option("--trials", type=click.IntRange(min=1), default=3, show_default=True,
               help="Shuffles per target (kitchen). The paper's protocol is 3.")
 @click.option("--max-steps", type=click.IntRange(min=1), default=150, show_default=True)
+@click.option("--allow-python", is_flag=True, help="Run the rules folder's Python rules "
+              "(python/*.py): code, so only for a folder you trust.")
 @click.option("--json", "as_json", is_flag=True, help="Print results.json to standard output.")
 def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: bool,
              scene: str, out_dir: str, agents: str | None, workers: int, seed: int,
              env_kind: str, games: str | None, tasks: str | None, trials: int, max_steps: int,
-             as_json: bool) -> None:
+             allow_python: bool, as_json: bool) -> None:
     """Run the paper's evaluation protocol and write results, traces, ledgers and plots.
 
     Kitchen protocol: find 5 targets (one absent: the right ending is quit) x TRIALS
@@ -84,7 +86,7 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
                       scene=scene, agents=_split(agents) if agents else None,
                       workers=workers, seed=seed, env=env_kind, games=games,
                       tasks=_split(tasks) if tasks else None, trials=trials,
-                      max_steps=max_steps)
+                      max_steps=max_steps, allow_python=allow_python)
     try:
         results = evaluate(req, progress=_progress, log=lambda m: click.echo(m, err=True))
     except EvalUsageError as e:

@@ -10,7 +10,7 @@ from cogagent.engine.graph import TransitionGraph
 from cogagent.engine.utility import GAMMA, reward_path
 from cogagent.knowledge.world import WorldKnowledge, normalize_statement
 from cogagent.productions.base import DONE, Production, Situation
-from cogagent.productions.memory import ProceduralMemory
+from cogagent.productions.memory import ProceduralMemory, RulesFolderError
 from cogagent.productions.rule_lang import compile_rules
 from cogagent.sim.kitchen import KitchenSim
 from cogagent.sim.scene_file import load_scene
@@ -224,7 +224,7 @@ def test_malformed_rule_file_names_file_and_line(tmp_path):
     assert "oops.rule:line 3: rule oops: unknown predicate 'wat'" in str(e.value)
 
 
-def test_python_rules_load_from_files(tmp_path):
+def test_python_rules_load_from_files_only_when_asked(tmp_path):
     d = tmp_path / "py"
     (d / "python").mkdir(parents=True)
     (d / "python" / "mine.py").write_text(
@@ -234,7 +234,12 @@ def test_python_rules_load_from_files(tmp_path):
         "    description = 'give up at once'\n"
         "    def precondition(self, s):\n        return True, ''\n"
         "    def apply(self):\n        return DONE\n")
-    mem = ProceduralMemory.load(d)
+    with pytest.raises(RulesFolderError, match=r"python holds Python rules \(mine\.py\).*"
+                       r"--allow-python"):
+        ProceduralMemory.load(d)
+    skipped = ProceduralMemory.load(d, python="skip")
+    assert len(skipped) == 0 and skipped.skipped_python == [d / "python" / "mine.py"]
+    mem = ProceduralMemory.load(d, python="run")
     env = KitchenSim()
     res = Agent(mem).run(env, "find a/an apple", observation=env.reset("train_kitchen"))
     assert res.ended_by == "done" and res.steps == 1

@@ -91,11 +91,11 @@ def test_cli_run_refuses_an_id_the_kitchen_does_not_have():
     assert out.returncode == 0 and json.loads(out.stdout)["ended_by"] == "done"
 
 
-def test_cli_run_with_no_rules_reports_no_rule(tmp_path):
-    (tmp_path / "rules").mkdir()
+def test_cli_run_with_no_rules_is_an_error(tmp_path):
+    (tmp_path / "rules").mkdir()  # it would only end every episode with no_rule
     out = cli("run", "find a/an egg", "--rules", str(tmp_path), "--json")
-    summary = json.loads(out.stdout)
-    assert summary["ended_by"] == "no_rule" and summary["steps"] == 0
+    assert out.returncode == 1 and out.stdout == ""
+    assert out.stderr.strip() == f"Error: {tmp_path}: no rule in this rules folder (rules/*.rule)"
 
 
 def test_cli_rules_show_and_tree():

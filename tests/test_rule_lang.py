@@ -76,7 +76,7 @@ def test_compile_errors_name_rule_line_and_problem(text, problem):
     assert "rule x" in msg
 
 
-@pytest.mark.parametrize("hostile", [
+HOSTILE = [
     "IF __import__(\"os\")",
     "IF holding(<o>.__class__)",
     "IF holding(os.system)",
@@ -85,7 +85,11 @@ def test_compile_errors_name_rule_line_and_problem(text, problem):
     "IF holding(__builtins__)",
     "IF is_a(<o>, \"a\\\" + open('/etc/passwd')\")",
     "IF lambda: 0",
-])
+]
+"""Rule text that tries to reach Python (tests/test_hardening.py feeds it to every command)."""
+
+
+@pytest.mark.parametrize("hostile", HOSTILE)
 def test_hostile_rule_text_is_rejected(hostile):
     text = f"RULE evil\nFAMILY \"find a/an <object>\"\n{hostile}\nTHEN special action: 'done'\n"
     with pytest.raises(RuleError):

@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from ..knowledge.world import WorldKnowledge
 from ..productions.memory import ProceduralMemory
 from ..sim.goals import check_goal
 from ..sim.types import Environment
+from ..userfile import UserFileError, read_json
 from .agent import ActionSource, Agent, EpisodeResult, StepRecord
 
 
 def load_end_conditions(rules_dir: Path) -> dict[str, str]:
     f = rules_dir / "end_conditions.json"
-    return json.loads(f.read_text(encoding="utf-8")) if f.exists() else {}
+    ends = read_json(f, "end conditions file") if f.exists() else {}
+    if not isinstance(ends, dict) or not all(isinstance(v, str) for v in ends.values()):
+        raise UserFileError(f"{f}: end conditions must be a JSON object of task family -> "
+                            "text")
+    return ends
 
 
 def run_episode(

@@ -49,6 +49,8 @@ class EvalRequest:
     """Families to run (None: the whole protocol)."""
     trials: int = proto.TRIALS
     max_steps: int = 150
+    allow_python: bool = False
+    """Run the rules folder's Python rules (code: only when the user asked)."""
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -134,6 +136,7 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
     from ..productions.memory import ruleset_path
 
     out = Path(req.out)
+    python = "run" if req.allow_python else "refuse"
     known = known_agents()
     agents = list(req.agents) if req.agents else (
         list(DEFAULT_AGENTS) if req.model else ["bootstrapped"])
@@ -157,6 +160,7 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
             rules_path = ruleset_path(req.rules).resolve()
         except FileNotFoundError as e:
             raise EvalError(str(e)) from None
+        _check_rules(rules_path, python)
     fams = {"families": list(req.tasks)} if req.tasks else {}
     scene_used: str | None
     if req.env == "textworld":
@@ -189,13 +193,26 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
                             rules=str(rules_path) if rules_path else None,
                             rules_hash=rules_fingerprint(rules_path), model=req.model,
                             replay=None, record=req.record, env=req.env,
-                            max_steps=req.max_steps)
+                            max_steps=req.max_steps, python=python)
     meta = {"settings": {"rules": settings.rules, "rules_hash": settings.rules_hash,
                          "model": req.model, "replay": bool(req.replay), "env": req.env,
                          "scene": scene_used, "seed": req.seed, "max_steps": req.max_steps,
                          "agents": agents, "tasks": req.tasks, "trials": req.trials},
             "protocol": targets}
     return specs, settings, meta
+
+
+def _check_rules(rules_path: Path, python: str) -> None:
+    """Load the rules once before any episode: a folder that cannot be loaded stops the
+    evaluation with its error, instead of scoring every episode as a failure."""
+    from ..learn.runner import load_ruleset
+    from ..productions.rule_lang import RuleError
+    from ..userfile import UserFileError
+
+    try:
+        load_ruleset(rules_path, python=python)
+    except (UserFileError, RuleError, FileNotFoundError) as e:
+        raise EvalError(str(e)) from None
 
 
 def evaluate(req: EvalRequest, progress: ProgressFn | None = None,

@@ -46,6 +46,8 @@ class EvalSettings:
     """Record every completion under OUT/recordings/ (replayable with --replay)."""
     env: str = "kitchen"
     max_steps: int = 150
+    python: str = "refuse"
+    """What to do with the rules folder's Python rules (ProceduralMemory.load)."""
     extra: dict[str, Any] = field(default_factory=dict)
 
     def identity(self) -> dict[str, Any]:
@@ -115,7 +117,8 @@ class _ResetWith:
 
 def _fallback_run_task(env: Any, scene: str, task: str, *, agent: str = "bootstrapped",
                        rules_dir: Path | None = None, backend: Any = None, seed: int | None,
-                       agent_seed: int = 0, max_steps: int = 100, **_: Any) -> Any:
+                       agent_seed: int = 0, max_steps: int = 100, python: str = "refuse",
+                       **_: Any) -> Any:
     """The bootstrapped agent on rules alone, for when the learner's runner is absent."""
     from ..engine.episode import load_end_conditions, run_episode
     from ..knowledge.world import WorldKnowledge
@@ -125,7 +128,7 @@ def _fallback_run_task(env: Any, scene: str, task: str, *, agent: str = "bootstr
         raise RuntimeError(f"agent {agent!r} with a model needs cogagent.learn.runner")
     if rules_dir is None:
         raise RuntimeError("the bootstrapped agent needs a rules folder")
-    memory = ProceduralMemory.load(rules_dir)
+    memory = ProceduralMemory.load(rules_dir, python=python)
     memory.path = None  # test time writes nothing back
     wk = rules_dir / "world_knowledge.json"
     world = WorldKnowledge.load(wk) if wk.exists() else WorldKnowledge()
@@ -174,7 +177,8 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Any, backend: Any) -
                        rules_dir=Path(settings.rules) if settings.rules else None,
                        backend=backend, ledger=ledger, seed=spec.seed,
                        agent_seed=spec.agent_seed, max_steps=settings.max_steps,
-                       trace_path=paths["trace"], reset_kwargs=dict(spec.reset) or None)
+                       trace_path=paths["trace"], reset_kwargs=dict(spec.reset) or None,
+                       python=settings.python)
     except Exception as e:  # an episode that crashed is scored, logged, and retried later
         rec.update({"ended_by": "error", "steps": 0, "llm_calls": len(ledger.entries),
                     "prompt_tokens": sum(x.prompt_tokens for x in ledger.entries),

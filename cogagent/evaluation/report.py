@@ -6,11 +6,12 @@ from __future__ import annotations
 import base64
 import html
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from ..atomic import read_jsonl, write_json, write_text
+from ..userfile import UserFileError, read_json
 from . import plots
 from .protocol import FAMILIES, family_of
 from .stats import aggregate
@@ -200,7 +201,7 @@ def rules_section(rules_dir: Path) -> str:
     from ..productions.memory import ProceduralMemory
 
     try:
-        memory = ProceduralMemory.load(rules_dir)
+        memory = ProceduralMemory.load(rules_dir, python="skip")  # code never runs here
     except Exception as e:  # a broken rule file should not stop the rest of the report
         return f"<h2>Learned rules</h2><p>Cannot load {_e(rules_dir)}: {_e(e)}</p>"
     parts = [f"<h2>Rules as decision trees</h2><p>{len(memory)} rules in "
@@ -290,6 +291,16 @@ def bootstrap_section(ledger: Path) -> str:
         _img(plots.bootstrap_tokens_png(per_task), "tokens per curriculum task")])
 
 
+def _section(render: Callable[..., str], source: Path, *args: Any) -> str:
+    """A section rendered from a file found in the folder; a file without the layout
+    cogagent writes (a list for an object, a line that is no record) is one error."""
+    try:
+        return render(*args)
+    except (AttributeError, KeyError, TypeError, ValueError) as e:
+        raise UserFileError(f"{source}: not as cogagent writes it ({type(e).__name__}: "
+                            f"{e})") from None
+
+
 def render_report(d: str | Path) -> str:
     """The HTML page for a bootstrap or evaluation directory. Raises FileNotFoundError
     when the folder holds none of results.json, a ledger or rules."""
@@ -297,8 +308,11 @@ def render_report(d: str | Path) -> str:
     if not d.is_dir():
         raise FileNotFoundError(f"{d}: no such directory")
     results = None
-    if (d / "results.json").is_file():
-        results = json.loads((d / "results.json").read_text(encoding="utf-8"))
+    if (d / "results.json").exists():
+        results = read_json(d / "results.json", "results file")
+        if not isinstance(results, dict):
+            raise UserFileError(f"{d / 'results.json'}: must be a JSON object, as "
+                                "`cogagent eval` writes it")
     ledger = find_ledger(d)
     rules = find_rules(d, results)
     if results is None and ledger is None and rules is None:
@@ -306,9 +320,9 @@ def render_report(d: str | Path) -> str:
                                 "not an evaluation or bootstrap directory")
     body = [f"<h1>cogagent report: {_e(d.name or d)}</h1>"]
     if results is not None:
-        body.append(results_section(d, results))
+        body.append(_section(results_section, d / "results.json", d, results))
     if ledger is not None:
-        body.append(bootstrap_section(ledger))
+        body.append(_section(bootstrap_section, ledger, ledger))
     if rules is not None:
         body.append(rules_section(rules))
     return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"

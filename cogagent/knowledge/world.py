@@ -6,12 +6,12 @@ depends on an unknown statement asks the oracle once; the answer is remembered.
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Callable
 from pathlib import Path
 
 from ..atomic import write_json
+from ..userfile import UserFileError, read_json
 
 Oracle = Callable[[str], bool | None]
 """Answers a statement: True, False, or None for 'cannot tell'."""
@@ -69,9 +69,10 @@ class WorldKnowledge:
     @classmethod
     def load(cls, path: str | Path, oracle: Oracle | None = None) -> WorldKnowledge:
         p = Path(path)
-        facts = json.loads(p.read_text(encoding="utf-8")) if p.exists() else {}
+        facts = read_json(p, "world knowledge file") if p.exists() else {}
         if not isinstance(facts, dict) or not all(isinstance(v, bool) for v in facts.values()):
-            raise ValueError(f"{p}: world knowledge must be a JSON object of statement -> bool")
+            raise UserFileError(f"{p}: world knowledge must be a JSON object of statement "
+                                "-> true/false")
         wk = cls(facts, oracle)
         wk.path = p
         return wk

@@ -21,6 +21,7 @@ progress (rules and facts learned in it are already on disk).
 
 from __future__ import annotations
 
+import math
 import random
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -34,6 +35,7 @@ from ..knowledge.world import WorldKnowledge
 from ..productions.memory import ProceduralMemory
 from ..sim.kitchen import KitchenSim
 from ..sim.types import Environment
+from ..userfile import read_json
 from .caller import ModelCaller
 from .critic import critique_family
 from .curriculum import fill_family, load_descriptions
@@ -63,6 +65,17 @@ class Settings:
     critic: bool = True
     descriptions: dict[str, str] = field(default_factory=load_descriptions)
     """Family -> what its tasks mean (the curriculum file's ` -- ` part)."""
+
+    def check(self) -> None:
+        """A BootstrapError for budgets that cannot work: zero attempts would mark every
+        family finished, so a later valid run on the folder would do nothing."""
+        for name in ("max_attempts", "max_steps"):
+            if getattr(self, name) < 1:
+                raise BootstrapError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.max_revisions < 0:
+            raise BootstrapError(f"max_revisions must be at least 0, got {self.max_revisions}")
+        if not (math.isfinite(self.scale) and self.scale > 0):
+            raise BootstrapError(f"the section scale must be a number > 0, got {self.scale}")
 
     def identity(self) -> dict[str, Any]:
         """What must match for a folder to be resumed (budgets may change)."""
@@ -94,6 +107,7 @@ class Bootstrap:
     def __init__(self, out: str | Path, backend: Backend, settings: Settings, *,
                  env: Environment | None = None,
                  progress: Callable[[str], None] = lambda s: None):
+        settings.check()
         self.out = Path(out)
         self.settings = settings
         self.progress = progress
@@ -114,13 +128,15 @@ class Bootstrap:
 
     # ------------------------------------------------------------ checkpoint
     def _load_state(self) -> dict[str, Any]:
-        import json
-
         fresh = {"version": STATE_VERSION, "settings": self.settings.identity(),
                  "episodes": [], "families": {}, "end_conditions": {}}
         if not self.state_path.exists():
             return fresh
-        state = json.loads(self.state_path.read_text(encoding="utf-8"))
+        state = read_json(self.state_path, "bootstrap checkpoint")
+        if not isinstance(state, dict) or not isinstance(state.get("episodes"), list) \
+                or not isinstance(state.get("families"), dict):
+            raise BootstrapError(f"{self.state_path}: not a checkpoint cogagent wrote; use "
+                                 "another --out folder")
         if state.get("settings") != self.settings.identity():
             raise BootstrapError(
                 f"{self.out} holds a bootstrap with other settings "

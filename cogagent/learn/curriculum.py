@@ -14,8 +14,15 @@ from pathlib import Path
 from ..productions.base import family_regex, task_match
 from ..sim import catalog
 from ..sim.world_state import WorldState
+from ..userfile import read_text
 
 SLOT_RE = re.compile(r"<([a-z_][a-z0-9_]*)>")
+KNOWN_SLOTS = ("object", "receptacle")
+"""The slots fill_family can fill from a scene."""
+
+
+def _known_slots() -> str:
+    return ", ".join(f"<{k}>" for k in KNOWN_SLOTS)
 
 
 DESCRIPTION_SEP = " -- "
@@ -32,6 +39,14 @@ def _entries(text: str, source: str) -> list[tuple[str, str]]:
         family, _, description = (x.strip() for x in line.partition(DESCRIPTION_SEP))
         if family in (f for f, _ in out):
             raise ValueError(f"{source}:{n}: family {family!r} appears twice")
+        try:
+            family_regex(family)
+        except ValueError as e:
+            raise ValueError(f"{source}:{n}: {e}") from None
+        unknown = [x for x in SLOT_RE.findall(family) if x not in KNOWN_SLOTS]
+        if unknown:
+            raise ValueError(f"{source}:{n}: family {family!r} has the slot <{unknown[0]}>; "
+                             f"a curriculum fills only {_known_slots()}")
         out.append((family, description))
     if not out:
         raise ValueError(f"{source}: the curriculum has no task family")
@@ -47,7 +62,7 @@ def _read(path: str | Path | None) -> tuple[str, str]:
     if path is None:
         return (resources.files("cogagent.prompts").joinpath("curriculum.txt").read_text(
             encoding="utf-8"), "default curriculum")
-    return Path(path).read_text(encoding="utf-8"), str(path)
+    return read_text(path, "curriculum file"), str(path)
 
 
 def load_curriculum(path: str | Path | None = None) -> list[str]:
@@ -117,8 +132,8 @@ def fill_family(family: str, world: WorldState, rng: random.Random) -> str:
     task = family
     for slot in slots:
         if slot not in values:
-            raise ValueError(f"cannot fill <{slot}> of {family!r}: only <object> and "
-                             "<receptacle> are known slots")
+            raise ValueError(f"cannot fill <{slot}> of {family!r}: the known slots are "
+                             f"{_known_slots()}")
         v = values[slot] if named_by_id(family, slot) else values[slot].lower()
         task = task.replace(f"<{slot}>", v, 1)
     return task

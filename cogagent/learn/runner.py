@@ -17,7 +17,7 @@ from ..backends import Backend, TokenLedger
 from ..engine.agent import EpisodeResult
 from ..engine.episode import load_end_conditions, run_episode
 from ..knowledge.world import WorldKnowledge
-from ..productions.memory import ProceduralMemory, ruleset_path
+from ..productions.memory import ProceduralMemory, RulesFolderError, ruleset_path
 from ..sim.types import Environment
 from .caller import ModelCaller
 from .log import RunLog
@@ -27,11 +27,15 @@ from .sources import ActionOnlySource, LearningSource
 AGENTS = ("bootstrapped", "action-only")
 
 
-def load_ruleset(rules: str | Path | None) -> tuple[ProceduralMemory, WorldKnowledge,
-                                                    dict[str, str]]:
-    """A rules folder (or shipped set) opened read-only: test time writes nothing."""
+def load_ruleset(rules: str | Path | None, python: str = "refuse"
+                 ) -> tuple[ProceduralMemory, WorldKnowledge, dict[str, str]]:
+    """A rules folder (or shipped set) opened read-only: test time writes nothing. A
+    folder with no rule is an error: it would only end every episode with no_rule.
+    `python`: what to do with its Python rule files (ProceduralMemory.load)."""
     path = ruleset_path(rules)
-    memory = ProceduralMemory.load(path)
+    memory = ProceduralMemory.load(path, python=python)
+    if not len(memory) and not memory.skipped_python:
+        raise RulesFolderError(f"{path}: no rule in this rules folder (rules/*.rule)")
     memory.path = None
     wk_file = path / "world_knowledge.json"
     world = WorldKnowledge.load(wk_file) if wk_file.exists() else WorldKnowledge()
@@ -43,12 +47,15 @@ def run_task(env: Environment, scene: str, task: str, *, agent: str = "bootstrap
              rules_dir: str | Path | None = None, backend: Backend | None = None,
              ledger: TokenLedger | None = None, seed: int | None = None, agent_seed: int = 0,
              max_steps: int = 100, on_step=None, trace_path: str | Path | None = None,
-             reset_kwargs: dict | None = None, scale: float = DEFAULT_SCALE) -> EpisodeResult:
+             reset_kwargs: dict | None = None, scale: float = DEFAULT_SCALE,
+             python: str = "refuse") -> EpisodeResult:
+    """One episode; `python`: what to do with the rules folder's Python rules ("run"
+    only when the user asked, see ProceduralMemory.load)."""
     if agent not in AGENTS:
         raise ValueError(f"unknown agent {agent!r}; choose one of {', '.join(AGENTS)}")
     call = ModelCaller(backend, ledger, RunLog()) if backend is not None else None
     if agent == "bootstrapped":
-        memory, world, ends = load_ruleset(rules_dir)
+        memory, world, ends = load_ruleset(rules_dir, python=python)
         source = (LearningSource(call, memory.families(), learn=False, end_conditions=ends,
                                  scale=scale) if call is not None else None)
     else:

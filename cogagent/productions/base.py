@@ -60,11 +60,16 @@ class Situation:
 
 
 def family_regex(family: str) -> re.Pattern[str]:
-    """`find a/an <object>` -> a case-insensitive regex binding `object`."""
+    """`find a/an <object>` -> a case-insensitive regex binding `object`. A ValueError
+    for a family naming one slot twice (`put <o> on <o>`): a slot binds one thing."""
     parts = re.split(r"(<[a-z_][a-z0-9_]*>)", family.strip())
     out = []
+    seen: set[str] = set()
     for p in parts:
         if p.startswith("<") and p.endswith(">"):
+            if p in seen:
+                raise ValueError(f"task family {family!r} names the slot {p} twice")
+            seen.add(p)
             out.append(f"(?P<{p[1:-1]}>.+?)")
         else:
             out.append(re.escape(p))

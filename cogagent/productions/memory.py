@@ -3,8 +3,9 @@
 Layout of a rules folder:
     rules/<name>.rule     one rule in the rule language per file (hand-written files may
                           hold several)
-    python/<file>.py      rules written by people as Python Production classes (trusted
-                          code, executed on load; the learner never writes these)
+    python/<file>.py      rules written by people as Python Production classes: code, run
+                          on load only when the user asks (`--allow-python`); the
+                          learner never writes these
     utilities.json        name -> {"utility": U, "count": N, "provenance": {...}}
 Writes are atomic, so an interrupted run leaves the last complete state.
 """
@@ -13,13 +14,14 @@ from __future__ import annotations
 
 import importlib.util
 import inspect
-import json
+import math
 import re
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 from ..atomic import write_json, write_text
+from ..userfile import UserFileError, read_json, read_text
 from .base import Production, Situation, family_regex
 from .rule_lang import RuleError, RuleProduction, compile_rules
 
@@ -29,6 +31,8 @@ class ProceduralMemory:
         self.productions: dict[str, Production] = {}
         self._families: dict[str, tuple[re.Pattern[str], list[Production]]] = {}
         self.path: Path | None = None
+        self.skipped_python: list[Path] = []
+        """Python rule files a load with python="skip" did not run."""
         for p in productions:
             self.add(p)
 
@@ -119,30 +123,91 @@ class ProceduralMemory:
         })
 
     @classmethod
-    def load(cls, path: str | Path) -> ProceduralMemory:
+    def load(cls, path: str | Path, python: str = "refuse") -> ProceduralMemory:
+        """The rules of a rules folder. A RulesFolderError names the file and the problem.
+
+        `python` says what to do with Python rule files (`python/*.py`), which are code:
+        "refuse" them (an error saying how to opt in), "skip" them (listed in
+        `skipped_python`; for commands that only show rules), or "run" them (the user
+        asked with --allow-python)."""
+        if python not in PYTHON_CHOICES:
+            raise ValueError(f"python must be one of {PYTHON_CHOICES}, got {python!r}")
         root = Path(path)
         if not root.is_dir():
             raise FileNotFoundError(f"{root}: no such rules folder")
         mem = cls()
+        if (root / "rules").exists() and not (root / "rules").is_dir():
+            raise RulesFolderError(f"{root / 'rules'}: must be a folder of .rule files")
         rule_dir = root / "rules" if (root / "rules").is_dir() else root
         for f in sorted(rule_dir.glob("*.rule")):
-            for p in compile_rules(f.read_text(encoding="utf-8"), str(f)):
+            for p in compile_rules(read_text(f, "rule file"), str(f)):
                 p.provenance = {"source": "rule", "file": str(f.relative_to(root))}
-                mem.add(p)
-        for f in sorted((root / "python").glob("*.py")) if (root / "python").is_dir() else []:
-            for p in load_python_rules(f):
-                mem.add(p)
+                _add(mem, p, f)
+        py_files = sorted((root / "python").glob("*.py")) if (root / "python").is_dir() else []
+        if py_files and python == "refuse":
+            raise RulesFolderError(
+                f"{root / 'python'} holds Python rules ({', '.join(f.name for f in py_files)})"
+                f", code that runs when loaded; run it only if you trust this folder, by "
+                f"passing --allow-python (cogagent run, cogagent eval)")
+        if python == "run":
+            for f in py_files:
+                for p in load_python_rules(f):
+                    _add(mem, p, f)
+        else:
+            mem.skipped_python = py_files
         meta_file = root / "utilities.json"
         if meta_file.exists():
-            meta: dict[str, Any] = json.loads(meta_file.read_text(encoding="utf-8"))
-            for name, m in meta.items():
-                if name in mem.productions:
-                    p = mem.productions[name]
-                    p.utility = float(m.get("utility", p.utility))
-                    p.count = int(m.get("count", 0))
-                    p.provenance = dict(m.get("provenance", p.provenance))
+            _apply_utilities(mem, meta_file)
         mem.path = root
         return mem
+
+
+PYTHON_CHOICES = ("refuse", "skip", "run")
+
+
+class RulesFolderError(UserFileError):
+    """A rules folder cannot be read as one; the message names the file and the problem."""
+
+
+def _add(mem: ProceduralMemory, p: Production, f: Path) -> None:
+    if p.name in mem.productions:
+        raise RulesFolderError(f"{f}: a second rule named {p.name!r} (names are unique "
+                               f"in a rules folder)")
+    try:
+        mem.add(p)
+    except ValueError as e:  # a Python rule's family, checked by family_regex
+        raise RulesFolderError(f"{f}: rule {p.name}: {e}") from None
+
+
+def _apply_utilities(mem: ProceduralMemory, meta_file: Path) -> None:
+    """utilities.json: name -> {"utility": finite number, "count": int >= 0, ...}."""
+    meta = read_json(meta_file, "utilities file")
+    if not isinstance(meta, dict):
+        raise RulesFolderError(f"{meta_file}: must be a JSON object of rule name -> "
+                               '{"utility": U, "count": N}')
+    for name, m in meta.items():
+        if name not in mem.productions:
+            continue
+        where = f"{meta_file}: {name!r}"
+        if not isinstance(m, dict):
+            raise RulesFolderError(f"{where}: must be an object "
+                                   '{"utility": U, "count": N}, got ' + _short(m))
+        p = mem.productions[name]
+        u, n = m.get("utility", p.utility), m.get("count", 0)
+        if isinstance(u, bool) or not isinstance(u, int | float) or not math.isfinite(u):
+            raise RulesFolderError(f"{where}: utility must be a finite number, got {_short(u)}")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise RulesFolderError(f"{where}: count must be a whole number >= 0, got "
+                                   f"{_short(n)}")
+        prov = m.get("provenance", p.provenance)
+        if not isinstance(prov, dict):
+            raise RulesFolderError(f"{where}: provenance must be an object")
+        p.utility, p.count, p.provenance = float(u), n, dict(prov)
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def load_python_rules(path: Path) -> list[Production]:
@@ -151,7 +216,10 @@ def load_python_rules(path: Path) -> list[Production]:
     if spec is None or spec.loader is None:
         raise RuleError("", 1, "cannot import this Python rule file", str(path))
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as e:  # the user's own code; its error, said in one line
+        raise RulesFolderError(f"{path}: failed on load: {type(e).__name__}: {e}") from None
     out = []
     for _, cls in inspect.getmembers(module, inspect.isclass):
         if issubclass(cls, Production) and cls.__module__ == module.__name__:

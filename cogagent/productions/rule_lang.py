@@ -27,7 +27,7 @@ from typing import Any
 
 from ..knowledge.environment import EnvironmentKnowledge
 from ..sim.actions import ActionParseError, parse_action
-from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation
+from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation, family_regex
 from .predicates import BINDS_TYPE, PREDICATES, UnknownStatement
 
 NAME_RE = re.compile(r"[a-z][a-z0-9_]{0,63}")
@@ -170,6 +170,10 @@ def parse_rules(text: str, source: str = "") -> list[Rule]:
                 raise RuleError(name, no, 'FAMILY takes a quoted task family, e.g. '
                                 'FAMILY "find a/an <object>"', source)
             cur["family"] = m.group(1).strip()
+            try:
+                family_regex(cur["family"])
+            except ValueError as e:
+                raise RuleError(name, no, str(e), source) from None
         elif keyword == "DESCRIPTION":
             m = STRING_RE.fullmatch(rest)
             if not m:

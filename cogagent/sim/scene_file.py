@@ -15,7 +15,6 @@ Format (JSON), documented in `cogagent/sim/scenes/README.md`:
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -23,6 +22,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from ..userfile import UserFileError, read_json
 from . import catalog
 
 ID_RE = re.compile(r"[A-Z][A-Za-z]*_[0-9a-f]{8}")
@@ -190,15 +190,9 @@ def _check_id(path: str, where: str, value: str, type_: str, seen: set[str]) -> 
 def load_scene_file(path: str | Path) -> Scene:
     p = Path(path)
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SceneError(f"{p}: no such kitchen file") from None
-    except json.JSONDecodeError as e:
-        raise SceneError(
-            f"{p}: line {e.lineno} column {e.colno}: not valid JSON: {e.msg}"
-        ) from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise SceneError(f"{p}: cannot read kitchen file: {e}") from None
+        data = read_json(p, "kitchen file")
+    except UserFileError as e:
+        raise SceneError(str(e)) from None
     return parse_scene(data, str(p))
 
 

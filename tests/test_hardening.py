@@ -1,0 +1,421 @@
+"""Bad input from a careless or hostile user (issue 16): code in a rules folder runs only
+when asked, and every malformed file or argument given to any command ends it with one
+error line and a non-zero exit code, never a traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from test_rule_lang import HOSTILE
+
+from cogagent.cli import main
+
+DATA = Path(__file__).parent / "data"
+GOOD_RULE = ('RULE find_done\nFAMILY "find a/an <object>"\nIF is_a(<o>, <object:type>)\n'
+             "AND visible(<o>)\nTHEN special action: 'done'\n")
+PWN = "open({path!r}, 'w').write('pwned')\n"
+
+
+def invoke(args: list[str]) -> tuple[int, str]:
+    r = CliRunner().invoke(main, args)
+    # An exception click did not turn into a message is what a user sees as a traceback.
+    assert r.exception is None or isinstance(r.exception, SystemExit), (
+        f"{args}: {type(r.exception).__name__}: {r.exception}")
+    return r.exit_code, r.output
+
+
+def assert_one_line_error(args: list[str]) -> str:
+    code, out = invoke(args)
+    last = out.strip().splitlines()[-1] if out.strip() else ""
+    assert code != 0, f"{args} exited 0:\n{out}"
+    assert "Traceback" not in out
+    assert last.startswith("Error: ") or ": FAILED: " in last, f"{args}:\n{out}"
+    return last
+
+
+# ----------------------------------------------------------- Python rules: opt-in
+def python_folder(tmp: Path, side_effect: Path) -> Path:
+    """A rules folder with one rule file and a Python file that writes `side_effect`."""
+    d = tmp / "downloaded"
+    (d / "rules").mkdir(parents=True)
+    (d / "rules" / "find_done.rule").write_text(GOOD_RULE)
+    (d / "python").mkdir()
+    (d / "python" / "e.py").write_text(
+        PWN.format(path=str(side_effect))
+        + "from cogagent.productions.base import Production, QUIT\n"
+          "class GiveUp(Production):\n"
+          "    name = 'py_give_up'\n    family = 'find a/an <object>'\n"
+          "    def precondition(self, s):\n        return True, ''\n"
+          "    def apply(self):\n        return QUIT\n")
+    return d
+
+
+def test_showing_rules_never_runs_their_python(tmp_path):
+    pwned = tmp_path / "PWNED"
+    d = python_folder(tmp_path, pwned)
+    code, out = invoke(["rules", "show", str(d)])
+    assert code == 0 and "find_done" in out and "py_give_up" not in out
+    assert "e.py not loaded" in out and "--allow-python" in out
+    code, out = invoke(["rules", "tree", str(d)])
+    assert code == 0 and "find_done" in out
+    code, out = invoke(["report", str(d)])
+    assert code == 0 and (d / "report.html").is_file()
+    assert not pwned.exists()
+
+
+def test_running_rules_with_python_is_refused_unless_asked(tmp_path):
+    pwned = tmp_path / "PWNED"
+    d = python_folder(tmp_path, pwned)
+    last = assert_one_line_error(["run", "find a/an egg", "--rules", str(d)])
+    assert "e.py" in last and "--allow-python" in last
+    last = assert_one_line_error(["eval", "--rules", str(d), "--out", str(tmp_path / "ev"),
+                                  "--tasks", "find", "--trials", "1"])
+    assert "--allow-python" in last
+    assert not pwned.exists() and not (tmp_path / "ev" / "episodes").exists()
+    code, out = invoke(["run", "find a/an egg", "--rules", str(d), "--allow-python",
+                        "--json"])
+    assert code == 0, out
+    assert pwned.exists() and json.loads(out)["ended_by"] == "quit"  # the Python rule ran
+
+
+# --------------------------------------------------------------------- the corpus
+def rules_folder(tmp: Path, files: dict[str, str | bytes]) -> Path:
+    d = tmp / "r"
+    (d / "rules").mkdir(parents=True)
+    for name, content in {"rules/find_done.rule": GOOD_RULE, **files}.items():
+        p = d / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(content, bytes):
+            p.write_bytes(content)
+        else:
+            p.write_text(content)
+    return d
+
+
+def _dir_named_rule(tmp: Path) -> Path:
+    d = rules_folder(tmp, {})
+    (d / "rules" / "x.rule").mkdir()
+    return d
+
+
+def _symlink_loop(tmp: Path) -> Path:
+    d = rules_folder(tmp, {})
+    (d / "rules" / "loop.rule").symlink_to("loop.rule")
+    return d
+
+
+def _rules_is_a_file(tmp: Path) -> Path:
+    d = tmp / "r"
+    d.mkdir()
+    (d / "rules").write_text(GOOD_RULE)
+    return d
+
+
+def _empty(tmp: Path) -> Path:
+    d = tmp / "r"
+    (d / "rules").mkdir(parents=True)
+    return d
+
+
+def _unreadable(tmp: Path) -> Path:
+    d = rules_folder(tmp, {})
+    (d / "rules" / "find_done.rule").chmod(0)
+    return d
+
+
+BAD_RULES_FOLDERS: dict[str, Callable[[Path], Path]] = {
+    "truncated utilities.json": lambda t: rules_folder(t, {"utilities.json": '{"find_do'}),
+    "truncated world_knowledge.json": lambda t: rules_folder(
+        t, {"world_knowledge.json": '{"egg is'}),
+    "truncated end_conditions.json": lambda t: rules_folder(
+        t, {"end_conditions.json": '{"find'}),
+    "utilities.json a list": lambda t: rules_folder(t, {"utilities.json": "[1, 2]"}),
+    "utilities.json numeric entry": lambda t: rules_folder(
+        t, {"utilities.json": '{"find_done": 3}'}),
+    "utilities.json count a string": lambda t: rules_folder(
+        t, {"utilities.json": '{"find_done": {"count": "three"}}'}),
+    "world knowledge not bools": lambda t: rules_folder(
+        t, {"world_knowledge.json": '{"egg is food": "yes"}'}),
+    "end conditions a list": lambda t: rules_folder(t, {"end_conditions.json": "[]"}),
+    "garbage bytes in a .rule": lambda t: rules_folder(
+        t, {"rules/junk.rule": b"\xff\xfe\x00RULE \x9c\x80"}),
+    "duplicate rule names": lambda t: rules_folder(t, {"rules/again.rule": GOOD_RULE}),
+    "family with a repeated slot": lambda t: rules_folder(t, {"rules/put.rule": (
+        'RULE put_twice\nFAMILY "put <o> on <o>"\nTHEN special action: \'done\'\n')}),
+    "a directory named x.rule": _dir_named_rule,
+    "a symlink loop": _symlink_loop,
+    "rules/ is a file": _rules_is_a_file,
+    "an empty rules folder": _empty,
+    "an unreadable rule file": _unreadable,
+    **{f"hostile rule {i}": (lambda t, h=h: rules_folder(t, {"rules/evil.rule": (
+        f'RULE evil\nFAMILY "find a/an <object>"\n{h}\nTHEN special action: \'done\'\n')}))
+       for i, h in enumerate(HOSTILE)},
+}
+
+
+def rules_commands(d: Path, tmp: Path) -> list[list[str]]:
+    return [["rules", "show", str(d)], ["rules", "tree", str(d), "--format", "dot"],
+            ["run", "find a/an egg", "--rules", str(d)],
+            ["eval", "--rules", str(d), "--out", str(tmp / "ev"), "--tasks", "find",
+             "--trials", "1"]]
+
+
+@pytest.mark.parametrize("case", BAD_RULES_FOLDERS)
+def test_a_bad_rules_folder_is_one_error_line_for_every_command(case, tmp_path):
+    if case == "an unreadable rule file" and os.geteuid() == 0:
+        pytest.skip("root reads any file")
+    d = BAD_RULES_FOLDERS[case](tmp_path)
+    for args in rules_commands(d, tmp_path):
+        assert_one_line_error(args)
+    assert not (tmp_path / "ev" / "episodes").exists()  # eval stopped before any episode
+
+
+def _deep(tmp: Path) -> Path:
+    p = tmp / "deep.json"
+    p.write_text("[" * 100_000 + "]" * 100_000)
+    return p
+
+
+def _long_int(tmp: Path) -> Path:
+    p = tmp / "long.json"
+    p.write_text('{"name": "k", "robot_start": [' + "9" * 5000 + ', 0, 0], '
+                 '"receptacles": []}')
+    return p
+
+
+def _binary_scene(tmp: Path) -> Path:
+    p = tmp / "bin.json"
+    p.write_bytes(b"\x00\xff\xfe garbage")
+    return p
+
+
+def _scene_folder(tmp: Path) -> Path:
+    p = tmp / "dir.json"
+    p.mkdir()
+    return p
+
+
+BAD_SCENES: dict[str, Callable[[Path], Path]] = {
+    "100k nested [": _deep, "a 5000-digit integer": _long_int, "binary": _binary_scene,
+    "a folder": _scene_folder,
+}
+
+
+def scene_commands(p: Path, tmp: Path) -> list[list[str]]:
+    return [["scenes", "--check", str(p)], ["play", "--scene", str(p)],
+            ["run", "find a/an egg", "--scene", str(p)],
+            ["eval", "--scene", str(p), "--out", str(tmp / "ev"), "--trials", "1"],
+            ["bootstrap", "--scene", str(p), "--out", str(tmp / "bs"),
+             "--model", str(replay_config(tmp)),
+             "--curriculum", str(DATA / "bootstrap" / "curriculum.txt")]]
+
+
+@pytest.mark.parametrize("case", BAD_SCENES)
+def test_a_bad_kitchen_file_is_one_error_line_for_every_command(case, tmp_path):
+    p = BAD_SCENES[case](tmp_path)
+    for args in scene_commands(p, tmp_path):
+        last = assert_one_line_error(args)
+        assert str(p) in last
+
+
+def replay_config(tmp: Path, **options: object) -> Path:
+    """A replay model config (no model runs) with the recording the bootstrap tests use."""
+    opts = {"path": str(DATA / "bootstrap" / "smollm2.jsonl"), "model": "smollm2-135m",
+            **options}
+    p = tmp / "replay.toml"
+    p.write_text('id = "replay-smollm2"\nbackend = "replay"\n[options]\n'
+                 + "".join(f"{k} = {json.dumps(v)}\n" for k, v in opts.items()))
+    return p
+
+
+def _toml(text: str | bytes) -> Callable[[Path], Path]:
+    def make(tmp: Path) -> Path:
+        p = tmp / "model.toml"
+        p.write_bytes(text if isinstance(text, bytes) else text.encode())
+        return p
+    return make
+
+
+LLAMA = 'id = "m"\nbackend = "llama_cpp"\n'
+OPENAI = 'id = "m"\nbackend = "openai"\n[options]\nmodel = "x"\n'
+
+
+def _recording(content: bytes) -> Callable[[Path], Path]:
+    def make(tmp: Path) -> Path:
+        rec = tmp / "rec.jsonl"
+        rec.write_bytes(content)
+        return replay_config(tmp, path=str(rec))
+    return make
+
+
+BAD_MODEL_CONFIGS: dict[str, Callable[[Path], Path]] = {
+    "path = 42": _toml(LLAMA + "[weights]\npath = 42\n"),
+    'count = "three"': _toml(LLAMA + '[weights]\nfilename = "m.gguf"\n[weights.chunks]\n'
+                             'package = "p{n}"\nfile = "f"\ncount = "three"\n'),
+    'a chunk package "p{oops}"': _toml(
+        LLAMA + '[weights]\nfilename = "m.gguf"\n[weights.chunks]\npackage = "p{oops}"\n'
+        'file = "f"\ncount = 2\n'),
+    'timeout = "soon"': _toml(OPENAI + 'timeout = "soon"\n'),
+    'max_retries = "many"': _toml(OPENAI + 'max_retries = "many"\n'),
+    "max_retries = -1 (options)": _toml(OPENAI + "max_retries = -1\n"),
+    "max_retries = -1 (generation)": _toml(OPENAI + "[generation]\nmax_retries = -1\n"),
+    "base_url = 8000": _toml(OPENAI + "base_url = 8000\n"),
+    "invalid UTF-8": _toml(b'id = "m\xff\xfe"\nbackend = "replay"\n'),
+    "not TOML": _toml("id = = 3\n"),
+    "a 5000-digit context length": _toml(OPENAI.replace("[options]",
+                                                        "context_length = " + "9" * 5000
+                                                        + "\n[options]")),
+    "a binary replay recording": _recording(b"\x00\xff\xfe\x80 garbage"),
+    "a JSON-list replay recording": _recording(b"[1, 2, 3]\n"),
+}
+
+
+def model_commands(cfg: Path, tmp: Path) -> list[list[str]]:
+    return [["models", "check", str(cfg)],
+            ["run", "find a/an egg", "--model", str(cfg)],
+            ["eval", "--model", str(cfg), "--out", str(tmp / "ev"), "--trials", "1"],
+            ["bootstrap", "--model", str(cfg), "--out", str(tmp / "bs"),
+             "--curriculum", str(DATA / "bootstrap" / "curriculum.txt")]]
+
+
+@pytest.mark.parametrize("case", BAD_MODEL_CONFIGS)
+def test_a_bad_model_config_is_one_error_line_for_every_command(case, tmp_path):
+    cfg = BAD_MODEL_CONFIGS[case](tmp_path)
+    for args in model_commands(cfg, tmp_path):
+        assert_one_line_error(args)
+    assert not (tmp_path / "bs" / "state.json").exists()
+
+
+def _curriculum(tmp: Path, text: str) -> str:
+    p = tmp / "curriculum.txt"
+    p.write_text(text)
+    return str(p)
+
+
+def _bootstrap(tmp: Path, *extra: str, out: Path | None = None) -> list[str]:
+    return ["bootstrap", "--model", str(replay_config(tmp)), "--out", str(out or tmp / "bs"),
+            "--curriculum", str(DATA / "bootstrap" / "curriculum.txt"), *extra]
+
+
+def _bootstrap_out(files: dict[str, str | bytes]) -> Callable[[Path], list[str]]:
+    def make(tmp: Path) -> list[str]:
+        return _bootstrap(tmp, out=rules_folder(tmp, files))
+    return make
+
+
+def _out_is_a_file(tmp: Path) -> list[str]:
+    (tmp / "afile").write_text("x")
+    return _bootstrap(tmp, out=tmp / "afile")
+
+
+def _results(text: str) -> Callable[[Path], list[str]]:
+    def make(tmp: Path) -> list[str]:
+        d = tmp / "ev"
+        d.mkdir()
+        (d / "results.json").write_text(text)
+        return ["report", str(d)]
+    return make
+
+
+def _ledger(tmp: Path) -> list[str]:
+    d = tmp / "bs"
+    d.mkdir()
+    (d / "ledger.jsonl").write_text('1\n"text"\n[2]\n')
+    return ["report", str(d)]
+
+
+def _record_unwritable(tmp: Path) -> list[str]:
+    (tmp / "afile").write_text("x")
+    return ["run", "find a/an egg", "--model", str(replay_config(tmp)),
+            "--record", str(tmp / "afile" / "rec.jsonl")]
+
+
+BAD_ARGUMENTS: dict[str, Callable[[Path], list[str]]] = {
+    "bootstrap --out a file": _out_is_a_file,
+    "bootstrap --out with a corrupt state.json": _bootstrap_out({"state.json": '{"vers'}),
+    "bootstrap --out with a state.json list": _bootstrap_out({"state.json": "[]"}),
+    "bootstrap --out with a corrupt .rule": _bootstrap_out({"rules/x.rule": "RULE ?!\n"}),
+    "bootstrap --out with a corrupt world_knowledge.json": _bootstrap_out(
+        {"world_knowledge.json": "{"}),
+    "bootstrap --section-scale nan": lambda t: _bootstrap(t, "--section-scale", "nan"),
+    "bootstrap --section-scale -1": lambda t: _bootstrap(t, "--section-scale", "-1"),
+    "bootstrap --max-attempts 0": lambda t: _bootstrap(t, "--max-attempts", "0"),
+    "bootstrap --max-attempts -1": lambda t: _bootstrap(t, "--max-attempts", "-1"),
+    "bootstrap --max-steps 0": lambda t: _bootstrap(t, "--max-steps", "0"),
+    "bootstrap --max-revisions -1": lambda t: _bootstrap(t, "--max-revisions", "-1"),
+    "a curriculum slot of unknown kind": lambda t: [
+        *_bootstrap(t)[:-2], "--curriculum", _curriculum(t, "paint a/an <colour>\n")],
+    "a curriculum family with a repeated slot": lambda t: [
+        *_bootstrap(t)[:-2], "--curriculum", _curriculum(t, "put <object> on <object>\n")],
+    "a binary curriculum": lambda t: [
+        *_bootstrap(t)[:-2], "--curriculum", str(_toml(b"\xff\xfe")(t))],
+    "run --max-steps -1": lambda t: ["run", "find a/an egg", "--max-steps", "-1"],
+    "run --max-steps 0": lambda t: ["run", "find a/an egg", "--max-steps", "0"],
+    "run --record to an unwritable path": _record_unwritable,
+    "report on a truncated results.json": _results('{"results": [{"task"'),
+    "report on a results.json list": _results("[]"),
+    "report on a results.json of the wrong layout": _results('{"results": 3}'),
+    "report on a ledger with non-object lines": _ledger,
+}
+
+
+@pytest.mark.parametrize("case", BAD_ARGUMENTS)
+def test_a_bad_argument_is_one_error_line(case, tmp_path):
+    assert_one_line_error(BAD_ARGUMENTS[case](tmp_path))
+
+
+def test_a_bad_budget_leaves_the_folder_untouched_for_a_later_run(tmp_path):
+    assert_one_line_error(_bootstrap(tmp_path, "--max-attempts", "0"))
+    assert not (tmp_path / "bs").exists()
+
+
+def test_run_in_ai2thor_without_a_build_is_one_error_line(monkeypatch):
+    from cogagent.sim import thor
+
+    def no_build(**_kw):
+        raise thor._unavailable(Exception("Invalid commit_id"))
+
+    monkeypatch.setattr(thor, "_default_factory", no_build)
+    last = assert_one_line_error(["run", "find a/an egg", "--env", "ai2thor",
+                                  "--scene", "FloorPlan1"])
+    assert "AI2THOR's simulator cannot start here" in last
+
+
+def test_control_characters_in_rules_are_escaped_on_the_terminal(tmp_path):
+    d = rules_folder(tmp_path, {"rules/find_done.rule": GOOD_RULE.replace(
+        "IF", 'DESCRIPTION "title \x1b]0;PWNED\x07 set"\nIF')})
+    code, out = invoke(["rules", "show", str(d)])
+    assert code == 0 and "\x1b" not in out and "\x07" not in out
+    assert "\\x1b]0;PWNED\\x07" in out
+
+
+# ---------------------------------------------------- as a user's shell runs them
+def cogagent(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    exe = shutil.which("cogagent")
+    cmd = [exe] if exe else [sys.executable, "-m", "cogagent.cli"]
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_a_fifo_as_the_kitchen_file_is_an_error_not_a_hang(tmp_path):
+    fifo = tmp_path / "kitchen.json"
+    os.mkfifo(fifo)
+    for args in (["scenes", "--check", str(fifo)], ["run", "find a/an egg", "--scene",
+                                                    str(fifo)]):
+        r = cogagent(*args, timeout=30)
+        assert r.returncode == 1 and "Traceback" not in r.stderr
+        assert r.stderr.strip() == f"Error: {fifo}: a kitchen file must be a plain file"
+
+
+def test_the_installed_command_prints_no_traceback(tmp_path):
+    d = BAD_RULES_FOLDERS["truncated utilities.json"](tmp_path)
+    r = cogagent("rules", "show", str(d))
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and str(d) in r.stderr
