@@ -419,3 +419,20 @@ def test_the_installed_command_prints_no_traceback(tmp_path):
     r = cogagent("rules", "show", str(d))
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and str(d) in r.stderr
+
+
+def test_an_eval_folder_refuses_another_or_an_edited_kitchen(tmp_path):
+    from cogagent.sim.scene_file import shipped_scenes
+
+    kitchen = tmp_path / "k.json"
+    kitchen.write_text(shipped_scenes()["test_kitchen"].read_text())
+    args = ["eval", "--scene", str(kitchen), "--out", str(tmp_path / "ev"), "--tasks", "find",
+            "--trials", "1"]
+    code, out = invoke(args)
+    assert code == 0, out
+    data = json.loads(kitchen.read_text())
+    kitchen.write_text(json.dumps({**data, "description": "the same kitchen, edited"}))
+    last = assert_one_line_error(args)
+    assert "other settings (world_hash)" in last
+    last = assert_one_line_error([*args[:2], "train_kitchen", *args[3:]])
+    assert "other settings (world_hash)" in last

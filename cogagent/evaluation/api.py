@@ -14,9 +14,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..atomic import write_json
+from ..atomic import write_json, write_text
 from . import protocol as proto
-from .execute import EvalSettings, ProgressFn, rules_fingerprint, run_episodes
+from .execute import (
+    EvalSettings,
+    ProgressFn,
+    rules_fingerprint,
+    run_episodes,
+    world_fingerprint,
+)
 from .report import write_results
 
 DEFAULT_AGENTS = ("bootstrapped", "action-only")
@@ -85,9 +91,7 @@ def _replay_file(replay: str, out: Path) -> str:
         if not files:
             raise EvalError(f"{p}: no *.jsonl recordings in this folder")
         merged = out / "replay.jsonl"
-        merged.parent.mkdir(parents=True, exist_ok=True)
-        merged.write_text("".join(f.read_text(encoding="utf-8") for f in files),
-                          encoding="utf-8")
+        write_text(merged, "".join(f.read_text(encoding="utf-8") for f in files))
         return str(merged.resolve())
     raise EvalError(f"{p}: no such recording")
 
@@ -174,6 +178,7 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
             raise EvalError(str(e)) from None
         targets: dict[str, Any] = {"games": games}
         scene_used = None
+        world_hash = world_fingerprint(req.env, None, games)
     else:
         try:
             types = _thor_types(req.scene) if req.env == "ai2thor" else None
@@ -187,11 +192,13 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
         targets = {"find": list(tg.find_present), "find_absent": list(tg.find_absent),
                    "slice": list(tg.slice)}
         scene_used = req.scene
+        world_hash = world_fingerprint(req.env, req.scene)
     if not specs:
         raise EvalError("the protocol is empty: no task to run")
     settings = EvalSettings(out=str(out.resolve()),
                             rules=str(rules_path) if rules_path else None,
-                            rules_hash=rules_fingerprint(rules_path), model=req.model,
+                            rules_hash=rules_fingerprint(rules_path), world_hash=world_hash,
+                            model=req.model,
                             replay=None, record=req.record, env=req.env,
                             max_steps=req.max_steps, python=python)
     meta = {"settings": {"rules": settings.rules, "rules_hash": settings.rules_hash,

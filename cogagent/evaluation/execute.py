@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..atomic import read_jsonl, write_json
+from ..atomic import read_jsonl, write_json, write_text
 from .protocol import EpisodeSpec
 from .stats import score
 
@@ -38,6 +38,8 @@ class EvalSettings:
     rules: str | None
     """A rules folder (resolved path), or None for an agent without rules."""
     rules_hash: str = ""
+    world_hash: str = ""
+    """A hash of what the episodes run in (the kitchen file's content, the games' files)."""
     model: str | None = None
     """Model id or config path; None: no backend (the bootstrapped agent on rules alone)."""
     replay: str | None = None
@@ -52,7 +54,8 @@ class EvalSettings:
 
     def identity(self) -> dict[str, Any]:
         """The settings an episode's outcome depends on; resuming requires them equal."""
-        return {"rules_hash": self.rules_hash, "model": self.model,
+        return {"rules_hash": self.rules_hash, "world_hash": self.world_hash,
+                "model": self.model,
                 "replay": bool(self.replay), "env": self.env, "max_steps": self.max_steps,
                 "version": RECORD_VERSION}
 
@@ -74,6 +77,22 @@ def rules_fingerprint(rules_dir: str | Path | None) -> str:
             continue
         h.update(str(f.relative_to(root)).encode())
         h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def world_fingerprint(env: str, scene: str | None, games: Sequence[str] = ()) -> str:
+    """A hash of the kitchen file's content (or the AI2THOR scene's name, or every game
+    file's content): a rerun with another or an edited scene never reuses an episode."""
+    h = hashlib.sha256(env.encode())
+    if env == "kitchen" and scene is not None:
+        from ..sim.scene_file import load_scene
+
+        h.update(Path(load_scene(scene).path).read_bytes())
+    elif scene is not None:
+        h.update(scene.encode())
+    for g in games:
+        h.update(str(g).encode())
+        h.update(Path(g).read_bytes())
     return h.hexdigest()[:16]
 
 
@@ -195,7 +214,7 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Any, backend: Any) -
         paths["ledger"].touch()  # no LLM call: an empty ledger, so every episode has one
     if not paths["trace"].exists() or not read_jsonl(paths["trace"]):
         lines = [json.dumps(s.to_dict(), sort_keys=True) for s in result.trace]
-        paths["trace"].write_text("".join(x + "\n" for x in lines), encoding="utf-8")
+        write_text(paths["trace"], "".join(x + "\n" for x in lines))
     start = getattr(env, "start_state", None)
     end = env.world_state() if hasattr(env, "world_state") else None
     scored = score(spec.task, result.ended_by, start, end, spec.target_present)
