@@ -7,14 +7,17 @@
   * "grammar": the llama.cpp server's `grammar` field (GBNF), sent via extra_body.
   * "vllm": vLLM's `structured_outputs: {"grammar": ...}` field.
   * "none": validate-and-retry only.
-The SDK retries 429/5xx/connection errors with exponential backoff (`options.max_retries`);
-errors that retrying cannot fix are turned into messages that say what to do.
+429/5xx/connection errors, timeouts and replies that are not a chat completion (a body
+that is not JSON, no choices) are retried with exponential backoff (`options.max_retries`),
+each attempt bounded as a whole by `options.timeout`; errors that retrying cannot fix are
+turned into messages that say what to do, naming the endpoint.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -36,6 +39,12 @@ from .config import ModelConfig
 from .constraints import Constraint
 
 MODES = ("json_schema", "grammar", "vllm", "none")
+RETRY_STATUS = (408, 409, 429)
+"""HTTP statuses worth asking again (with every 5xx)."""
+
+
+class _Retryable(Exception):
+    """An attempt that asking again may fix: a malformed reply, or the deadline passed."""
 
 
 class OpenAIBackend:
@@ -59,25 +68,82 @@ class OpenAIBackend:
                                   f"variable {key_env} (named by options.api_key_env in "
                                   f"{config.source})")
         self.timeout = float(o.get("timeout", 60.0))
+        self.max_retries = int(o.get("max_retries", 2))
+        self._key = key or "none"
         t0 = time.perf_counter()
-        self.client = openai.OpenAI(base_url=self.base_url, api_key=key or "none",
-                                    timeout=self.timeout,
-                                    max_retries=int(o.get("max_retries", 2)))
+        self.client = self._client()
         self._check_model = bool(o.get("check_model", False))
         self._model_checked = False
         self.load_seconds = time.perf_counter() - t0
 
-    def _where(self) -> str:
-        return self.base_url or "the OpenAI API"
+    def _client(self) -> openai.OpenAI:
+        """The SDK client; it retries nothing itself (see _request)."""
+        return openai.OpenAI(base_url=self.base_url, api_key=self._key, timeout=self.timeout,
+                             max_retries=0)
 
-    def _translate(self, e: Exception) -> BackendError:
+    def _where(self) -> str:
+        """The endpoint requests go to (OPENAI_BASE_URL too, which the SDK reads)."""
+        return str(self.client.base_url).rstrip("/")
+
+    def _bounded(self, call):
+        """call() with self.timeout bounding the whole request: the SDK's timeout bounds
+        each read, so a server sending a byte every 2 s held a 5 s request for minutes."""
+        out: dict[str, Any] = {}
+
+        def run() -> None:
+            try:
+                out["reply"] = call()
+            except BaseException as e:  # handed to the calling thread
+                out["error"] = e
+
+        worker = threading.Thread(target=run, daemon=True)
+        worker.start()
+        worker.join(self.timeout)
+        if worker.is_alive():
+            self.client.close()  # abandon the request's connection
+            self.client = self._client()
+            raise _Retryable(f"no complete reply within {self.timeout}s")
+        if "error" in out:
+            raise out["error"]
+        return out["reply"]
+
+    def _request(self, call):
+        """call() under the deadline, retried with backoff where asking again may help."""
+        last: Exception | None = None
+        for attempt in range(self.max_retries + 1):
+            if attempt:
+                time.sleep(min(0.5 * 2 ** (attempt - 1), 8.0))
+            try:
+                return self._bounded(call)
+            except (_Retryable, openai.APIConnectionError) as e:
+                last = e
+            except openai.APIStatusError as e:
+                if e.status_code < 500 and e.status_code not in RETRY_STATUS:
+                    raise self._translate(e) from None
+                last = e
+            except openai.OpenAIError as e:
+                raise self._translate(e) from None
+            except ValueError as e:  # the SDK's json.loads of a body that is not JSON
+                last = _Retryable(f"a reply that is not JSON ({e})")
+        assert last is not None
+        raise self._translate(last, tries=self.max_retries + 1) from None
+
+    def _translate(self, e: Exception, tries: int = 1) -> BackendError:
         where = self._where()
+        after = f" (after {tries} tries)" if tries > 1 else ""
+        if isinstance(e, _Retryable) and str(e).startswith("no complete reply"):
+            return BackendTimeout(f"{self.config.id}: request to {where} timed out after "
+                                  f"{self.timeout}s{after}; raise options.timeout or lower "
+                                  "max_tokens")
+        if isinstance(e, _Retryable):
+            return BackendError(f"{self.config.id}: {where} sent {e}{after}; is it an "
+                                "OpenAI-compatible chat completions server?")
         if isinstance(e, openai.APITimeoutError):
             return BackendTimeout(f"{self.config.id}: request to {where} timed out after "
                                   f"{self.timeout}s; raise options.timeout or lower max_tokens")
         if isinstance(e, openai.APIConnectionError):
-            return BackendUnavailable(f"{self.config.id}: cannot reach {where} ({e}); is the "
-                                      f"server running? (see {self.config.source})")
+            return BackendUnavailable(f"{self.config.id}: cannot reach {where} ({e}){after}; "
+                                      f"is the server running? (see {self.config.source})")
         if isinstance(e, openai.AuthenticationError):
             env = self.config.options.get("api_key_env", "the API key")
             return BackendError(f"{self.config.id}: 401 from {where}: the key in {env} was "
@@ -89,7 +155,8 @@ class OpenAIBackend:
             return ContextLengthError(f"{self.config.id}: {where} says the prompt is too long "
                                       f"for the context: {e}")
         if isinstance(e, openai.APIStatusError):
-            return BackendError(f"{self.config.id}: HTTP {e.status_code} from {where}: {e}")
+            return BackendError(f"{self.config.id}: HTTP {e.status_code} from {where}{after}: "
+                                f"{e}")
         return BackendError(f"{self.config.id}: {type(e).__name__}: {e}")
 
     def ensure_model(self) -> None:
@@ -98,9 +165,10 @@ class OpenAIBackend:
         if self._model_checked:
             return
         try:
-            served = [m.id for m in self.client.models.list()]
-        except openai.OpenAIError as e:
-            raise self._translate(e) from None
+            served = [m.id for m in self._request(lambda: self.client.models.list())]
+        except (AttributeError, TypeError):
+            raise BackendError(f"{self.config.id}: {self._where()} sent a model list that "
+                               "is not one") from None
         if self.model not in served:
             raise BackendError(f"{self.config.id}: model {self.model!r} is not served by "
                                f"{self._where()}; it serves {served}; fix options.model in "
@@ -130,12 +198,19 @@ class OpenAIBackend:
             self.ensure_model()
         kw = self.request_kwargs(constraint, params)
         t0 = time.perf_counter()
-        try:
+
+        def create() -> Any:
             r = self.client.chat.completions.create(
                 model=self.model, messages=[m.to_dict() for m in messages],  # type: ignore[misc]
                 **kw)
-        except openai.OpenAIError as e:
-            raise self._translate(e) from None
+            choices = getattr(r, "choices", None)
+            if not isinstance(choices, list) or not choices or getattr(
+                    choices[0], "message", None) is None:
+                raise _Retryable(f"a reply that is not a chat completion with a choice: "
+                                 f"{str(r)[:80]!r}")
+            return r
+
+        r = self._request(create)
         seconds = time.perf_counter() - t0
         choice = r.choices[0]
         text = choice.message.content or ""
