@@ -26,8 +26,15 @@ def open_backend(model: str, record: str | None = None):
               help="A curriculum file (one task family per line); default: the paper's.")
 @click.option("--scene", default="train_kitchen", show_default=True,
               help="The training kitchen: a shipped name or a kitchen .json file.")
-@click.option("--model", default=BOOTSTRAP_MODEL, show_default=True,
-              help="A model config id (see `cogagent models`) or a TOML path.")
+@click.option("--model", default=None,
+              help=f"A model config id (see `cogagent models`) or a TOML path "
+              f"[default: {BOOTSTRAP_MODEL}; none with --teacher].")
+@click.option("--teacher", default=None,
+              help="A rules folder or shipped set (e.g. handwritten) that decides instead of "
+              "the model: no tokens; tests the learner apart from any model.")
+@click.option("--rule-writer", type=click.Choice(["llm", "induce"]), default=None,
+              help="Who writes a rule from a decision: the model (the paper's two steps) or "
+              "induction from the decisions [default: induce with --teacher, else llm].")
 @click.option("--out", required=True, help="Output folder; an existing one is resumed.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--max-attempts", type=int, default=6, show_default=True,
@@ -42,8 +49,8 @@ def open_backend(model: str, record: str | None = None):
 @click.option("--record", default=None,
               help="Also record every model call to this JSONL file (for the replay backend).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def bootstrap(curriculum_file, scene, model, out, seed, max_attempts, max_steps, section_scale,
-              max_revisions, no_critic, record, as_json) -> None:
+def bootstrap(curriculum_file, scene, model, teacher, rule_writer, out, seed, max_attempts,
+              max_steps, section_scale, max_revisions, no_critic, record, as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum."""
     from .learn.bootstrap import Bootstrap, BootstrapError, Settings
     from .learn.curriculum import load_curriculum, load_descriptions
@@ -55,12 +62,26 @@ def bootstrap(curriculum_file, scene, model, out, seed, max_attempts, max_steps,
         descriptions = load_descriptions(curriculum_file)
     except (OSError, ValueError) as e:
         raise click.ClickException(str(e)) from None
-    backend = open_backend(model, record)
-    settings = Settings(scene=scene, model=backend.config.id, curriculum=families, seed=seed,
+    if rule_writer is None:
+        rule_writer = "induce" if teacher else "llm"
+    if teacher:
+        from .learn.teacher import RulesTeacher
+
+        try:
+            RulesTeacher(teacher)  # a bad folder is said now, before any model loads
+        except (OSError, ValueError) as e:
+            raise click.ClickException(f"--teacher: {e}") from None
+    if teacher and model is None and rule_writer == "llm":
+        raise click.UsageError("--rule-writer llm needs a model (--model)")
+    backend = (open_backend(model or BOOTSTRAP_MODEL, record)
+               if model is not None or not teacher else None)
+    settings = Settings(scene=scene, model=backend.config.id if backend else "",
+                        curriculum=families, seed=seed,
                         max_attempts=max_attempts, max_steps=max_steps,
                         max_revisions=max_revisions,
                         scale=DEFAULT_SCALE if section_scale is None else section_scale,
-                        critic=not no_critic, descriptions=descriptions)
+                        critic=not no_critic, descriptions=descriptions,
+                        rule_writer=rule_writer, teacher=teacher or "")
     try:
         run = Bootstrap(out, backend, settings,
                         progress=lambda s: click.echo(s, err=True))

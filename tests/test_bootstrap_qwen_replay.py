@@ -58,7 +58,9 @@ def test_replaying_the_recording_reproduces_the_shipped_rule_set(replayed):
     ours = json.loads((replayed / "state.json").read_text())
     shipped = json.loads((SHIPPED / "state.json").read_text())
     assert ours["settings"] == shipped["settings"] and ours["families"] == shipped["families"]
-    strip = [{k: v for k, v in e.items() if k != "seconds"} for e in ours["episodes"]]
+    # `decisions` (steps the model decided) was added to the record after that run
+    strip = [{k: v for k, v in e.items() if k not in ("seconds", "decisions")}
+             for e in ours["episodes"]]
     assert strip == [{k: v for k, v in e.items() if k != "seconds"}
                      for e in shipped["episodes"]]
     # the shipped logs are the run's own: every exchange, in order

@@ -56,6 +56,9 @@ class Decision:
 
 
 ActionSource = Callable[[DecisionRequest], Decision | None]
+Supervisor = Callable[[DecisionRequest, str], Decision | None]
+"""Asked, while learning, about the action a rule chose: None when it is acceptable, else
+the decision to take instead (a rules teacher checks every firing for free)."""
 
 
 @dataclass
@@ -83,6 +86,8 @@ class EpisodeResult:
     llm_calls: int = 0
     prompt_tokens: int = 0
     completion_tokens: int = 0
+    decisions: int = 0
+    """Steps the action source decided (a model's or a rules teacher's answers)."""
     seconds: float = 0.0
     trace: list[StepRecord] = field(default_factory=list)
     success: bool | None = None
@@ -104,6 +109,7 @@ class Agent:
         world: WorldKnowledge | None = None,
         *,
         source: ActionSource | None = None,
+        supervisor: Supervisor | None = None,
         seed: int = 0,
         temperature: float = DEFAULT_TEMPERATURE,
         learn_utilities: bool = True,
@@ -114,6 +120,7 @@ class Agent:
         self.memory = memory
         self.world = world or WorldKnowledge()
         self.source = source
+        self.supervisor = supervisor
         self.rng = random.Random(seed)
         self.temperature = temperature
         self.learn_utilities = learn_utilities
@@ -180,6 +187,7 @@ class Agent:
                 opts = [o for o in self.options(env) if o not in blocked]
                 decision = self.source(DecisionRequest(sit, opts, sorted(blocked), reason, self))
             if decision is not None:
+                result.decisions += 1
                 result.llm_calls += decision.llm_calls
                 result.prompt_tokens += decision.prompt_tokens
                 result.completion_tokens += decision.completion_tokens
@@ -203,6 +211,17 @@ class Agent:
         else:
             production, action = self.select(applicable)
             purpose = production.description
+            if self.supervisor is not None:
+                opts = self.options(env)
+                decision = self.supervisor(DecisionRequest(sit, opts, [], "check", self),
+                                           action)
+                if decision is not None and decision.action:
+                    result.decisions += 1
+                    result.llm_calls += decision.llm_calls
+                    result.prompt_tokens += decision.prompt_tokens
+                    result.completion_tokens += decision.completion_tokens
+                    llm = decision.llm_calls > 0
+                    production, action, purpose = None, decision.action, decision.purpose
         return self._execute(env, result, state, production, action, purpose, llm)
 
     def applicable(self, env: Environment, sit: Situation, blocked: set[str]

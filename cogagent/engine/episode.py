@@ -9,7 +9,7 @@ from ..productions.memory import ProceduralMemory
 from ..sim.goals import check_goal
 from ..sim.types import Environment
 from ..userfile import UserFileError, read_json
-from .agent import ActionSource, Agent, EpisodeResult, StepRecord
+from .agent import ActionSource, Agent, EpisodeResult, StepRecord, Supervisor
 
 
 def load_end_conditions(rules_dir: Path) -> dict[str, str]:
@@ -29,6 +29,7 @@ def run_episode(
     *,
     world: WorldKnowledge | None = None,
     source: ActionSource | None = None,
+    supervisor: Supervisor | None = None,
     seed: int | None = None,
     agent_seed: int = 0,
     max_steps: int = 100,
@@ -41,7 +42,7 @@ def run_episode(
     after the agent has finished; nothing of it reaches the agent."""
     obs = env.reset(scene, seed, **(reset_kwargs or {}))
     start = env.world_state() if hasattr(env, "world_state") else None
-    agent = Agent(memory, world, source=source, seed=agent_seed,
+    agent = Agent(memory, world, source=source, supervisor=supervisor, seed=agent_seed,
                   learn_utilities=learn_utilities, end_conditions=end_conditions,
                   on_step=on_step)
     result = agent.run(env, task, max_steps=max_steps, observation=obs)

@@ -160,3 +160,27 @@ class EnvironmentKnowledge:
             lines.append(f" * {o.id}({o.type}) at {where}" + (f": {', '.join(attrs)}" if attrs
                                                                else ""))
         return lines
+
+
+# ---------------------------------------------------------- persistence
+def knowledge_to_dict(k: EnvironmentKnowledge) -> dict:
+    """The knowledge as plain JSON data (a learner's record of a decision's state)."""
+    return {"location": k.location, "position": list(k.position), "gripper": k.gripper,
+            "receptacles": [{**r.__dict__, "position": list(r.position),
+                             "contents": sorted(r.contents)} for r in k.receptacles.values()],
+            "objects": [dict(o.__dict__) for o in k.objects.values()]}
+
+
+def knowledge_from_dict(d: dict) -> EnvironmentKnowledge:
+    """The inverse of knowledge_to_dict; raises KeyError/TypeError/ValueError on a
+    malformed record (the caller names the file)."""
+    k = EnvironmentKnowledge()
+    k.location, k.gripper = d["location"], d["gripper"]
+    k.position = tuple(float(x) for x in d["position"])  # type: ignore[assignment]
+    for r in d["receptacles"]:
+        k.receptacles[r["id"]] = ReceptacleKnowledge(
+            **{**r, "position": tuple(float(x) for x in r["position"]),
+               "contents": set(r["contents"])})
+    for o in d["objects"]:
+        k.objects[o["id"]] = ObjectKnowledge(**o)
+    return k

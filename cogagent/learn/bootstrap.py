@@ -39,11 +39,14 @@ from ..userfile import read_json
 from .caller import ModelCaller
 from .critic import critique_family
 from .curriculum import fill_family, load_descriptions
+from .history import DecisionHistory
+from .induce import Inducer
 from .log import RunLog
 from .oracle import llm_oracle
 from .rulegen import DEFAULT_MAX_REVISIONS
 from .selection import DEFAULT_SCALE
 from .sources import LearningSource
+from .teacher import RulesTeacher
 
 STATE_VERSION = 1
 
@@ -65,6 +68,10 @@ class Settings:
     critic: bool = True
     descriptions: dict[str, str] = field(default_factory=load_descriptions)
     """Family -> what its tasks mean (the curriculum file's ` -- ` part)."""
+    rule_writer: str = "llm"
+    """`llm` (the paper's two steps) or `induce` (rules built from the decisions)."""
+    teacher: str = ""
+    """A rules folder or shipped set that decides instead of the model ("" = the model)."""
 
     def check(self) -> None:
         """A BootstrapError for budgets that cannot work: zero attempts would mark every
@@ -79,8 +86,11 @@ class Settings:
 
     def identity(self) -> dict[str, Any]:
         """What must match for a folder to be resumed (budgets may change)."""
-        return {"scene": self.scene, "model": self.model, "curriculum": self.curriculum,
-                "seed": self.seed}
+        ident = {"scene": self.scene, "model": self.model, "curriculum": self.curriculum,
+                 "seed": self.seed}
+        if self.teacher or self.rule_writer != "llm":  # folders made before keep resuming
+            ident.update(teacher=self.teacher, rule_writer=self.rule_writer)
+        return ident
 
 
 @dataclass
@@ -97,6 +107,17 @@ class EpisodeRecord:
     success: bool | None
     rules_learned: int
     rules_total: int
+    decisions: int = 0
+    """Steps decided by the model or the teacher (0: the rules alone finished it)."""
+
+
+ABSENT_EVERY = 3
+"""Every third attempt of a find family poses a target the kitchen lacks, so that ending
+with `quit` is learned too (the evaluation poses one absent target in five)."""
+
+
+def absent_attempt(family: str, attempt: int) -> bool:
+    return family.lower().startswith("find") and attempt % ABSENT_EVERY == 0
 
 
 def episode_seed(seed: int, family_index: int, attempt: int) -> int:
@@ -104,7 +125,7 @@ def episode_seed(seed: int, family_index: int, attempt: int) -> int:
 
 
 class Bootstrap:
-    def __init__(self, out: str | Path, backend: Backend, settings: Settings, *,
+    def __init__(self, out: str | Path, backend: Backend | None, settings: Settings, *,
                  env: Environment | None = None,
                  progress: Callable[[str], None] = lambda s: None):
         settings.check()
@@ -117,13 +138,23 @@ class Bootstrap:
         self.state = self._load_state()
         self.log = RunLog(self.out / "logs")
         self.ledger = TokenLedger(self.out / "ledger.jsonl", run=str(self.out.name))
-        self.call = ModelCaller(backend, self.ledger, self.log)
+        self.call = ModelCaller(backend, self.ledger, self.log) if backend is not None \
+            else None
+        if self.call is None and not settings.teacher:
+            raise BootstrapError("a bootstrap needs a model or a rules teacher (--teacher)")
+        if self.call is None and settings.rule_writer == "llm":
+            raise BootstrapError("the llm rule writer needs a model; with a teacher and no "
+                                 "model use --rule-writer induce")
         self.memory = (ProceduralMemory.load(self.out) if (self.out / "rules").is_dir()
                        else ProceduralMemory())
         self.memory.path = self.out
         self._task = ""
-        self.world = WorldKnowledge.load(self.out / "world_knowledge.json",
-                                         oracle=llm_oracle(self.call, lambda: self._task))
+        self.world = WorldKnowledge.load(
+            self.out / "world_knowledge.json",
+            oracle=llm_oracle(self.call, lambda: self._task) if self.call else None)
+        self.history = DecisionHistory(self.out / "decisions.jsonl")
+        self.inducer = (Inducer(self.memory, settings.curriculum, self.out / "induced.json")
+                        if settings.rule_writer == "induce" else None)
         self.end_conditions: dict[str, str] = dict(self.state.get("end_conditions", {}))
 
     # ------------------------------------------------------------ checkpoint
@@ -153,10 +184,14 @@ class Bootstrap:
     def run(self) -> dict[str, Any]:
         s = self.settings
         families = s.curriculum
+        teacher = RulesTeacher(s.teacher) if s.teacher else None
         source = LearningSource(self.call, families, learn=True,
                                 end_conditions=self.end_conditions, scale=s.scale,
                                 max_revisions=s.max_revisions, log=self.log,
-                                descriptions=s.descriptions)
+                                descriptions=s.descriptions, rule_writer=s.rule_writer,
+                                chooser=teacher.choose if teacher else None,
+                                chooser_name=teacher.name if teacher else "",
+                                history=self.history, inducer=self.inducer)
         self._save_state()  # the folder says what run it holds from the first moment
         if self.state["episodes"]:
             self.progress(f"resuming {self.out}: {len(self.state['episodes'])} episodes "
@@ -167,7 +202,7 @@ class Bootstrap:
                 continue
             if not status.get("result"):
                 self._train_family(fi, family, source)
-            if s.critic:
+            if s.critic and self.call is not None:
                 self._critic(family, families)
         return self.summary()
 
@@ -176,40 +211,50 @@ class Bootstrap:
         done = [e for e in self.state["episodes"] if e["family"] == family]
         # A run killed between an episode's checkpoint and the family's result resumes
         # here: an attempt already on record may have met the criterion.
-        result = "learned" if any(e["llm_calls"] == 0 and e["ended_by"] == "done"
-                                  for e in done) else "budget"
-        first = s.max_attempts + 1 if result == "learned" else len(done) + 1
+        result = "learned" if any(e.get("decisions", e["llm_calls"]) == 0
+                                  and e["ended_by"] in ("done", "quit") for e in done) \
+            else "budget"
+        first = (s.max_attempts + 1 if result == "learned" and not s.teacher
+                 else len(done) + 1)
         for attempt in range(first, s.max_attempts + 1):
             seed = episode_seed(s.seed, fi, attempt)
             self.env.reset(s.scene, seed)
-            task = fill_family(family, self.env.world_state(), random.Random(seed))
+            absent = absent_attempt(family, attempt)
+            task = fill_family(family, self.env.world_state(), random.Random(seed),
+                               absent=absent)
             self._task = task
-            self.call.take_usage()  # an episode's token counts start from zero
+            if self.call is not None:
+                self.call.take_usage()  # an episode's token counts start from zero
             before = len(self.memory)
             self.progress(f"[{fi + 1}/{len(s.curriculum)} {family}] attempt {attempt}/"
                           f"{s.max_attempts}: {task}")
             ep = run_episode(self.env, s.scene, task, self.memory, world=self.world,
                              source=source, seed=seed, agent_seed=seed,
+                             supervisor=source.supervise if s.teacher else None,
                              max_steps=s.max_steps, learn_utilities=True,
                              end_conditions=self.end_conditions,
                              on_step=lambda r, a=attempt, t=task: self._on_step(family, a, t, r))
             rec = EpisodeRecord(family, attempt, task, ep.ended_by, ep.steps, ep.llm_calls,
                                 ep.prompt_tokens, ep.completion_tokens, round(ep.seconds, 2),
-                                ep.success, len(self.memory) - before, len(self.memory))
+                                ep.success, len(self.memory) - before, len(self.memory),
+                                ep.decisions)
             self.state["episodes"].append(asdict(rec))
             self._save_state()
-            self.progress(f"    {ep.ended_by} in {ep.steps} steps, {ep.llm_calls} LLM calls, "
+            self.progress(f"    {ep.ended_by} in {ep.steps} steps, {ep.decisions} decided by "
+                          f"{'the teacher' if s.teacher else 'the model'}, "
+                          f"{ep.llm_calls} LLM calls, "
                           f"{ep.prompt_tokens + ep.completion_tokens} tokens, "
                           f"{rec.rules_learned} rules learned ({rec.rules_total} in all), "
                           + ("no goal checker" if ep.success is None else
                              f"goal {'reached' if ep.success else 'not reached'}"))
-            if ep.llm_calls == 0 and ep.ended_by == "done":
+            if ep.decisions == 0 and ep.ended_by == ("quit" if absent else "done"):
                 result = "learned"
-                break
+                if not s.teacher:  # a teacher costs nothing: every attempt is run
+                    break
         self.state["families"][family] = {"result": result}
         self._save_state()
         if result == "budget":
-            self.progress(f"    {family}: no attempt finished without the LLM within "
+            self.progress(f"    {family}: no attempt finished on the rules alone within "
                           f"{s.max_attempts} attempts")
 
     def _on_step(self, family: str, attempt: int, task: str, r) -> None:

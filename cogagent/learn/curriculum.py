@@ -97,13 +97,24 @@ def named_by_id(family: str, slot: str) -> bool:
     return slot == "receptacle" and family.lower().startswith("explore")
 
 
-def fill_family(family: str, world: WorldState, rng: random.Random) -> str:
+def absent_types(world: WorldState) -> list[str]:
+    """Pickupable catalog types of which the scene has nothing: targets of a find task
+    whose right ending is `quit` (as the evaluation's absent target)."""
+    here = {catalog.normalize_type(t) for t, _p, _s in world.objects.values()}
+    return sorted(t for t, props in catalog.OBJECT_TYPES.items()
+                  if props.pickupable and catalog.normalize_type(t) not in here)
+
+
+def fill_family(family: str, world: WorldState, rng: random.Random, *,
+                absent: bool = False) -> str:
     """A task instance of `family` that can be achieved in `world`.
 
     `<receptacle>` of an explore family is a receptacle id (one place is explored);
     elsewhere a receptacle is named by its type, as the paper's tasks do. `<object>` is a
     type present in the scene: sliceable for slice families, pickupable otherwise; a
     pick-and-place destination accepts the object and is not where it lies already.
+    `absent`: the object is a type the scene lacks (a find task that cannot be achieved,
+    whose right ending is `quit`).
     """
     slots = SLOT_RE.findall(family)
     if not slots:
@@ -114,6 +125,8 @@ def fill_family(family: str, world: WorldState, rng: random.Random) -> str:
     if "object" in slots:
         want = [t for t in types if (_props(t).sliceable if fam.startswith("slice")
                                      else _props(t).pickupable)]
+        if absent:
+            want = absent_types(world)
         if not want:
             raise ValueError(f"the scene has no object to pose {family!r} on")
         values["object"] = rng.choice(want)

@@ -13,12 +13,21 @@ default the paper's families' ones), so the baseline and the learner see one pro
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from copy import deepcopy
+
 from ..engine.agent import Decision, DecisionRequest
 from .caller import ModelCaller
 from .curriculum import load_descriptions
+from .history import DecisionHistory, DecisionRecord
+from .induce import Inducer, check_history
 from .log import RunLog
 from .rulegen import DEFAULT_MAX_REVISIONS, family_of, write_rule
 from .selection import select_action
+
+RULE_WRITERS = ("llm", "induce")
+"""Who writes a rule from a decision: the model (the paper's two steps) or induction
+from the decisions (`induce`, no model call)."""
 
 
 def _history(request: DecisionRequest) -> list[tuple[str, str]]:
@@ -31,11 +40,29 @@ def _usage_decision(call: ModelCaller, **kwargs) -> Decision:
                     completion_tokens=u.completion_tokens, **kwargs)
 
 
+Chooser = Callable[[DecisionRequest], tuple[str, str, list[str]] | None]
+"""A decider other than the model (a rules teacher): (option, why, every acceptable
+option) or None for no answer."""
+
+
 class LearningSource:
-    def __init__(self, call: ModelCaller, families: list[str], *, learn: bool = True,
+    """Decisions from the model (or `chooser`, e.g. a rules teacher) and, when learning,
+    a rule from each decision by `rule_writer`. With a `history`, every decision is
+    recorded, and a rule the model wrote is kept only if it agrees with the family's
+    recorded decisions (induced rules are built to)."""
+
+    def __init__(self, call: ModelCaller | None, families: list[str], *, learn: bool = True,
                  end_conditions: dict[str, str] | None = None, scale: float = 1.0,
                  max_revisions: int = DEFAULT_MAX_REVISIONS, log: RunLog | None = None,
-                 descriptions: dict[str, str] | None = None):
+                 descriptions: dict[str, str] | None = None, rule_writer: str = "llm",
+                 chooser: Chooser | None = None, chooser_name: str = "",
+                 history: DecisionHistory | None = None, inducer: Inducer | None = None):
+        if rule_writer not in RULE_WRITERS:
+            raise ValueError(f"unknown rule writer {rule_writer!r}; choose one of "
+                             f"{', '.join(RULE_WRITERS)}")
+        if call is None and (chooser is None or (learn and rule_writer == "llm")):
+            raise ValueError("without a model, decisions need a teacher and rules the "
+                             "induce writer")
         self.call = call
         self.families = families
         self.descriptions = load_descriptions() if descriptions is None else descriptions
@@ -43,37 +70,111 @@ class LearningSource:
         self.end_conditions = end_conditions if end_conditions is not None else {}
         self.scale = scale
         self.max_revisions = max_revisions
-        self.log = log if log is not None else call.log
+        self.log = log if log is not None else (call.log if call is not None else RunLog())
+        self.rule_writer = rule_writer
+        self.chooser = chooser
+        self.chooser_name = chooser_name or ("model" if call is None else
+                                             call.backend.config.id)
+        self.history = history if history is not None else DecisionHistory()
+        self.inducer = inducer
         self.outcomes: list[str] = []
+        self._pending: list[DecisionRecord] = []
 
-    def __call__(self, request: DecisionRequest) -> Decision:
-        choice = select_action(self.call, request, _history(request), self.end_conditions,
-                               self.descriptions, scale=self.scale)
-        if choice is None:
-            return _usage_decision(self.call, action="", end="no_reply",
-                                   purpose="the model's action selection broke its format "
-                                   "on every attempt")
+    def _decision(self, **kwargs) -> Decision:
+        if self.call is None:
+            return Decision(**kwargs)
+        return _usage_decision(self.call, **kwargs)
+
+    def __call__(self, request: DecisionRequest) -> Decision | None:
+        self._mark_failures(request)
+        messages = None
+        acceptable: list[str] = []
+        if self.chooser is not None:
+            got = self.chooser(request)
+            if got is None:
+                return None
+            option, purpose, acceptable = got
+        else:
+            assert self.call is not None
+            choice = select_action(self.call, request, _history(request), self.end_conditions,
+                                   self.descriptions, scale=self.scale)
+            if choice is None:
+                return self._decision(action="", end="no_reply",
+                                      purpose="the model's action selection broke its "
+                                      "format on every attempt")
+            option, purpose, messages = choice.option, choice.purpose, choice.messages
         production = None
         if self.learn:
-            sit = request.situation
-            family = family_of(sit.task, self.families)
-            outcome = write_rule(self.call, choice.messages, sit, choice.option, family,
-                                 sorted(set(self.families) | set(request.agent.memory
-                                                                  .families())),
-                                 request.agent.memory, scale=self.scale,
-                                 max_revisions=self.max_revisions,
-                                 provenance={"reason": request.reason},
-                                 legal=request.options)
-            self.outcomes.append(outcome.status)
-            self.log.event(f"rule_{outcome.status}", task=sit.task, family=family,
-                           action=choice.option, english=outcome.english,
-                           errors=outcome.errors,
-                           rule=outcome.production.source_text() if outcome.production
-                           else None)
-            if outcome.status == "learned":
-                production = outcome.production
-        return _usage_decision(self.call, action=choice.option, purpose=choice.purpose,
-                               production=production)
+            production = self._learn(request, option, messages, acceptable)
+        return self._decision(action=option, purpose=purpose, production=production)
+
+    def supervise(self, request: DecisionRequest, action: str) -> Decision | None:
+        """The teacher's check of the action a rule chose (an agent Supervisor): None when
+        it is one the teacher would take, else the teacher's decision, learned from like
+        any other (the rule that chose wrongly is specialised or removed)."""
+        assert self.chooser is not None
+        got = self.chooser(request)
+        if got is None or action in got[2]:
+            return None
+        return self(request)
+
+    def _mark_failures(self, request: DecisionRequest) -> None:
+        """A decision whose action then failed in the environment is no evidence
+        against a rule (the robot knew less than the environment)."""
+        hist = request.agent.history
+        for rec in list(self._pending):
+            if rec.step <= len(hist):
+                self._pending.remove(rec)
+                if not hist[rec.step - 1].success:
+                    self.history.mark_failed(rec)
+
+    def _record(self, request: DecisionRequest, option: str, family: str,
+                acceptable: list[str]) -> DecisionRecord:
+        sit = request.situation
+        rec = DecisionRecord(family, sit.task, option, list(request.options),
+                             list(request.blacklisted), deepcopy(sit.env),
+                             list(sit.previous_tasks), self.chooser_name,
+                             len(request.agent.history) + 1, acceptable=acceptable)
+        if self.history.add(rec):
+            self._pending = [r for r in self._pending if r.step < rec.step] + [rec]
+        return rec
+
+    def _learn(self, request: DecisionRequest, option: str, messages,
+               acceptable: list[str]):
+        sit = request.situation
+        family = family_of(sit.task, self.families)
+        rec = self._record(request, option, family, acceptable)
+        if self.rule_writer == "induce":
+            assert self.inducer is not None
+            for ev in self.inducer.learn(rec, self.history.records,
+                                         {"decided_by": self.chooser_name,
+                                          "reason": request.reason}):
+                self.outcomes.append(ev.kind)
+                self.log.event(f"rule_{ev.kind}", task=sit.task, family=family,
+                               action=option, rule_name=ev.rule, detail=ev.detail,
+                               rule=ev.text or None)
+            return None
+        assert self.call is not None and messages is not None
+        outcome = write_rule(self.call, messages, sit, option, family,
+                             sorted(set(self.families) | set(request.agent.memory
+                                                              .families())),
+                             request.agent.memory, scale=self.scale,
+                             max_revisions=self.max_revisions,
+                             provenance={"reason": request.reason},
+                             legal=request.options)
+        if outcome.status == "learned" and outcome.production is not None:
+            against = check_history(outcome.production, self.history.records, rec)
+            if against is not None:
+                outcome.status = "rejected"
+                outcome.errors.append(f"fires with {outcome.production.apply()!r} where "
+                                      f"{against.action!r} was chosen ({against.task!r}, "
+                                      f"step {against.step})")
+        self.outcomes.append(outcome.status)
+        self.log.event(f"rule_{outcome.status}", task=sit.task, family=family,
+                       action=option, english=outcome.english, errors=outcome.errors,
+                       rule=outcome.production.source_text() if outcome.production
+                       else None)
+        return outcome.production if outcome.status == "learned" else None
 
 
 class ActionOnlySource:
