@@ -36,6 +36,14 @@ def write_text(path: str | Path, text: str) -> None:
         raise
 
 
+def remove_stale_temps(folder: str | Path) -> None:
+    """Delete the temporary files write_text leaves when killed before its rename
+    (`.NAME.XXXX.tmp`); for a process that owns the folder, at its start."""
+    for p in Path(folder).rglob(".*.tmp"):
+        if p.is_file():
+            p.unlink(missing_ok=True)
+
+
 def write_json(path: str | Path, data: Any) -> None:
     write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 

@@ -113,27 +113,6 @@ def test_interrupted_between_episodes_resumes_to_the_same_result(reference, tmp_
         len(TokenLedger.load(reference / "ledger.jsonl").entries)
 
 
-def test_killed_inside_an_episode_keeps_what_it_learned(reference, tmp_path):
-    """Killed after the second model-chosen step (the recording's first rule is learned
-    there): the episode is not checkpointed, but the rule learned in it, and the calls it
-    cost, are on disk, and a new run starts from them.
-    (Resuming then asks the model other questions than the recording holds, since the
-    rule now applies; so the resumed run itself is not replayed here.)"""
-    out = tmp_path / "c"
-    with pytest.raises(Stop):
-        run(out, stop_at("(LLM)", 2))  # printed after each model-chosen step
-    assert episodes(out) == []
-    spent = TokenLedger.load(out / "ledger.jsonl").entries
-    assert spent and spent[0].purpose == "action_selection"
-    learned = [json.loads(x) for x in (out / "logs/events.jsonl").read_text().splitlines()
-               if '"rule_learned"' in x]
-    on_disk = rules(out)
-    assert len(on_disk) == len(learned) >= 1
-    again = Bootstrap(out, backend(), settings())
-    assert set(again.memory.productions) == set(on_disk)
-    assert again.state["episodes"] == []
-
-
 def test_a_folder_of_another_run_is_refused(reference):
     other = settings()
     other.seed = 7

@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -436,3 +437,140 @@ def test_an_eval_folder_refuses_another_or_an_edited_kitchen(tmp_path):
     assert "other settings (world_hash)" in last
     last = assert_one_line_error([*args[:2], "train_kitchen", *args[3:]])
     assert "other settings (world_hash)" in last
+
+
+# ------------------------------------------------- a killed run never counts twice
+CURRICULUM = DATA / "bootstrap" / "curriculum.txt"
+TEACHER_ARGS = ["--teacher", "handwritten", "--rule-writer", "induce", "--max-attempts", "2",
+                "--max-steps", "30", "--curriculum", str(CURRICULUM)]
+"""A bootstrap that needs no model: the hand-written rules decide, the inducer writes."""
+
+
+def teacher_run(out: Path, stop_after_step: int | None = None) -> None:
+    from cogagent.learn.bootstrap import Bootstrap, Settings
+    from cogagent.learn.curriculum import load_curriculum, load_descriptions
+
+    class Killed(Exception):
+        pass
+
+    s = Settings(scene="train_kitchen", curriculum=load_curriculum(CURRICULUM), seed=0,
+                 max_attempts=2, max_steps=30, descriptions=load_descriptions(CURRICULUM),
+                 teacher="handwritten", rule_writer="induce")
+    b = Bootstrap(out, None, s)
+    steps = [0]
+    on_step = b._on_step
+
+    def counting(*args) -> None:
+        on_step(*args)
+        steps[0] += 1
+        if steps[0] == stop_after_step:
+            raise Killed  # after the step's learning is on disk, before the checkpoint
+
+    b._on_step = counting  # type: ignore[method-assign]
+    try:
+        b.run()
+    except Killed:
+        pass
+
+
+def learned(out: Path) -> dict:
+    """What a bootstrap folder knows, which a rerun after a kill must not count twice."""
+    state = json.loads((out / "state.json").read_text())
+    return {"episodes": [{k: v for k, v in e.items() if k != "seconds"}
+                         for e in state["episodes"]],
+            "families": state["families"],
+            "rules": sorted(p.read_text() for p in (out / "rules").glob("*.rule")),
+            **{f: json.loads((out / f).read_text()) if (out / f).exists() else {} for f in
+               ("utilities.json", "world_knowledge.json", "end_conditions.json")}}
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("uninterrupted")
+    teacher_run(out)
+    return learned(out)
+
+
+@pytest.mark.parametrize("step", [1, 2, 3, 5, 9, 14, 20])
+def test_a_run_killed_inside_an_episode_ends_as_an_uninterrupted_one(uninterrupted, tmp_path,
+                                                                      step):
+    teacher_run(tmp_path / "b", stop_after_step=step)
+    assert learned(tmp_path / "b") != uninterrupted  # it was stopped before the end
+    teacher_run(tmp_path / "b")
+    assert learned(tmp_path / "b") == uninterrupted
+
+
+def test_kill_9_at_any_moment_then_a_rerun_ends_as_an_uninterrupted_one(uninterrupted,
+                                                                        tmp_path):
+    exe = shutil.which("cogagent")
+    cmd = [exe] if exe else [sys.executable, "-m", "cogagent.cli"]
+    for i, delay in enumerate((0.6, 0.8, 1.0)):
+        out = tmp_path / f"k{i}"
+        args = [*cmd, "bootstrap", "--out", str(out), *TEACHER_ARGS]
+        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            proc.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        r = subprocess.run(args, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert learned(out) == uninterrupted
+        assert not list(out.rglob("*.tmp"))
+
+
+def test_temporary_files_left_by_a_kill_are_removed(tmp_path):
+    out = tmp_path / "t"
+    teacher_run(out)
+    (out / "rules" / ".x.rule.abc123.tmp").write_text("half a rule")
+    (out / ".state.json.def456.tmp").write_text("{")
+    state = json.loads((out / "state.json").read_text())
+    teacher_run(out)  # finished: it only cleans up
+    assert not list(out.rglob("*.tmp"))
+    assert json.loads((out / "state.json").read_text()) == state
+
+
+def test_eval_workers_die_with_their_parent():
+    """kill -9 of `eval --workers N` left its workers running their episodes (each with a
+    model loaded); they now exit within a second or so."""
+    script = ("import os, sys, time\n"
+              "from cogagent.evaluation.execute import worker_pool\n"
+              "pool = worker_pool(1)\n"
+              "print(pool.submit(os.getpid).result(), flush=True)\n"
+              "pool.submit(time.sleep, 60)\n"
+              "time.sleep(60)\n")
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        worker = int(parent.stdout.readline())
+    finally:
+        parent.kill()
+        parent.wait()
+
+    def alive(pid: int) -> bool:
+        try:
+            status = Path(f"/proc/{pid}/status").read_text()
+        except FileNotFoundError:
+            return False
+        return "\nState:\tZ" not in status  # a zombie has exited
+
+    deadline = time.monotonic() + 10
+    while alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not alive(worker)
+
+
+@pytest.mark.parametrize("learned", [
+    {"rules": {"../../escape.rule": "x"}, "files": {}, "appended": {}},
+    {"rules": {}, "files": {"../escape.json": "x"}, "appended": {}},
+    {"rules": {}, "files": {}, "appended": {"state.json": 0}},
+    {"rules": []},
+])
+def test_a_checkpoint_that_would_write_outside_its_files_is_refused(tmp_path, learned):
+    out = tmp_path / "t"
+    teacher_run(out)
+    state = json.loads((out / "state.json").read_text())
+    (out / "state.json").write_text(json.dumps({**state, "learned": learned}))
+    last = assert_one_line_error(["bootstrap", "--out", str(out), *TEACHER_ARGS])
+    assert "not a checkpoint cogagent wrote" in last
+    assert not (tmp_path / "escape.rule").exists() and not (tmp_path / "escape.json").exists()

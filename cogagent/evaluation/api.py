@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..atomic import write_json, write_text
+from ..atomic import remove_stale_temps, write_json, write_text
 from . import protocol as proto
 from .execute import (
     EvalSettings,
@@ -230,6 +230,7 @@ def evaluate(req: EvalRequest, progress: ProgressFn | None = None,
     specs, settings, meta = plan(req, log)
     out = Path(req.out)
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(out)
     if req.replay:
         settings = EvalSettings(**{**settings.__dict__,
                                    "replay": _replay_file(req.replay, out)})

@@ -16,6 +16,8 @@ import inspect
 import json
 import multiprocessing
 import os
+import threading
+import time
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -282,6 +284,24 @@ def _work(spec_d: dict[str, Any], settings_d: dict[str, Any]) -> dict:
 ProgressFn = Callable[[int, int, dict, bool], None]
 
 
+def _die_with_parent(parent: int) -> None:
+    """A worker's initializer: exit once the evaluation that started it is gone (killed
+    with -9 it cannot say so), instead of finishing an episode, a model loaded, for no one."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """Spawned worker processes that end with this one."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(
+        "spawn"), initializer=_die_with_parent, initargs=(os.getpid(),))
+
+
 def run_episodes(specs: Sequence[EpisodeSpec], settings: EvalSettings, *, workers: int = 1,
                  progress: ProgressFn | None = None) -> list[dict]:
     """Every spec's record, in the order of `specs`; finished ones are read back, the
@@ -317,9 +337,8 @@ def run_episodes(specs: Sequence[EpisodeSpec], settings: EvalSettings, *, worker
         finally:
             release_worker()
         return [done[k] for k in keys]
-    ctx = multiprocessing.get_context("spawn")
     sd = asdict(settings)
-    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
+    with worker_pool(min(workers, len(todo))) as pool:
         pending: set[Future] = {pool.submit(_work, s.to_dict(), sd) for s in todo}
         try:
             while pending:

@@ -14,21 +14,24 @@ Output folder (also a rules folder `cogagent run --rules DIR` reads):
     logs/llm.jsonl                 every exchange: messages, reply, tokens
     logs/events.jsonl              rules learned / discarded / removed / modified
     logs/steps.jsonl               every step of every episode
-    state.json                     the checkpoint: settings and finished episodes
+    state.json                     the checkpoint: settings, finished episodes, and
+                                   what the learner had written by then
 Re-running on the same folder resumes; a killed run loses at most the episode in
-progress (rules and facts learned in it are already on disk).
+progress: what it learned is rolled back to the last checkpoint and the episode runs
+again, so no utility update counts twice.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import random
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..atomic import write_json
+from ..atomic import remove_stale_temps, write_json, write_text
 from ..backends import Backend, TokenLedger
 from ..engine.episode import run_episode
 from ..knowledge.world import WorldKnowledge
@@ -49,6 +52,10 @@ from .sources import LearningSource
 from .teacher import RulesTeacher
 
 STATE_VERSION = 1
+LEARNED_FILES = ("utilities.json", "world_knowledge.json", "induced.json")
+"""Rewritten as the learner learns, inside an episode; rolled back with the rule files."""
+APPENDED_FILES = ("decisions.jsonl",)
+"""Appended to inside an episode; cut back to the checkpoint's length."""
 
 
 class BootstrapError(RuntimeError):
@@ -116,6 +123,23 @@ ABSENT_EVERY = 3
 with `quit` is learned too (the evaluation poses one absent target in five)."""
 
 
+_NOTHING_LEARNED: dict[str, dict] = {"rules": {}, "files": {}, "appended": {}}
+
+
+def _is_learned(x: Any) -> bool:
+    """Whether a checkpoint's `learned` is what Bootstrap._learned writes: file names
+    the roll-back may write are rule files of rules/ and the named files, nothing else
+    (a downloaded folder's state.json must not write anywhere)."""
+    return (isinstance(x, dict) and set(x) == set(_NOTHING_LEARNED)
+            and all(isinstance(x[k], dict) for k in x)
+            and all(isinstance(n, str) and n.endswith(".rule") and Path(n).name == n
+                    and isinstance(t, str) for n, t in x["rules"].items())
+            and all(n in LEARNED_FILES and (t is None or isinstance(t, str))
+                    for n, t in x["files"].items())
+            and all(n in APPENDED_FILES and isinstance(t, int) and not isinstance(t, bool)
+                    for n, t in x["appended"].items()))
+
+
 def absent_attempt(family: str, attempt: int) -> bool:
     return family.lower().startswith("find") and attempt % ABSENT_EVERY == 0
 
@@ -134,8 +158,10 @@ class Bootstrap:
         self.progress = progress
         self.env = env or KitchenSim()
         self.out.mkdir(parents=True, exist_ok=True)
+        remove_stale_temps(self.out)
         self.state_path = self.out / "state.json"
         self.state = self._load_state()
+        self._roll_back()
         self.log = RunLog(self.out / "logs")
         self.ledger = TokenLedger(self.out / "ledger.jsonl", run=str(self.out.name))
         self.call = ModelCaller(backend, self.ledger, self.log) if backend is not None \
@@ -168,6 +194,9 @@ class Bootstrap:
                 or not isinstance(state.get("families"), dict):
             raise BootstrapError(f"{self.state_path}: not a checkpoint cogagent wrote; use "
                                  "another --out folder")
+        if not _is_learned(state.get("learned", _NOTHING_LEARNED)):
+            raise BootstrapError(f"{self.state_path}: not a checkpoint cogagent wrote; use "
+                                 "another --out folder")
         if state.get("settings") != self.settings.identity():
             raise BootstrapError(
                 f"{self.out} holds a bootstrap with other settings "
@@ -175,8 +204,44 @@ class Bootstrap:
                 f"--scene/--model/--curriculum/--seed to resume it")
         return state
 
+    def _learned(self) -> dict[str, Any]:
+        """What the learner has written by now: the rule files and LEARNED_FILES by
+        content, APPENDED_FILES by length."""
+        rules = self.out / "rules"
+        return {"rules": {f.name: f.read_text(encoding="utf-8")
+                          for f in sorted(rules.glob("*.rule"))} if rules.is_dir() else {},
+                "files": {n: (self.out / n).read_text(encoding="utf-8")
+                          if (self.out / n).is_file() else None for n in LEARNED_FILES},
+                "appended": {n: (self.out / n).stat().st_size if (self.out / n).is_file()
+                             else 0 for n in APPENDED_FILES}}
+
+    def _roll_back(self) -> None:
+        """Put what the learner wrote back as the last checkpoint left it: an episode
+        killed since then wrote what it learned (rules, utility updates, facts, decisions),
+        and it runs again from its start, so keeping that would count it twice."""
+        learned = self.state.get("learned")
+        if learned is None:  # a fresh folder, or one checkpointed before this was kept
+            return
+        rules = self.out / "rules"
+        for f in rules.glob("*.rule") if rules.is_dir() else []:
+            if f.name not in learned["rules"]:
+                f.unlink()
+        for name, text in learned["rules"].items():
+            write_text(rules / name, text)
+        for name, text in learned["files"].items():
+            if text is None:
+                (self.out / name).unlink(missing_ok=True)
+            else:
+                write_text(self.out / name, text)
+        for name, size in learned["appended"].items():
+            f = self.out / name
+            if f.is_file() and f.stat().st_size > size:
+                os.truncate(f, size)
+
     def _save_state(self) -> None:
         self.state["end_conditions"] = self.end_conditions
+        self.memory.save_utilities()
+        self.state["learned"] = self._learned()
         write_json(self.state_path, self.state)
         write_json(self.out / "end_conditions.json", self.end_conditions)
 
