@@ -10,6 +10,7 @@ import click
 from .sim.kitchen import KitchenSim
 from .sim.scene_file import Scene, SceneError, load_scene, load_scene_file, shipped_scenes
 from .sim.types import Observation
+from .terminal import safe
 
 
 @click.command()
@@ -39,7 +40,7 @@ def scenes(as_json: bool, check: str | None) -> None:
         click.echo(json.dumps(out, indent=2))
         return
     for sc in out:
-        click.echo(f"{sc['name']}: {sc['description']}")
+        click.echo(f"{safe(sc['name'])}: {safe(sc['description'])}")
         click.echo(f"  receptacles ({len(sc['receptacles'])}): "
                    + ", ".join(r["id"] for r in sc["receptacles"]))
         click.echo(f"  objects ({len(sc['objects'])}): "

@@ -574,3 +574,42 @@ def test_a_checkpoint_that_would_write_outside_its_files_is_refused(tmp_path, le
     last = assert_one_line_error(["bootstrap", "--out", str(out), *TEACHER_ARGS])
     assert "not a checkpoint cogagent wrote" in last
     assert not (tmp_path / "escape.rule").exists() and not (tmp_path / "escape.json").exists()
+
+
+def test_a_model_that_always_breaks_the_format_stops_the_bootstrap(tmp_path):
+    """It used to end with exit 0 and every family marked finished."""
+    from cogagent.backends import Completion, GenerationParams
+    from cogagent.backends.base import complete_validated
+    from cogagent.backends.config import parse_config
+
+    from cogagent.learn.bootstrap import Bootstrap, BootstrapError, Settings
+    from cogagent.learn.curriculum import load_curriculum
+
+    class Garbage:
+        config = parse_config({"id": "garbage", "backend": "replay"}, "test")
+
+        def complete(self, messages, constraint=None, params=None):
+            return complete_validated(
+                lambda m, c, p: Completion("no sections here", 5, 3, None, 0.0, "stop",
+                                           "garbage"),
+                messages, constraint, params or GenerationParams())
+
+    s = Settings(scene="train_kitchen", model="garbage", seed=0, max_attempts=2, max_steps=5,
+                 curriculum=load_curriculum(CURRICULUM))
+    with pytest.raises(BootstrapError, match="replies broke the format"):
+        Bootstrap(tmp_path / "g", Garbage(), s).run()
+    state = json.loads((tmp_path / "g" / "state.json").read_text())
+    assert state["families"] == {}
+    assert [e["ended_by"] for e in state["episodes"]] == ["no_reply", "no_reply"]
+
+
+def test_control_characters_in_a_kitchen_file_are_escaped_on_the_terminal(tmp_path):
+    from cogagent.sim.scene_file import shipped_scenes
+
+    kitchen = tmp_path / "k.json"
+    data = json.loads(shipped_scenes()["test_kitchen"].read_text())
+    kitchen.write_text(json.dumps({**data, "name": "k\x1b[2J",
+                                   "description": "\x1b]0;PWNED\x07 a kitchen"}))
+    code, out = invoke(["scenes", "--check", str(kitchen)])
+    assert code == 0 and "\x1b" not in out and "\x07" not in out
+    assert "k\\x1b[2J: \\x1b]0;PWNED\\x07 a kitchen" in out

@@ -316,6 +316,12 @@ class Bootstrap:
                 result = "learned"
                 if not s.teacher:  # a teacher costs nothing: every attempt is run
                     break
+        eps = [e for e in self.state["episodes"] if e["family"] == family]
+        if eps and all(e["ended_by"] == "no_reply" for e in eps):
+            raise BootstrapError(
+                f"every attempt at {family!r} ended because the model's replies broke the "
+                f"format each time it was asked; nothing can be learned from this model "
+                f"(try it with `cogagent models check {s.model}`)")
         self.state["families"][family] = {"result": result}
         self._save_state()
         if result == "budget":
