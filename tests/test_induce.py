@@ -1,0 +1,161 @@
+"""The induce rule writer, the decision history and the history check, on decisions made
+by hand (states written out as the agent would know them), with no model."""
+
+from __future__ import annotations
+
+import re
+
+from cogagent.knowledge.environment import (
+    EnvironmentKnowledge,
+    ObjectKnowledge,
+    ReceptacleKnowledge,
+    knowledge_from_dict,
+    knowledge_to_dict,
+)
+from cogagent.learn.history import DecisionHistory, DecisionRecord
+from cogagent.learn.induce import Inducer, check_history
+from cogagent.productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX
+from cogagent.productions.memory import ProceduralMemory
+from cogagent.productions.rule_lang import compile_rules
+
+EXPLORE = "explore a/an <receptacle>"
+FIND = "find a/an <object>"
+FAMILIES = [EXPLORE, FIND]
+ID_RE = re.compile(r"[A-Za-z]+_[0-9a-f]{8}")
+
+
+def knowledge(at=None, recs=(), objs=(), gripper=None) -> EnvironmentKnowledge:
+    """recs: (id, type, x, openable, is_open, explored, contents);
+    objs: (id, type, location, visible)."""
+    k = EnvironmentKnowledge()
+    for rid, rtype, x, openable, is_open, explored, contents in recs:
+        k.receptacles[rid] = ReceptacleKnowledge(rid, rtype, (float(x), 0.0, 0.0), openable,
+                                                 is_open, explored, set(contents))
+    for oid, otype, loc, visible in objs:
+        k.objects[oid] = ObjectKnowledge(oid, otype, loc, pickupable=True, visible=visible)
+    k.location, k.gripper = at, gripper
+    if at is not None:
+        k.position = k.receptacles[at].position
+    return k
+
+
+def options(k: EnvironmentKnowledge, *extra: str) -> list[str]:
+    out = [f"{MOTOR_PREFIX}move to {r}" for r in k.receptacles if r != k.location]
+    if k.location and k.receptacles[k.location].openable and \
+            not k.receptacles[k.location].is_open:
+        out.append(f"{MOTOR_PREFIX}open {k.location}")
+    return [*out, *extra, DONE, QUIT]
+
+
+def decision(family, task, action, k, *extra) -> DecisionRecord:
+    return DecisionRecord(family, task, action, options(k, *extra), [], k, decided_by="test")
+
+
+CAB_A = ("Cabinet_aaaaaaaa", "Cabinet", 1, True, False, 0, ())
+CAB_B = ("Cabinet_bbbbbbbb", "Cabinet", 2, True, False, 0, ())
+FRIDGE = ("Fridge_cccccccc", "Fridge", 3, True, False, 0, ())
+
+
+def learn_all(decisions: list[DecisionRecord]) -> tuple[Inducer, ProceduralMemory, list]:
+    memory = ProceduralMemory()
+    ind = Inducer(memory, FAMILIES)
+    hist = DecisionHistory()
+    events = []
+    for d in decisions:
+        hist.add(d)
+        events += ind.learn(d, hist.records)
+    return ind, memory, events
+
+
+def test_two_decisions_of_one_shape_generalise_into_one_rule_that_names_no_id():
+    d1 = decision(EXPLORE, "explore a/an Cabinet_aaaaaaaa",
+                  f"{MOTOR_PREFIX}move to Cabinet_aaaaaaaa", knowledge(None, [CAB_A, FRIDGE]))
+    d2 = decision(EXPLORE, "explore a/an Fridge_cccccccc",
+                  f"{MOTOR_PREFIX}move to Fridge_cccccccc",
+                  knowledge("Cabinet_aaaaaaaa", [CAB_A, FRIDGE]))
+    ind, memory, events = learn_all([d1, d2])
+    assert [e.kind for e in events] == ["learned", "generalised"]
+    (rule,) = memory
+    assert rule.rule.action == f"{MOTOR_PREFIX}move to <receptacle>"
+    assert rule.provenance["source"] == "induce" and rule.provenance["decisions"] == 2
+    assert not ID_RE.search(rule.source_text())
+    # it serves a receptacle of a type it never saw chosen, in another state
+    d3 = decision(EXPLORE, "explore a/an Cabinet_bbbbbbbb", "", knowledge(None, [CAB_B]))
+    ok, _ = rule.precondition(ind._sit(d3))
+    assert ok and rule.apply() == f"{MOTOR_PREFIX}move to Cabinet_bbbbbbbb"
+
+
+def test_a_counter_example_specialises_a_rule():
+    # find an apple: nothing seen, so the nearest unexplored receptacle is explored ...
+    k1 = knowledge(None, [CAB_A, CAB_B])
+    d1 = decision(FIND, "find a/an apple", f"{SUBTASK_PREFIX}explore a/an Cabinet_aaaaaaaa",
+                  k1, f"{SUBTASK_PREFIX}{EXPLORE}")
+    # ... and once an apple is in view the task is done, unexplored receptacles or not
+    cab_a = ("Cabinet_aaaaaaaa", "Cabinet", 1, True, True, 2, ("Apple_dddddddd",))
+    k2 = knowledge("Cabinet_aaaaaaaa", [cab_a, CAB_B],
+                   [("Apple_dddddddd", "Apple", "Cabinet_aaaaaaaa", True)])
+    d2 = decision(FIND, "find a/an apple", DONE, k2, f"{SUBTASK_PREFIX}{EXPLORE}")
+    ind, memory, events = learn_all([d1, d2])
+    explore = memory.productions["find_explore_a_an_a1"]
+    assert {e.kind for e in events} >= {"learned"}
+    for d in (d1, d2):  # every rule agrees with every decision
+        for p in memory:
+            assert ind.consistent(p, d, d.key in ind.rules[p.name].support), (p.name, d.action)
+    ok, _ = explore.precondition(ind._sit(d2))
+    assert not ok  # it no longer explores with an apple in view
+    assert "NOT" in explore.source_text()
+
+
+def test_a_rule_with_no_condition_never_survives_a_choice_against_it():
+    k1 = knowledge(None, [CAB_A])
+    d1 = decision(EXPLORE, "explore a/an Cabinet_aaaaaaaa", DONE, k1)
+    d2 = decision(EXPLORE, "explore a/an Cabinet_aaaaaaaa",
+                  f"{MOTOR_PREFIX}move to Cabinet_aaaaaaaa", knowledge(None, [CAB_A, CAB_B]))
+    ind, memory, _events = learn_all([d1, d2])
+    for p in memory:
+        assert p.rule.conditions, p.source_text()
+        for d in (d1, d2):
+            assert ind.consistent(p, d, d.key in ind.rules[p.name].support)
+
+
+def test_the_history_check_rejects_the_recorded_over_general_find_rule():
+    """Qwen's find rule that passed its single-state replay check and then sent the
+    robot back to explored cabinets (examples/rules/bootstrapped/README.md)."""
+    (rule,) = compile_rules('RULE find_move\nFAMILY "find a/an <object>"\n'
+                            "IF fully_explored(<receptacle>)\n"
+                            "THEN motor action: move to <receptacle>\n")
+    explored = ("Cabinet_aaaaaaaa", "Cabinet", 1, True, True, 2, ())
+    own = decision(FIND, "find a/an apple", f"{MOTOR_PREFIX}move to Cabinet_aaaaaaaa",
+                   knowledge(None, [explored, CAB_B]))
+    later = decision(FIND, "find a/an apple", f"{SUBTASK_PREFIX}explore a/an Cabinet_bbbbbbbb",
+                     knowledge("Cabinet_bbbbbbbb", [explored, CAB_B]),
+                     f"{SUBTASK_PREFIX}{EXPLORE}")
+    assert check_history(rule, [own], own) is None  # its own state alone: it passes
+    assert check_history(rule, [own, later], own) is later
+    failed = DecisionRecord(**{**later.__dict__, "failed": True})
+    assert check_history(rule, [own, failed], own) is None  # a failed choice is no evidence
+
+
+def test_the_history_persists_and_a_decision_is_recorded_once(tmp_path):
+    k = knowledge("Cabinet_aaaaaaaa", [CAB_A], [("Apple_dddddddd", "Apple",
+                                                 "Cabinet_aaaaaaaa", True)])
+    assert knowledge_to_dict(knowledge_from_dict(knowledge_to_dict(k))) == knowledge_to_dict(k)
+    path = tmp_path / "decisions.jsonl"
+    h = DecisionHistory(path)
+    d = decision(FIND, "find a/an apple", DONE, k)
+    assert h.add(d) and not h.add(decision(FIND, "find a/an apple", DONE, k))
+    h.mark_failed(d)
+    again = DecisionHistory(path)
+    assert len(again) == 1 and again.records[0].failed and again.records[0].key == d.key
+    # a line cut by a kill is dropped (the decision is made again on resume) ...
+    with path.open("a") as f:
+        f.write('{"family": "find a/an <ob')
+    assert len(DecisionHistory(path)) == 1
+    # ... but a broken line in the middle is an error naming the file and line
+    path.write_text('{"x": 1}\n' + path.read_text())
+    try:
+        DecisionHistory(path)
+    except ValueError as e:
+        assert f"{path}:1" in str(e)
+    else:
+        raise AssertionError("a corrupt decisions file was accepted")
