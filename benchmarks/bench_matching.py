@@ -11,19 +11,28 @@ now; then softmax selection). Rule sets, the hand-written rules (27) plus genera
                 serves many tasks);
   1000/same     generated ones all in the current task's family (worst case: every
                 rule's precondition is evaluated).
+Kitchen size: the hand-written rules' `find a/an apple` in the testing kitchen, and in
+the same kitchen with 10,000 more apples, at the decision that chooses `done`: apples
+in the closed receptacles the robot never opens (a big kitchen, mostly unseen), or on the
+countertops (the robot has seen the ~1,800 in view, and a rule may try each).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import platform
 import statistics
+import tempfile
 import time
+from pathlib import Path
 
 from cogagent.engine.agent import Agent
 from cogagent.productions.memory import ProceduralMemory, ruleset_path
 from cogagent.productions.rule_lang import compile_rules
+from cogagent.sim.catalog import RECEPTACLE_TYPES, accepts
 from cogagent.sim.kitchen import KitchenSim
+from cogagent.sim.scene_file import shipped_scenes
 
 TEMPLATE = """RULE {name}
 FAMILY "{family}"
@@ -51,21 +60,24 @@ def memory_with(total: int, same_family: bool) -> ProceduralMemory:
     return mem
 
 
-def mid_episode_agent(mem: ProceduralMemory) -> tuple[Agent, KitchenSim]:
-    """An agent whose knowledge and task stack are those of a real slicing episode at
-    its last decision in the `slice a/an apple` frame before `done`."""
+def mid_episode_agent(mem: ProceduralMemory, task: str = "slice a/an apple",
+                      scene: str = "test_kitchen", final: bool = False,
+                      seed: int | None = 1) -> tuple[Agent, KitchenSim]:
+    """An agent whose knowledge and task stack are those of a real episode of `task` at
+    its last decision in the task's own frame before `done` (`final`: at the one that
+    chooses `done`); `seed` shuffles where the small objects start."""
     def fresh(max_steps: int) -> tuple[Agent, KitchenSim]:
         env = KitchenSim()
-        obs = env.reset("test_kitchen", 1)
+        obs = env.reset(scene, seed)
         agent = Agent(ProceduralMemory.load(ruleset_path("handwritten")), seed=0,
                       learn_utilities=False)
         agent.memory.path = None
-        agent.run(env, "slice a/an apple", observation=obs, max_steps=max_steps)
+        agent.run(env, task, observation=obs, max_steps=max_steps)
         return agent, env
 
     trace = fresh(200)[0].history
-    last = max(r.step for r in trace if r.stack == "slice a/an apple"
-               and not r.action.startswith("special action"))
+    last = max(r.step for r in trace if r.stack == task
+               and (final or not r.action.startswith("special action")))
     agent, env = fresh(last - 1)
     agent.memory = mem  # same knowledge and task stack; swap in the rule set under test
     return agent, env
@@ -85,6 +97,45 @@ def time_decision(agent: Agent, env: KitchenSim, reps: int, possible: bool = Tru
             agent.select(applicable)
         times.append(time.perf_counter() - t0)
     return times
+
+
+def kitchen_with_apples(folder: Path, extra: int, on_counters: bool) -> str:
+    """The testing kitchen with `extra` more apples spread over its countertops, or over
+    the closed receptacles the robot never opens while it finds an apple."""
+    data = json.loads(shipped_scenes()["test_kitchen"].read_text())
+    agent, _ = mid_episode_agent(ProceduralMemory(), "find a/an apple", final=True,
+                                 seed=None)
+    seen = {r for r, k in agent.situation().env.receptacles.items() if k.explored}
+    places = [r["id"] for r in data["receptacles"] if accepts(r["type"], "Apple") and (
+        r["type"] == "CounterTop" if on_counters else RECEPTACLE_TYPES[r["type"]]
+        and r["id"] not in seen and r["id"] not in data.get("open", []))]
+    data["objects"] += [{"id": f"Apple_{0x10000000 + i:08x}", "type": "Apple",
+                         "in": places[i % len(places)]} for i in range(extra)]
+    path = folder / f"test_kitchen_{extra}_{on_counters}.json"
+    path.write_text(json.dumps({**data, "name": path.stem}))
+    return str(path)
+
+
+def kitchen_rows(reps: int) -> list[tuple]:
+    """(label, objects in the kitchen, objects the robot knows, median ms, max ms,
+    matching alone median ms) for the testing kitchen and for it with 10,000 more apples."""
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        for extra, on_counters in ((0, True), (10_000, False), (10_000, True)):
+            scene = kitchen_with_apples(Path(d), extra, on_counters)
+            mem = ProceduralMemory.load(ruleset_path("handwritten"))
+            mem.path = None
+            agent, env = mid_episode_agent(mem, "find a/an apple", scene, final=True,
+                                           seed=None)
+            time_decision(agent, env, 5)  # warm up
+            t = time_decision(agent, env, reps)
+            m = time_decision(agent, env, reps, possible=False)
+            where = " on the countertops" if on_counters else " where it does not look"
+            rows.append((f"+{extra:,} apples" + (where if extra else ""),
+                         len(env.world_state().objects),
+                         len(agent.situation().env.objects), statistics.median(t) * 1e3,
+                         max(t) * 1e3, statistics.median(m) * 1e3))
+    return rows
 
 
 def main() -> None:
@@ -112,6 +163,14 @@ def main() -> None:
     for label, n, med, mx, cands, alone in rows:
         print(f"| {label} | {n} | {cands} | {med:.3f} | {mx:.3f} | {med / base:.1f}x "
               f"| {alone:.3f} | {med / alone:.2f}x |")
+    rows = kitchen_rows(max(10, args.reps // 10))
+    print("\ntask at the timed step: 'find a/an apple'")
+    print("| kitchen | objects in it | objects known | median ms/step | max ms | vs the "
+          "testing kitchen | matching alone, median ms |")
+    print("|---|---|---|---|---|---|---|")
+    for label, n, known, med, mx, alone in rows:
+        print(f"| {label} | {n} | {known} | {med:.3f} | {mx:.3f} | {med / rows[0][3]:.1f}x "
+              f"| {alone:.3f} |")
 
 
 if __name__ == "__main__":

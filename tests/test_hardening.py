@@ -613,3 +613,39 @@ def test_control_characters_in_a_kitchen_file_are_escaped_on_the_terminal(tmp_pa
     code, out = invoke(["scenes", "--check", str(kitchen)])
     assert code == 0 and "\x1b" not in out and "\x07" not in out
     assert "k\\x1b[2J: \\x1b]0;PWNED\\x07 a kitchen" in out
+
+
+# ------------------------------------------------------ matching scales with the kitchen
+def test_matching_work_grows_linearly_with_the_objects_known(tmp_path, monkeypatch):
+    """`located_in(<o>, <l>)` tried every object against every thing: a kitchen of
+    10,000 apples took 176 s for one episode. Now the predicate tests of the hand-written
+    `find a/an apple` grow with the apples in view, not with their square."""
+    from cogagent.engine.episode import run_episode
+    from cogagent.productions import rule_lang
+    from cogagent.productions.memory import ProceduralMemory, ruleset_path
+    from cogagent.sim.kitchen import KitchenSim
+    from cogagent.sim.scene_file import shipped_scenes
+
+    calls = [0]
+    test = rule_lang.RuleProduction._test
+
+    def counting(self, *args):
+        calls[0] += 1
+        return test(self, *args)
+
+    monkeypatch.setattr(rule_lang.RuleProduction, "_test", counting)
+    tests = {}
+    for n in (500, 1000):
+        data = json.loads(shipped_scenes()["test_kitchen"].read_text())
+        counters = [r["id"] for r in data["receptacles"] if r["type"] == "CounterTop"]
+        data["objects"] += [{"id": f"Apple_{0x10000000 + i:08x}", "type": "Apple",
+                             "in": counters[i % len(counters)]} for i in range(n)]
+        (tmp_path / f"k{n}.json").write_text(json.dumps(data))
+        memory = ProceduralMemory.load(ruleset_path("handwritten"))
+        memory.path = None
+        calls[0] = 0
+        r = run_episode(KitchenSim(), str(tmp_path / f"k{n}.json"), "find a/an apple", memory,
+                        max_steps=50, learn_utilities=False)
+        assert r.ended_by == "done"
+        tests[n] = calls[0]
+    assert tests[1000] < 2.2 * tests[500] and tests[1000] < 5 * 1000  # was 3.8x, 265,633

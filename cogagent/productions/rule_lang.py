@@ -27,6 +27,7 @@ from typing import Any
 
 from ..knowledge.environment import EnvironmentKnowledge
 from ..sim.actions import ActionParseError, parse_action
+from ..sim.catalog import normalize_type
 from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation, family_regex
 from .predicates import BINDS_TYPE, PREDICATES, UnknownStatement
 
@@ -275,6 +276,65 @@ def _parse_action(rule: str, no: int, text: str, source: str) -> str:
 
 # ----------------------------------------------------------------- compiling
 _UNBOUND = object()
+
+
+def _indexed(s: Situation, predicate: str, i: int, values: list[Any]) -> list[str] | None:
+    """The only things that can make argument i of the predicate true, looked up instead
+    of tried one by one (None where no lookup applies), nearest first as the full lists
+    are: `located_in(<o>, <l>)` tried every object against every thing, 10^8 tests a
+    step in a kitchen of 10,000 objects."""
+    env = s.env
+    if predicate == "located_in" and i == 1:
+        o = env.objects.get(values[0])
+        loc = o.location if o is not None else None
+        return [loc] if loc in env.receptacles or loc in env.objects else []
+    if predicate == "located_in" and i == 0 and values[1] is not _UNBOUND:
+        return _index(s, "_by_location", s.objects_by_distance,
+                      lambda x: env.objects[x].location).get(values[1], [])
+    if predicate == "is_a" and i == 0 and values[1] is not _UNBOUND:
+        return _index(s, "_by_type", s.receptacles_by_distance + s.objects_by_distance,
+                      lambda x: normalize_type(env.type_of(x) or "")).get(
+            normalize_type(values[1]), [])
+    if predicate == "holding":
+        return [env.gripper] if env.gripper in env.objects else []
+    if predicate == "at":
+        return [env.location] if env.location in env.receptacles else []
+    return None
+
+
+class _Solutions:
+    """An iterator's items, produced as the first reader asks for them and kept for any
+    later reader (the other rules of the step)."""
+
+    def __init__(self, items: Iterator[Any]):
+        self._items = items
+        self._got: list[Any] = []
+        self._done = False
+
+    def __iter__(self) -> Iterator[Any]:
+        i = 0
+        while True:
+            if i == len(self._got):
+                if self._done:
+                    return
+                try:
+                    self._got.append(next(self._items))
+                except StopIteration:
+                    self._done = True
+                    return
+            yield self._got[i]
+            i += 1
+
+
+def _index(s: Situation, name: str, things: list[str], key) -> dict[Any, list[str]]:
+    """`things` grouped by key(thing), in their order; built once per step."""
+    cache = s.__dict__.get(name)
+    if cache is None:
+        cache = {}
+        for x in things:
+            cache.setdefault(key(x), []).append(x)
+        s.__dict__[name] = cache
+    return cache
 MAX_BINDINGS = 1000
 """Bindings tried per precondition for one whose action can be taken now (the nearest
 first); a rule whose first thousand all cannot be taken does not apply."""
@@ -444,7 +504,9 @@ class RuleProduction(Production):
         The solutions depend only on the condition and the values of its own variables,
         and the knowledge does not change while one step is matched, so they are kept on
         the Situation: a thousand rules that share `holding(<k>)` ground it once per step.
-        World-knowledge statements are not cached (an unknown one is reported per rule).
+        They are found as they are asked for, nearest first: a rule that binds the nearest
+        of 10,000 apples tries one, not all. World-knowledge statements are not cached (an
+        unknown one is reported per rule).
         """
         p = PREDICATES[c.predicate]
         if "S" in p.kinds:
@@ -456,8 +518,8 @@ class RuleProduction(Production):
         sols = cache.get(key)
         if sols is None:
             new = [n for n in dict.fromkeys(names) if n and n not in b]
-            sols = [tuple((n, b2[n]) for n in new) for b2 in self._ground_all(s, c, b, p)]
-            cache[key] = sols
+            sols = cache[key] = _Solutions(tuple((n, b2[n]) for n in new)
+                                           for b2 in self._ground_all(s, c, b, p))
         for assign in sols:
             yield {**b, **dict(assign)} if assign else b
 
@@ -479,7 +541,10 @@ class RuleProduction(Production):
         i = free[0]
         var = c.args[i].value
         kind = p.kinds[i]
-        if kind == "T":
+        indexed = _indexed(s, p.name, i, values)
+        if indexed is not None:
+            cands = indexed
+        elif kind == "T":
             first = values[0]
             t = s.env.type_of(first) if first is not _UNBOUND else None
             cands = [t] if t else []
