@@ -12,7 +12,14 @@ from dataclasses import dataclass
 
 from ..backends import Message, SectionReply
 from ..engine.agent import DecisionRequest
-from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Situation
+from ..productions.base import (
+    DONE,
+    MOTOR_PREFIX,
+    QUIT,
+    SUBTASK_PREFIX,
+    Situation,
+    task_variables,
+)
 from .caller import ModelCaller
 from .curriculum import describe_task, named_by_id
 from .prompts import (
@@ -50,17 +57,21 @@ def reply_tokens(sections: list[tuple[str, int]]) -> int:
     return section_tokens([s for s in sections if s[0] != OPTION_SECTION]) + 120
 
 
-def fills(family: str, situation: Situation) -> list[str]:
+def fills(family: str, situation: Situation, extra_types: tuple[str, ...] = ()) -> list[str]:
     """A parameterised subtask with every slot filled the way the curriculum poses the
     family's tasks (so its learned rules serve it): known receptacles for slots named like
     receptacles, known objects otherwise; by id or by lower-case type as
-    curriculum.named_by_id says."""
+    curriculum.named_by_id says. `extra_types` are object types offered though none has
+    been seen yet (finding an apple is the first step of slicing one)."""
     env = situation.env
     out = [family]
     for slot in SLOT_RE.findall(family):
-        things = env.receptacles if "recept" in slot or "location" in slot else env.objects
+        receptacle_slot = "recept" in slot or "location" in slot
+        things = env.receptacles if receptacle_slot else env.objects
         values = (sorted(things) if named_by_id(family, slot)
-                  else sorted({t.type.lower() for t in things.values()}))
+                  else sorted({t.type.lower() for t in things.values()}
+                              | ({t.lower() for t in extra_types} if not receptacle_slot
+                                 else set())))
         out = [t.replace(f"<{slot}>", v, 1) for t in out for v in values][:MAX_FILLS]
     return [t for t in out if not SLOT_RE.search(t)]
 
@@ -73,7 +84,27 @@ class Options:
     legal: list[str]
 
 
-def build_options(request: DecisionRequest, end_conditions: dict[str, str]) -> Options:
+def unseen_types(request: DecisionRequest) -> tuple[str, ...]:
+    """Object types an object slot may name before one has been seen: those the tasks on
+    the stack name (slice a/an apple -> apple) and the knife that slicing needs."""
+    families = [o[len(SUBTASK_PREFIX):] for o in request.options
+                if o.startswith(SUBTASK_PREFIX)]
+    out = {"knife"}
+    for frame in request.agent.stack.frames:
+        for family in families:
+            for slot, value in task_variables(frame.task, family).items():
+                if not ("recept" in slot or "location" in slot):
+                    out.add(value.lower())
+    return tuple(sorted(out))
+
+
+def build_options(request: DecisionRequest, end_conditions: dict[str, str], *,
+                  fixed: bool = True) -> Options:
+    """The options shown and the legal ones. `fixed`: a filled subtask that is the current
+    task or one below it is not legal (attending to it again is a loop the stack refuses),
+    and an object slot may name a type not seen yet (unseen_types). select_action passes
+    False by default: its recorded exchanges (tests/data) were made with the old options,
+    and the options are part of each recorded request's key."""
     shown: list[str] = []
     legal: list[str] = []
     moves = [o for o in request.options if o.startswith(MOTOR_PREFIX + "move to ")]
@@ -85,7 +116,11 @@ def build_options(request: DecisionRequest, end_conditions: dict[str, str]) -> O
             family = o[len(SUBTASK_PREFIX):]
             # Shown even before anything is known to fill it with (then not legal): the
             # recorded test exchanges were made so; hiding it is a prompt change.
-            filled = fills(family, request.situation)
+            if fixed:
+                filled = [f for f in fills(family, request.situation, unseen_types(request))
+                          if not request.agent.stack.blacklisted_subtask(f)]
+            else:
+                filled = fills(family, request.situation)
             end = end_conditions.get(family, "")
             shown.append(f" * {o} (Apply anytime." + (f" End condition: {end})" if end
                                                       else ")"))
@@ -123,11 +158,12 @@ def action_messages(request: DecisionRequest, history: list[tuple[str, str]],
 
 def select_action(call: ModelCaller, request: DecisionRequest, history: list[tuple[str, str]],
                   end_conditions: dict[str, str], descriptions: dict[str, str], *,
-                  scale: float = 1.0, purpose: str = "action_selection"
-                  ) -> ActionChoice | None:
+                  scale: float = 1.0, purpose: str = "action_selection",
+                  fixed_options: bool = False) -> ActionChoice | None:
     """Ask for one option; None when the reply broke its constraint every time.
-    `descriptions` (family -> meaning, from the curriculum) explain [Current Task]."""
-    options = build_options(request, end_conditions)
+    `descriptions` (family -> meaning, from the curriculum) explain [Current Task].
+    `fixed_options`: see build_options."""
+    options = build_options(request, end_conditions, fixed=fixed_options)
     sections = scaled_sections(scale)
     constraint = SectionReply(sections, OPTION_SECTION, options.legal)
     messages = action_messages(request, history, options, constraint, descriptions)
