@@ -69,6 +69,11 @@ def load_backend(model_id_or_path: str | Path | ModelConfig = DEFAULT_MODEL,
            else get_config(model_id_or_path))
     try:
         backend = _build(cfg)
+    except BackendError:
+        raise
+    except (ValueError, RuntimeError, OSError) as e:  # llama.cpp on a file that is no model
+        raise BackendUnavailable(f"model {cfg.id!r} ({cfg.source}) cannot be loaded: "
+                                 f"{type(e).__name__}: {e}") from None
     except ImportError as e:
         from .config import EXTRAS
         raise BackendUnavailable(

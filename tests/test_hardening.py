@@ -649,3 +649,21 @@ def test_matching_work_grows_linearly_with_the_objects_known(tmp_path, monkeypat
         assert r.ended_by == "done"
         tests[n] = calls[0]
     assert tests[1000] < 2.2 * tests[500] and tests[1000] < 5 * 1000  # was 3.8x, 265,633
+
+
+def test_a_weights_file_that_is_no_model_is_one_error_line(tmp_path, monkeypatch):
+    """llama.cpp raises ValueError("Failed to load model from file: ...") on a garbage
+    .gguf; that load is stood in for here (the suite loads no GGUF outside `model` tests)."""
+    from cogagent.backends import llama_cpp
+
+    garbage = tmp_path / "m.gguf"
+    garbage.write_bytes(b"not a model at all")
+
+    def refuse(config):
+        raise ValueError(f"Failed to load model from file: {garbage}")
+
+    monkeypatch.setattr(llama_cpp, "LlamaCppBackend", refuse)
+    cfg = _toml(LLAMA + f'[weights]\npath = "{garbage}"\n')(tmp_path)
+    for args in model_commands(cfg, tmp_path):
+        last = assert_one_line_error(args)
+        assert "cannot be loaded: ValueError: Failed to load model from file" in last
