@@ -126,12 +126,6 @@ def _empty(tmp: Path) -> Path:
     return d
 
 
-def _unreadable(tmp: Path) -> Path:
-    d = rules_folder(tmp, {})
-    (d / "rules" / "find_done.rule").chmod(0)
-    return d
-
-
 BAD_RULES_FOLDERS: dict[str, Callable[[Path], Path]] = {
     "truncated utilities.json": lambda t: rules_folder(t, {"utilities.json": '{"find_do'}),
     "truncated world_knowledge.json": lambda t: rules_folder(
@@ -155,7 +149,6 @@ BAD_RULES_FOLDERS: dict[str, Callable[[Path], Path]] = {
     "a symlink loop": _symlink_loop,
     "rules/ is a file": _rules_is_a_file,
     "an empty rules folder": _empty,
-    "an unreadable rule file": _unreadable,
     **{f"hostile rule {i}": (lambda t, h=h: rules_folder(t, {"rules/evil.rule": (
         f'RULE evil\nFAMILY "find a/an <object>"\n{h}\nTHEN special action: \'done\'\n')}))
        for i, h in enumerate(HOSTILE)},
@@ -171,8 +164,6 @@ def rules_commands(d: Path, tmp: Path) -> list[list[str]]:
 
 @pytest.mark.parametrize("case", BAD_RULES_FOLDERS)
 def test_a_bad_rules_folder_is_one_error_line_for_every_command(case, tmp_path):
-    if case == "an unreadable rule file" and os.geteuid() == 0:
-        pytest.skip("root reads any file")
     d = BAD_RULES_FOLDERS[case](tmp_path)
     for args in rules_commands(d, tmp_path):
         assert_one_line_error(args)
@@ -667,3 +658,23 @@ def test_a_weights_file_that_is_no_model_is_one_error_line(tmp_path, monkeypatch
     for args in model_commands(cfg, tmp_path):
         last = assert_one_line_error(args)
         assert "cannot be loaded: ValueError: Failed to load model from file" in last
+
+
+def test_an_unreadable_file_is_one_error_line(tmp_path, monkeypatch):
+    """chmod 000 does not stop root, who runs this suite: the refusal is stood in for."""
+    d = rules_folder(tmp_path, {})
+    cfg = replay_config(tmp_path)
+    locked = {d / "rules" / "find_done.rule", cfg}
+    read_text = Path.read_text
+
+    def refuse(self, *args, **kwargs):
+        if self in locked:
+            raise PermissionError(13, "Permission denied", str(self))
+        return read_text(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", refuse)
+    for args in rules_commands(d, tmp_path):
+        assert "find_done.rule: cannot read rule file: Permission denied" in \
+            assert_one_line_error(args)
+    for args in model_commands(cfg, tmp_path):
+        assert "cannot be read: Permission denied" in assert_one_line_error(args)
