@@ -8,7 +8,7 @@ import re
 import click
 
 from .engine.episode import format_step
-from .envs import ENV_KINDS, close_env, open_env
+from .envs import ENV_KINDS, open_env
 from .productions.explain import to_dot, to_mermaid
 from .productions.memory import ProceduralMemory
 from .productions.rule_lang import RuleError
@@ -103,16 +103,14 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
     if model is not None:
         from .cli_learn import open_backend
         backend = open_backend(model, record)
-    env = _open_env(env_kind)
     on_step = None if as_json else (lambda r: click.echo(format_step(r)))
-    try:
-        result = run_task(env, scene, task, agent=agent, rules_dir=rules, backend=backend,
-                          seed=seed, max_steps=max_steps, on_step=on_step,
-                          python="run" if allow_python else "refuse")
-    except (FileNotFoundError, RuleError, SceneError, BackendError, ValueError) as e:
-        raise click.ClickException(str(e)) from None
-    finally:
-        close_env(env)
+    with _open_env(env_kind) as env:
+        try:
+            result = run_task(env, scene, task, agent=agent, rules_dir=rules,
+                              backend=backend, seed=seed, max_steps=max_steps,
+                              on_step=on_step, python="run" if allow_python else "refuse")
+        except (FileNotFoundError, RuleError, SceneError, BackendError, ValueError) as e:
+            raise click.ClickException(str(e)) from None
     if as_json:
         click.echo(json.dumps(result.summary()))
     else:

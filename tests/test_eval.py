@@ -136,7 +136,7 @@ def test_score_absent_object_wants_quit_and_clearing_counts_objects():
     assert score("slice a/an apple", "done", start, start, True) == {
         "success": False, "achieved": 0, "units": 1, "target_present": True,
         "scored_by": "goal checker"}
-    env.reset("test_kitchen", 0, countertop_objects=5)
+    env.reset("test_kitchen", 0, options={"countertop_objects": 5})
     s = score("clear the countertops", "done", env.start_state, env.world_state())
     assert (s["success"], s["achieved"], s["units"]) == (False, 0, 5)
 

@@ -104,7 +104,7 @@ def test_pick_and_place_goal(env: KitchenSim) -> None:
 
 def _clear_env() -> tuple[KitchenSim, list[str]]:
     env = KitchenSim()
-    env.reset("test_kitchen", seed=11, countertop_objects=3)
+    env.reset("test_kitchen", seed=11, options={"countertop_objects": 3})
     counters = {r for r, t in env.world_state().receptacles.items() if t == "CounterTop"}
     on = sorted(o for o, (_, p, _) in env.world_state().objects.items() if p in counters)
     assert len(on) == 3

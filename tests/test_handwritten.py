@@ -44,7 +44,7 @@ def test_clearing_five_countertop_objects(seed):
     env = KitchenSim()
     res = run_episode(env, "test_kitchen", "clear the countertops",
                       ProceduralMemory.load(MEM_DIR), seed=seed, max_steps=200,
-                      reset_kwargs={"countertop_objects": 5})
+                      options={"countertop_objects": 5})
     g = check_goal("clear the countertops", env.start_state, env.world_state())
     assert (g.achieved, g.total) == (5, 5) and res.ended_by == "done"
 

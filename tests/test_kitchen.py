@@ -162,7 +162,7 @@ def test_whole_slice_task_by_action_strings(scene: str) -> None:
 @pytest.mark.parametrize("scene", SCENES)
 def test_whole_clear_the_countertops_task(scene: str) -> None:
     env = KitchenSim()
-    obs = env.reset(scene, seed=3, countertop_objects=3)
+    obs = env.reset(scene, seed=3, options={"countertop_objects": 3})
     start = env.world_state()
     assert check_goal("clear the countertops", start, start).total == 3
     counters = [r.id for r in obs.receptacles if r.type == "CounterTop"]
@@ -508,7 +508,7 @@ def test_legal_actions_are_exactly_the_ones_that_succeed(label: str, state: Kitc
 # ------------------------------------------------------------------ seeded shuffle
 def _placement(scene: str, seed: int | None, **kw: int) -> dict[str, str]:
     env = KitchenSim()
-    env.reset(scene, seed, **kw)
+    env.reset(scene, seed, options=kw)
     return {oid: parent for oid, (_, parent, _) in env.world_state().objects.items()}
 
 
@@ -550,7 +550,7 @@ def test_countertop_objects_puts_exactly_n_on_countertops(scene: str, n: int) ->
 def test_countertop_objects_too_many_is_refused() -> None:
     env = KitchenSim()
     with pytest.raises(ValueError, match="can start on the countertops"):
-        env.reset("test_kitchen", 0, countertop_objects=1000)
+        env.reset("test_kitchen", 0, options={"countertop_objects": 1000})
 
 
 def test_reset_restores_the_kitchen(env: KitchenSim) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 from ..knowledge.world import WorldKnowledge
 from ..productions.memory import ProceduralMemory
 from ..sim.goals import check_goal
-from ..sim.types import Environment
+from ..sim.types import Environment, ResetOptions
 from ..userfile import UserFileError, read_json
 from .agent import ActionSource, Agent, EpisodeResult, StepRecord, Supervisor
 
@@ -36,22 +36,22 @@ def run_episode(
     learn_utilities: bool = False,
     end_conditions: dict[str, str] | None = None,
     on_step=None,
-    reset_kwargs: dict | None = None,
+    options: ResetOptions | None = None,
 ) -> EpisodeResult:
-    """Run `task` once in `scene`. The goal checker reads the environment's ground truth
-    after the agent has finished; nothing of it reaches the agent."""
-    obs = env.reset(scene, seed, **(reset_kwargs or {}))
-    start = env.world_state() if hasattr(env, "world_state") else None
+    """Run `task` once in `scene` (`options`: the environment's reset options). The goal
+    checker reads the environment's ground truth after the agent has finished; nothing of
+    it reaches the agent."""
+    obs = env.reset(scene, seed, options=options)
+    start = env.world_state()
     agent = Agent(memory, world, source=source, supervisor=supervisor, seed=agent_seed,
                   learn_utilities=learn_utilities, end_conditions=end_conditions,
                   on_step=on_step)
     result = agent.run(env, task, max_steps=max_steps, observation=obs)
-    if start is not None:
-        try:
-            goal = check_goal(task, start, env.world_state())
-            result.success = goal.success if goal.judged else None
-        except ValueError:
-            result.success = None
+    try:
+        goal = check_goal(task, start, env.world_state())
+        result.success = goal.success if goal.judged else None
+    except ValueError:
+        result.success = None
     return result
 
 

@@ -98,20 +98,17 @@ def _replay_file(replay: str, out: Path) -> str:
 
 def _thor_types(scene: str) -> list[str]:
     """The object types of an AI2THOR scene, from one reset (sorted by id)."""
-    from ..envs import close_env, open_env
+    from ..envs import open_env
 
-    env = open_env("ai2thor")
-    try:
+    with open_env("ai2thor") as env:
         env.reset(scene, None)
-        state = env.start_state  # type: ignore[attr-defined]
-        out: list[str] = []
-        for oid in sorted(state.objects):
-            t = state.objects[oid][0]
-            if t not in out:
-                out.append(t)
-        return out
-    finally:
-        close_env(env)
+        state = env.world_state()
+    out: list[str] = []
+    for oid in sorted(state.objects):
+        t = state.objects[oid][0]
+        if t not in out:
+            out.append(t)
+    return out
 
 
 def _check_resume(out: Path, settings: EvalSettings) -> None:

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import read_jsonl, write_json, write_text
+from ..sim.types import Environment
 from .protocol import EpisodeSpec
 from .stats import score
 
@@ -121,21 +122,6 @@ def load_record(out: str | Path, spec: EpisodeSpec, settings: EvalSettings) -> d
 
 
 # ------------------------------------------------------------------ one episode
-class _ResetWith:
-    """Pass the episode's extra reset arguments (countertop_objects) to the environment,
-    whoever calls reset; everything else goes straight through."""
-
-    def __init__(self, env: Any, kwargs: dict[str, Any]):
-        self._env = env
-        self._kw = kwargs
-
-    def reset(self, scene: str, seed: int | None = None, **kw: Any) -> Any:
-        return self._env.reset(scene, seed, **{**self._kw, **kw})
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._env, name)
-
-
 def _fallback_run_task(env: Any, scene: str, task: str, *, agent: str = "bootstrapped",
                        rules_dir: Path | None = None, backend: Any = None, seed: int | None,
                        agent_seed: int = 0, max_steps: int = 100, python: str = "refuse",
@@ -177,7 +163,8 @@ def _call(fn: Callable[..., Any], **kwargs: Any) -> Any:
     return fn(**kwargs)
 
 
-def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Any, backend: Any) -> dict:
+def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend: Any
+            ) -> dict:
     """Run, score and write one episode; return its record. An exception inside the
     episode becomes a record with ended_by 'error' (run again on resume)."""
     from ..backends import TokenLedger
@@ -187,18 +174,17 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Any, backend: Any) -
         paths[p].unlink(missing_ok=True)  # left by an interrupted attempt
     paths["record"].parent.mkdir(parents=True, exist_ok=True)
     ledger = TokenLedger(paths["ledger"], run=spec.key)
-    wrapped = _ResetWith(env, spec.reset)
     rec: dict[str, Any] = {**spec.to_dict(), "model": settings.model or "none",
                            "config": settings.fingerprint,
                            "trace": str(paths["trace"].relative_to(settings.out)),
                            "ledger": str(paths["ledger"].relative_to(settings.out))}
     try:
-        result = _call(_run_task(), env=wrapped, scene=spec.scene, task=spec.task,
+        result = _call(_run_task(), env=env, scene=spec.scene, task=spec.task,
                        agent=spec.agent,
                        rules_dir=Path(settings.rules) if settings.rules else None,
                        backend=backend, ledger=ledger, seed=spec.seed,
                        agent_seed=spec.agent_seed, max_steps=settings.max_steps,
-                       trace_path=paths["trace"], reset_kwargs=dict(spec.reset) or None,
+                       trace_path=paths["trace"], options=spec.reset,
                        python=settings.python)
     except Exception as e:  # an episode that crashed is scored, logged, and retried later
         rec.update({"ended_by": "error", "steps": 0, "llm_calls": len(ledger.entries),
@@ -217,8 +203,7 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Any, backend: Any) -
     if not paths["trace"].exists() or not read_jsonl(paths["trace"]):
         lines = [json.dumps(s.to_dict(), sort_keys=True) for s in result.trace]
         write_text(paths["trace"], "".join(x + "\n" for x in lines))
-    start = getattr(env, "start_state", None)
-    end = env.world_state() if hasattr(env, "world_state") else None
+    start, end = env.start_state, env.world_state()
     scored = score(spec.task, result.ended_by, start, end, spec.target_present)
     calls = max(int(result.llm_calls), len(ledger.entries))
     p_tok, c_tok = int(result.prompt_tokens), int(result.completion_tokens)
@@ -264,10 +249,8 @@ def _worker_state(settings: EvalSettings, tag: str) -> dict[str, Any]:
 
 def release_worker() -> None:
     """Close this process's environment (a TextWorld or AI2THOR process) and backend."""
-    from ..envs import close_env
-
     if "env" in _WORKER:
-        close_env(_WORKER["env"])
+        _WORKER["env"].close()
     close = getattr(_WORKER.get("backend"), "close", None)
     if callable(close):
         close()

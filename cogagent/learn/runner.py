@@ -18,7 +18,7 @@ from ..engine.agent import EpisodeResult
 from ..engine.episode import load_end_conditions, run_episode
 from ..knowledge.world import WorldKnowledge
 from ..productions.memory import ProceduralMemory, RulesFolderError, ruleset_path
-from ..sim.types import Environment
+from ..sim.types import Environment, ResetOptions
 from .caller import ModelCaller
 from .log import RunLog
 from .selection import DEFAULT_SCALE
@@ -47,7 +47,7 @@ def run_task(env: Environment, scene: str, task: str, *, agent: str = "bootstrap
              rules_dir: str | Path | None = None, backend: Backend | None = None,
              ledger: TokenLedger | None = None, seed: int | None = None, agent_seed: int = 0,
              max_steps: int = 100, on_step=None, trace_path: str | Path | None = None,
-             reset_kwargs: dict | None = None, scale: float = DEFAULT_SCALE,
+             options: ResetOptions | None = None, scale: float = DEFAULT_SCALE,
              python: str = "refuse") -> EpisodeResult:
     """One episode; `python`: what to do with the rules folder's Python rules ("run"
     only when the user asked, see ProceduralMemory.load)."""
@@ -65,7 +65,7 @@ def run_task(env: Environment, scene: str, task: str, *, agent: str = "bootstrap
         source = ActionOnlySource(call, scale=scale)
     result = run_episode(env, scene, task, memory, world=world, source=source, seed=seed,
                          agent_seed=agent_seed, max_steps=max_steps, learn_utilities=False,
-                         end_conditions=ends, on_step=on_step, reset_kwargs=reset_kwargs)
+                         end_conditions=ends, on_step=on_step, options=options)
     if trace_path is not None:
         write_trace(trace_path, result, agent=agent)
     return result

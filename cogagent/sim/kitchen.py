@@ -20,11 +20,14 @@ from .scene_file import Scene, load_scene
 from .types import (
     GRIPPER,
     VISIBILITY_M,
+    Environment,
     ObjectView,
     Observation,
     Position,
     ReceptacleView,
+    ResetOptions,
     StepResult,
+    check_options,
     distance,
 )
 from .world_state import WorldState
@@ -47,7 +50,7 @@ class _Obj:
         return catalog.OBJECT_TYPES[self.type]
 
 
-class KitchenSim:
+class KitchenSim(Environment):
     """Implements the Environment protocol over a kitchen data file."""
 
     def __init__(self) -> None:
@@ -63,11 +66,15 @@ class KitchenSim:
 
     # ----------------------------------------------------------------- episode
     def reset(
-        self, scene: str | Scene, seed: int | None = None, *, countertop_objects: int | None = None
+        self, scene: str | Scene, seed: int | None = None, *,
+        options: ResetOptions | None = None,
     ) -> Observation:
         """Load a kitchen. With a seed, the small objects start in shuffled places
         (the paper shuffles initial locations per trial); same seed, same world.
-        `countertop_objects=N` makes exactly N movable objects start on countertops."""
+        `options={"countertop_objects": N}` makes exactly N movable objects start on
+        countertops."""
+        countertop_objects = check_options(options, ("countertop_objects",)).get(
+            "countertop_objects")
         sc = load_scene(scene) if isinstance(scene, str) else scene
         self.scene = sc
         self._rec_type = {r.id: r.type for r in sc.receptacles}

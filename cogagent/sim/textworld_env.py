@@ -38,11 +38,14 @@ from . import catalog
 from .actions import ActionParseError, MotorAction, format_action, parse_action
 from .types import (
     GRIPPER,
+    Environment,
     ObjectView,
     Observation,
     Position,
     ReceptacleView,
+    ResetOptions,
     StepResult,
+    check_options,
     distance,
 )
 from .world_state import WorldState
@@ -164,7 +167,7 @@ _ADMISSIBLE = (
 )
 
 
-class TextWorldEnv:
+class TextWorldEnv(Environment):
     """Implements the Environment protocol over a TextWorld game file (.z8 with its .json)."""
 
     def __init__(self) -> None:
@@ -192,9 +195,12 @@ class TextWorldEnv:
         self.start_state: TextWorldState | None = None
 
     # ----------------------------------------------------------------- episode
-    def reset(self, scene: str, seed: int | None = None) -> Observation:
+    def reset(self, scene: str, seed: int | None = None, *,
+              options: ResetOptions | None = None) -> Observation:
         """Start the game at path `scene`. A generated game fixes its world, so `seed`
-        is accepted for the protocol and ignored (make another game for another world)."""
+        is accepted for the protocol and ignored (make another game for another world);
+        there are no options."""
+        check_options(options)
         import textworld  # optional extra: imported only when a TextWorld game is played
 
         self.close()

@@ -25,11 +25,14 @@ from .kitchen import _IN_TYPES
 from .types import (
     GRIPPER,
     VISIBILITY_M,
+    Environment,
     ObjectView,
     Observation,
     Position,
     ReceptacleView,
+    ResetOptions,
     StepResult,
+    check_options,
     distance,
 )
 from .world_state import WorldState
@@ -111,7 +114,7 @@ def _pos(d: Mapping[str, float]) -> Position:
     return (float(d["x"]), float(d["y"]), float(d["z"]))
 
 
-class ThorEnv:
+class ThorEnv(Environment):
     """Implements the Environment protocol over an AI2THOR kitchen (`FloorPlan1`...).
 
     `controller_factory(**kwargs)` makes the controller; the default starts the real
@@ -155,9 +158,11 @@ class ThorEnv:
         whole object from its metadata once the slices exist."""
 
     # ----------------------------------------------------------------- episode
-    def reset(self, scene: str, seed: int | None = None) -> Observation:
+    def reset(self, scene: str, seed: int | None = None, *,
+              options: ResetOptions | None = None) -> Observation:
         """Load an AI2THOR scene. With a seed, AI2THOR's InitialRandomSpawn shuffles the
-        small objects (the paper shuffles initial locations per trial)."""
+        small objects (the paper shuffles initial locations per trial); no options."""
+        check_options(options)
         if self.controller is None:
             self.controller = self._factory(scene=scene, **self._kwargs)
             event = self.controller.last_event

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
+
+from .world_state import WorldState
 
 GRIPPER = "RobotGripper"
 """Pseudo-receptacle id for the robot's gripper, as in the paper's prompts."""
@@ -86,11 +89,28 @@ class StepResult:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-class Environment(Protocol):
-    """The one protocol every simulator adapter implements (embedded kitchen, AI2THOR,
-    TextWorld). The agent engine never knows which one it talks to."""
+ResetOptions = Mapping[str, Any]
+"""Per-adapter start settings for `reset` (the kitchen's `countertop_objects`)."""
 
-    def reset(self, scene: str, seed: int | None = None) -> Observation: ...
+
+class Environment(Protocol):
+    """The one contract every simulator adapter implements (embedded kitchen, AI2THOR,
+    TextWorld); `sim.checker.check_env` tests an adapter against it. The agent engine
+    never knows which one it talks to, and only goal checkers read `start_state` and
+    `world_state()`. Adapters subclass it for `close` and the context manager:
+
+        with open_env("textworld") as env:
+            obs = env.reset("game.z8", seed=0)
+    """
+
+    start_state: WorldState | None
+    """Ground truth as the last reset left it (None before the first)."""
+
+    def reset(self, scene: str, seed: int | None = None, *,
+              options: ResetOptions | None = None) -> Observation:
+        """Start an episode in `scene`; the same scene, seed and options give the same
+        world. An option the adapter does not know is a ValueError."""
+        ...
 
     def step(self, action: str) -> StepResult: ...
 
@@ -98,3 +118,27 @@ class Environment(Protocol):
         """The motor actions that are possible now, in the paper's wording
         (`open Fridge_683c888d`), judged from what the robot perceives."""
         ...
+
+    def world_state(self) -> WorldState:
+        """Ground truth now, for goal checkers only."""
+        ...
+
+    def close(self) -> None:
+        """Stop the adapter's simulator process, if it has one; safe to call twice."""
+
+    def __enter__(self) -> Environment:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def check_options(options: ResetOptions | None, known: tuple[str, ...] = ()) -> dict[str, Any]:
+    """`options` as a dict, or a ValueError naming the first one not in `known`."""
+    opts = dict(options or {})
+    bad = sorted(set(opts) - set(known))
+    if bad:
+        raise ValueError(f"unknown reset option {bad[0]!r}"
+                         + (f"; this environment takes {', '.join(known)}" if known
+                            else "; this environment takes none"))
+    return opts
