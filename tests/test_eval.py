@@ -14,17 +14,18 @@ from cogagent.evaluation.protocol import (
 )
 from cogagent.evaluation.report import bootstrap_tokens, results_markdown, tree_lines
 from cogagent.evaluation.stats import aggregate, paired_ttest, score
-from cogagent.sim.goals import object_exists
+from cogagent.sim.goals import object_exists, possible
 from cogagent.sim.kitchen import KitchenSim
 
 
 def rec(agent, family, task, trial, steps, *, success=True, achieved=None, units=1,
-        prompt=0, completion=0, calls=0, seconds=1.0, ended_by="done", cost=0.0):
+        prompt=0, completion=0, calls=0, seconds=1.0, ended_by="done", cost=0.0,
+        possible=True):
     return {"agent": agent, "family": family, "task": task, "trial": trial, "seed": trial,
             "scene": "test_kitchen", "model": "m", "steps": steps, "success": success,
             "achieved": int(success) if achieved is None else achieved, "units": units,
             "prompt_tokens": prompt, "completion_tokens": completion, "llm_calls": calls,
-            "seconds": seconds, "ended_by": ended_by, "cost": cost}
+            "seconds": seconds, "ended_by": ended_by, "cost": cost, "possible": possible}
 
 
 # --------------------------------------------------------------------------- t-test
@@ -70,14 +71,14 @@ def test_aggregate_hand_made_records():
         rec("bootstrapped", "find", "find a/an mug", 1, 20, prompt=100, completion=50,
             calls=1),
         rec("bootstrapped", "find", "find a/an fork", 0, 30, success=False,
-            ended_by="max_steps"),
+            ended_by="max_steps", possible=False),
         # find, action-only: every step an LLM call
         rec("action-only", "find", "find a/an mug", 0, 12, prompt=1000, completion=200,
             calls=12),
         rec("action-only", "find", "find a/an mug", 1, 18, prompt=1500, completion=300,
             calls=18),
-        rec("action-only", "find", "find a/an fork", 0, 33, success=False, prompt=3000,
-            completion=600, calls=33, cost=0.5),
+        rec("action-only", "find", "find a/an fork", 0, 33, success=True, prompt=3000,
+            completion=600, calls=33, cost=0.5, ended_by="quit", possible=False),
         # clear: one episode of 5 objects, 4 relocated, 40 steps
         rec("bootstrapped", "clear", "clear the countertops", 0, 40, success=False,
             achieved=4, units=5, seconds=10.0),
@@ -93,8 +94,10 @@ def test_aggregate_hand_made_records():
     assert b["mean_tokens"] == pytest.approx(50.0)
     assert b["mean_seconds"] == pytest.approx(1.0)
     assert b["ended_by"] == {"done": 2, "max_steps": 1}
+    assert b["impossible"] == {"trials": 1, "success": 0}
     a = rows["find", "action-only"]
-    assert a["success"] == 2 and a["success_without_llm"] is None
+    assert a["success"] == 3 and a["success_without_llm"] is None
+    assert a["impossible"] == {"trials": 1, "success": 1}
     assert a["mean_tokens"] == pytest.approx((1200 + 1800 + 3600) / 3)
     assert a["total_cost"] == pytest.approx(0.5)
     c = rows["clear", "bootstrapped"]
@@ -110,9 +113,12 @@ def test_aggregate_hand_made_records():
     assert out["ttest"]["clear the countertops"] is None
     assert "pair" in out["ttest_detail"]["clear the countertops"]["note"]
     md = results_markdown({**out, "settings": {}})
-    assert "| Task | Agent | Success | Success w/o LLM | Steps | Tokens |" in md
-    assert "| `find a/an <object>` | bootstrapped (m) | 2 / 3 | 1 / 3 | 20.00 | 50.00 |" in md
-    assert "| `clear the countertops` | bootstrapped (m) | 4 / 5 | 4 / 5 | 8.00 | 0.00 |" in md
+    assert ("| Task | Agent | Success | of which impossible | Success w/o LLM | Steps | "
+            "Tokens |") in md
+    assert ("| `find a/an <object>` | bootstrapped (m) | 2 / 3 | 0 / 1 | 1 / 3 | 20.00 | "
+            "50.00 |") in md
+    assert ("| `clear the countertops` | bootstrapped (m) | 4 / 5 | - | 4 / 5 | 8.00 | "
+            "0.00 |") in md
 
 
 def test_identical_steps_give_a_null_p_value_not_a_crash():
@@ -134,11 +140,28 @@ def test_score_absent_object_wants_quit_and_clearing_counts_objects():
     # the environment's truth wins over what the protocol expected
     assert score("find a/an fork", "quit", start, start, True)["success"] is True
     assert score("slice a/an apple", "done", start, start, True) == {
-        "success": False, "achieved": 0, "units": 1, "target_present": True,
+        "success": False, "achieved": 0, "units": 1, "possible": True,
         "scored_by": "goal checker"}
     env.reset("test_kitchen", 0, options={"countertop_objects": 5})
     s = score("clear the countertops", "done", env.start_state, env.world_state())
     assert (s["success"], s["achieved"], s["units"]) == (False, 0, 5)
+
+
+def test_slicing_without_a_knife_is_impossible_and_wants_quit():
+    env = KitchenSim()
+    env.reset("test_kitchen", 0)
+    start = env.start_state
+    assert possible("slice a/an apple", start)
+    knives = [o for o, (t, _, _) in start.objects.items() if t in ("Knife", "ButterKnife")]
+    assert knives
+    for k in knives:
+        del start.objects[k]
+    assert not possible("slice a/an apple", start) and possible("find a/an apple", start)
+    assert score("slice a/an apple", "quit", start, start)["success"] is True
+    s = score("slice a/an apple", "no_rule", start, start)
+    assert s["success"] is False and s["possible"] is False
+    assert not possible("pick and place a/an apple in/on a/an toaster", start)
+    assert possible("pick and place a/an apple in/on a/an fridge", start)
 
 
 def test_score_wants_done_when_the_goal_holds_without_the_agent_claiming_it():
@@ -173,7 +196,7 @@ def test_kitchen_protocol_is_the_papers():
     by_fam = {f: [s for s in ours if s.family == f] for f in ("find", "slice", "clear")}
     assert {len(v) for v in by_fam.values()} == {15, 3}
     assert len({s.task for s in by_fam["find"]}) == 5
-    assert [s.target_present for s in by_fam["find"]].count(False) == 3
+    assert [s.possible for s in by_fam["find"]].count(False) == 3
     assert {s.seed for s in ours} == {7, 8, 9}
     assert all(s.reset == {"countertop_objects": 5} for s in by_fam["clear"])
     assert len({s.key for s in specs}) == len(specs)

@@ -64,9 +64,35 @@ def test_handwritten_rules_solve_every_task_with_zero_tokens(full):
         assert row["mean_tokens"] == 0 and row["total_tokens"] == 0
         assert row["mean_steps"] > 0 and row["mean_seconds"] >= 0
     assert rows["find a/an <object>"]["ended_by"] == {"done": 12, "quit": 3}
+    assert rows["find a/an <object>"]["impossible"] == {"trials": 3, "success": 3}
+    assert rows["slice a/an <object>"]["impossible"] == {"trials": 0, "success": 0}
     assert rows["clear the countertops"]["episodes"] == 3
     assert res["protocol"]["find_absent"] == ["Fork"]
     assert res["ttest"] == {}  # one agent: nothing to compare
+
+
+def test_run_and_eval_share_one_success_rule(full, tmp_path):
+    """`cogagent run --json` scores an episode as `cogagent eval` does: the absent fork
+    ended with `quit` is a success in both, and without the quit rule a failure in both."""
+    from cogagent.cli_engine import run
+
+    out, _ = full
+    fork = json.loads(next((out / "episodes").rglob("*fork__t0.json")).read_text())
+    assert fork["ended_by"] == "quit" and fork["success"] is True
+    r = runner().invoke(run, ["find a/an fork", "--seed", str(fork["seed"]), "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["success"] is True
+    rules = tmp_path / "noquit"
+    shutil.copytree(Path(__file__).parents[1] / "examples/rules/handwritten", rules)
+    find = rules / "find.rule"
+    find.write_text(find.read_text().split("RULE find_quit")[0])
+    r = runner().invoke(run, ["find a/an fork", "--rules", str(rules), "--json"])
+    summary = json.loads(r.stdout)
+    assert summary["ended_by"] != "quit" and summary["success"] is False
+    res = run_eval("--rules", str(rules), "--tasks", "find", "--trials", "1", "--out",
+                   str(tmp_path / "ev"), "--json")
+    row = json.loads(res.stdout)["results"][0]
+    assert row["success"] == 4 and row["impossible"] == {"trials": 1, "success": 0}
 
 
 def test_eval_writes_traces_ledgers_table_and_plots(full):
@@ -78,8 +104,8 @@ def test_eval_writes_traces_ledgers_table_and_plots(full):
         assert len(trace) >= rec["steps"]
         assert (out / rec["ledger"]).read_text() == ""  # no LLM call was made
     md = (out / "results.md").read_text()
-    assert "| Task | Agent | Success | Success w/o LLM | Steps | Tokens |" in md
-    assert "| `slice a/an <object>` | bootstrapped (rules only) | 15 / 15 | 15 / 15 |" in md
+    assert "| Task | Agent | Success | of which impossible | Success w/o LLM |" in md
+    assert "| `slice a/an <object>` | bootstrapped (rules only) | 15 / 15 | - | 15 / 15 |" in md
     for png in ("success.png", "tokens.png"):
         assert (out / png).read_bytes().startswith(b"\x89PNG")
     lines = [x for x in r.stderr.splitlines() if x.startswith("[")]

@@ -226,6 +226,34 @@ def test_every_posed_slice_task_can_be_done_without_losing(env: TextWorldEnv, ga
         assert check_goal(task, env.start_state, env.world_state()).success
 
 
+def test_slicing_without_a_knife_is_posed_as_impossible_and_quit_is_right(
+        tmp_path: Path) -> None:
+    """Without --cut a game has no knife: its slice tasks are impossible, counted apart,
+    and the hand-written rules end them with `quit`, which is the success."""
+    from cogagent.engine.agent import Agent
+    from cogagent.evaluation.protocol import textworld_protocol
+    from cogagent.productions.memory import ProceduralMemory, ruleset_path
+    from cogagent.sim.goals import score_episode
+
+    path = make_game("--recipe 2 --take 2 --open --go 1", SEED, tmp_path)
+    tasks = game_tasks(path)
+    assert not tasks.slice and tasks.impossible
+    assert all(t.startswith("slice ") for t in tasks.impossible)
+    specs = textworld_protocol([path])
+    assert {s.task for s in specs if s.possible is False} == set(tasks.impossible)
+    env = TextWorldEnv()
+    for task in tasks.impossible[:2]:
+        obs = env.reset(str(path))
+        agent = Agent(ProceduralMemory.load(ruleset_path(None)), learn_utilities=False)
+        result = agent.run(env, task, max_steps=60, observation=obs)
+        scored = score_episode(task, result.ended_by, env.start_state, env.world_state())
+        assert result.ended_by == "quit" and scored["success"] is True, result.detail
+        assert scored["possible"] is False
+        assert score_episode(task, "no_rule", env.start_state,
+                             env.world_state())["success"] is False
+    env.close()
+
+
 def test_starting_inventory_is_put_on_the_counter(tmp_path: Path) -> None:
     # --take below --recipe starts an ingredient in the player's inventory; without
     # --open the fridge starts open.

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from ..knowledge.world import WorldKnowledge
 from ..productions.memory import ProceduralMemory
-from ..sim.goals import check_goal
+from ..sim.goals import score_episode
 from ..sim.types import Environment, ResetOptions
 from ..userfile import UserFileError, read_json
 from .agent import ActionSource, Agent, EpisodeResult, StepRecord, Supervisor
@@ -47,11 +47,9 @@ def run_episode(
                   learn_utilities=learn_utilities, end_conditions=end_conditions,
                   on_step=on_step)
     result = agent.run(env, task, max_steps=max_steps, observation=obs)
-    try:
-        goal = check_goal(task, start, env.world_state())
-        result.success = goal.success if goal.judged else None
-    except ValueError:
-        result.success = None
+    # the one success rule, the same as `cogagent eval`'s
+    result.success = score_episode(task, result.ended_by, start,
+                                   env.world_state())["success"]
     return result
 
 

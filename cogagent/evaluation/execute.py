@@ -30,7 +30,7 @@ from ..sim.types import Environment
 from .protocol import EpisodeSpec
 from .stats import score
 
-RECORD_VERSION = 1
+RECORD_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -204,7 +204,7 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend
         lines = [json.dumps(s.to_dict(), sort_keys=True) for s in result.trace]
         write_text(paths["trace"], "".join(x + "\n" for x in lines))
     start, end = env.start_state, env.world_state()
-    scored = score(spec.task, result.ended_by, start, end, spec.target_present)
+    scored = score(spec.task, result.ended_by, start, end, spec.possible)
     calls = max(int(result.llm_calls), len(ledger.entries))
     p_tok, c_tok = int(result.prompt_tokens), int(result.completion_tokens)
     if ledger.entries:  # the ledger sees every call, oracle questions included

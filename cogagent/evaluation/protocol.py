@@ -25,7 +25,12 @@ countertops hold whatever the shuffle puts there.
 Trial t (0, 1, 2) of every target uses the shuffle seed `seed + t`, so both agents, and
 every target, meet the same three layouts; the agent's own softmax generator is seeded
 with the same number. On TextWorld the protocol is every game's valid tasks
-(`cogagent.sim.tw_games.game_tasks`), one trial each, since a game fixes its world.
+(`cogagent.sim.tw_games.game_tasks`), one trial each, since a game fixes its world; a
+slice in a game with no knife is posed as impossible (the right ending is `quit`).
+
+Every episode is scored by `cogagent.sim.goals.score_episode`, the rule `cogagent run`
+uses too; a task the world makes impossible is counted apart in each row
+(`impossible`).
 """
 
 from __future__ import annotations
@@ -70,8 +75,9 @@ class EpisodeSpec:
     agent_seed: int = 0
     reset: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments for `env.reset` (countertop_objects for clearing)."""
-    target_present: bool | None = None
-    """For find/slice: does the named object exist? (None: not applicable.)"""
+    possible: bool | None = None
+    """Can the task be achieved here? False: the right ending is `quit`; None: the
+    start state decides (`sim.goals.possible`). Scored and counted apart."""
     env: str = "kitchen"
 
     @property
@@ -196,7 +202,7 @@ def kitchen_protocol(
             for t in range(trials):
                 out.append(EpisodeSpec(agent=agent, family=fam, task=task, trial=t,
                                        seed=seed + t, scene=scene, agent_seed=seed + t,
-                                       reset=dict(reset), target_present=present,
+                                       reset=dict(reset), possible=present,
                                        env=env))
     return out
 
@@ -208,21 +214,23 @@ def textworld_protocol(
     seed: int = 0,
     families: Iterable[str] = ("find", "slice", "place", "clear"),
 ) -> list[EpisodeSpec]:
-    """Every valid task of every game, once per agent (a game fixes its world)."""
+    """Every valid task of every game, once per agent (a game fixes its world); the
+    impossible ones (slicing with no knife) are posed with `quit` the right ending."""
     from ..sim.tw_games import game_tasks
 
     fams = set(families)
     out = []
     for g in games:
-        for task in game_tasks(g).all():
+        tasks = game_tasks(g)
+        for task in tasks.all():
             fam = family_of(task)
             if fam not in fams:
                 continue
             for agent in agents:
                 out.append(EpisodeSpec(agent=agent, family=fam, task=task, trial=0,
                                        seed=None, scene=str(g), agent_seed=seed,
-                                       target_present=True if fam in ("find", "slice")
-                                       else None, env="textworld"))
+                                       possible=task not in tasks.impossible,
+                                       env="textworld"))
     return out
 
 

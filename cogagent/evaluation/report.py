@@ -57,12 +57,16 @@ def table_rows(results: dict[str, Any]) -> list[list[str]]:
             f"{r['success_without_llm']} / {r['trials']}"
         agent = r["agent"] + (f" ({r['model']})" if r.get("model") not in (None, "none")
                               else " (rules only)" if r["agent"] == "bootstrapped" else "")
-        out.append([r["task"], agent, f"{r['success']} / {r['trials']}", wo,
+        imp = r.get("impossible") or {}
+        imp_text = f"{imp['success']} / {imp['trials']}" if imp.get("trials") else "-"
+        out.append([r["task"], agent, f"{r['success']} / {r['trials']}", imp_text, wo,
                     _fmt(r.get("mean_steps")), _fmt(r.get("mean_tokens"))])
     return out
 
 
-HEADER = ["Task", "Agent", "Success", "Success w/o LLM", "Steps", "Tokens"]
+HEADER = ["Task", "Agent", "Success", "of which impossible", "Success w/o LLM", "Steps",
+          "Tokens"]
+PAPER_HEADER = [h for h in HEADER if h != "of which impossible"]
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -82,8 +86,9 @@ def results_markdown(results: dict[str, Any]) -> str:
     parts = ["# Evaluation results", "", _md_table(HEADER, rows), ""]
     parts += ["Steps and tokens are means over task instances (for clearing, over the objects "
               "that started on the countertops, as in the paper); success counts instances "
-              "achieved, a find of an object absent from the kitchen being achieved by "
-              "`quit`.", ""]
+              "achieved. A task the world makes impossible (a find of an absent object, a "
+              "slice with no knife) is achieved by `quit`; *of which impossible* counts "
+              "those apart (achieved / posed).", ""]
     extra = [[f"`{r['task']}`", r["agent"], r["episodes"], _fmt(r.get("mean_seconds"), 3),
               _fmt(r.get("mean_steps_per_episode")), _fmt(r.get("mean_llm_calls")),
               _fmt(r.get("total_cost"), 4),
@@ -98,7 +103,8 @@ def results_markdown(results: dict[str, Any]) -> str:
             parts.append(f"- `{task}`: {_ttest_text(d)}")
         parts.append("")
     parts += ["## The paper's figures (GPT-4-0613, AI2THOR), for comparison", "",
-              _md_table(HEADER, [[f"`{r[0]}`", r[1], r[2], r[3], f"{r[4]:.2f}", f"{r[5]:.2f}"]
+              _md_table(PAPER_HEADER, [[f"`{r[0]}`", r[1], r[2], r[3], f"{r[4]:.2f}",
+                                        f"{r[5]:.2f}"]
                                  for r in PAPER_TABLE]), "",
               "Paired t-test p-values in the paper: " + ", ".join(
                   f"`{k}` {v}" for k, v in PAPER_TTEST.items()) + ".", ""]
@@ -258,7 +264,8 @@ def results_section(d: Path, results: dict[str, Any]) -> str:
     parts.append(_img(plots.success_png(rows), "success per task and agent"))
     parts.append(_img(plots.tokens_png(rows), "tokens per task and agent"))
     parts.append("<h3>The paper's figures (GPT-4-0613, AI2THOR)</h3>" + _html_table(
-        HEADER, [[r[0], r[1], r[2], r[3], f"{r[4]:.2f}", f"{r[5]:.2f}"] for r in PAPER_TABLE]))
+        PAPER_HEADER, [[r[0], r[1], r[2], r[3], f"{r[4]:.2f}", f"{r[5]:.2f}"]
+                       for r in PAPER_TABLE]))
     eps = []
     for f in sorted((d / "episodes").rglob("*.json")) if (d / "episodes").is_dir() else []:
         try:

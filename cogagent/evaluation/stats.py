@@ -18,48 +18,11 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+from ..sim.goals import score_episode as score  # the one success rule, shared with `run`
 from .protocol import FAMILIES, family_name, family_of
 
 BASELINE = "action-only"
 OURS = "bootstrapped"
-
-
-# ------------------------------------------------------------------------ scoring
-def score(task: str, ended_by: str, start: Any, end: Any,
-          target_present: bool | None = None) -> dict[str, Any]:
-    """Success, units achieved and units in total, from the simulator's goal checker.
-
-    `start`/`end` are the environment's ground-truth WorldStates before and after the
-    episode (never shown to the agent). A find or slice task whose object does not exist
-    in the kitchen is achieved by ending with `quit` (the paper's absent targets); one
-    whose object exists (and a pick and place) needs the checker's yes and `done`; the checker
-    alone scores `clear the countertops`, per object relocated, however it ended."""
-    from ..sim.goals import check_goal, object_exists
-
-    present = target_present
-    if start is not None and present is not None:
-        present = object_exists(task, start)
-    if present is False:
-        ok = ended_by == "quit"
-        return {"success": ok, "achieved": int(ok), "units": 1, "target_present": False,
-                "scored_by": "quit expected (object absent)"}
-    if start is None or end is None:
-        return {"success": False, "achieved": 0, "units": 1, "target_present": present,
-                "scored_by": "no world state to check"}
-    try:
-        g = check_goal(task, start, end)
-    except ValueError as e:
-        return {"success": False, "achieved": 0, "units": 1, "target_present": present,
-                "scored_by": str(e)}
-    units = max(g.total, 1)
-    if family_of(task) in ("find", "slice", "place") and ended_by != "done":
-        # The agent must claim the goal: a find that stops (no rule, out of steps) where
-        # the object happens to be in view at the start has found nothing.
-        return {"success": False, "achieved": 0, "units": units, "target_present": present,
-                "scored_by": f"goal checker says {bool(g.success)}, but ended by {ended_by}, "
-                             "not done"}
-    return {"success": bool(g.success), "achieved": min(int(g.achieved), units), "units": units,
-            "target_present": present, "scored_by": "goal checker"}
 
 
 def tokens(rec: dict[str, Any]) -> int:
@@ -162,6 +125,7 @@ def _row(fam: str, agent: str, recs: list[dict[str, Any]]) -> dict[str, Any]:
     for r in recs:
         ended[r.get("ended_by", "?")] = ended.get(r.get("ended_by", "?"), 0) + 1
     models = sorted({str(r.get("model") or "none") for r in recs})
+    impossible = [r for r in recs if r.get("possible") is False]
 
     def r3(x: float | None) -> float | None:
         return None if x is None else round(x, 3)
@@ -178,6 +142,9 @@ def _row(fam: str, agent: str, recs: list[dict[str, Any]]) -> dict[str, Any]:
         # The paper reports it for the bootstrapped agent; every step of the baseline
         # is an LLM call, so its column is "-".
         "success_without_llm": None if agent == BASELINE else no_llm,
+        # Counted apart too: tasks the world makes impossible, achieved by `quit`.
+        "impossible": {"trials": len(impossible),
+                       "success": sum(int(bool(r.get("success"))) for r in impossible)},
         "mean_steps": r3(_mean(steps, units)),
         "mean_tokens": r3(_mean(toks, units)),
         "mean_seconds": r3(_mean(secs, units)),

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Any
 
-from .catalog import OBJECT_TYPES, RECEPTACLE_TYPES, normalize_type
+from .catalog import KNIFE_TYPES, OBJECT_TYPES, RECEPTACLE_TYPES, normalize_type
 from .types import GRIPPER
 from .world_state import WorldState
 
@@ -91,7 +92,61 @@ def check_goal(task: str, start: WorldState, end: WorldState) -> GoalResult:
 def object_exists(task: str, state: WorldState) -> bool:
     """Whether the object a find/slice task names exists in the kitchen at all."""
     t = task.strip().lower()
-    m = _FIND.fullmatch(t) or _SLICE.fullmatch(t)
+    m = _FIND.fullmatch(t) or _SLICE.fullmatch(t) or _PLACE.fullmatch(t)
     if not m:
         return True
     return any(_is(state, oid, m.group(1)) for oid in state.objects)
+
+
+def possible(task: str, state: WorldState) -> bool:
+    """Whether the task can be achieved in this world at all; an impossible one is
+    rightly ended with `quit` (the paper's absent find target). Find: the object exists;
+    slice: it and a knife exist; pick and place: the object and the receptacle exist."""
+    if not object_exists(task, state):
+        return False
+    t = task.strip().lower()
+    if _SLICE.fullmatch(t):
+        return any(any(_is(state, oid, k) for k in KNIFE_TYPES) for oid in state.objects)
+    if m := _PLACE.fullmatch(t):
+        return any(_is(state, x, m.group(2)) for x in (*state.receptacles, *state.objects))
+    return True
+
+
+def score_episode(task: str, ended_by: str, start: WorldState | None,
+                  end: WorldState | None, possible_hint: bool | None = None
+                  ) -> dict[str, Any]:
+    """The one success rule, shared by `cogagent run` and `cogagent eval`: success,
+    units achieved and units in total, and how it was decided.
+
+    An impossible task (`possible`, from the start state; `possible_hint` where there is
+    none) succeeds exactly when it ends with `quit`. A possible find, slice or pick and
+    place needs `done` and the goal checker's yes; the checker alone scores `clear the
+    countertops`, per object relocated, however it ended. A task with no world-state
+    goal (exploring) has success None."""
+    can = possible(task, start) if start is not None else possible_hint
+    if can is False:
+        ok = ended_by == "quit"
+        return {"success": ok, "achieved": int(ok), "units": 1, "possible": False,
+                "scored_by": "impossible task: quit expected"}
+    if start is None or end is None:
+        return {"success": False, "achieved": 0, "units": 1, "possible": can,
+                "scored_by": "no world state to check"}
+    try:
+        g = check_goal(task, start, end)
+    except ValueError as e:
+        return {"success": None, "achieved": 0, "units": 1, "possible": can,
+                "scored_by": str(e)}
+    if not g.judged:
+        return {"success": None, "achieved": 0, "units": 1, "possible": can,
+                "scored_by": "no goal checker for this task"}
+    units = max(g.total, 1)
+    t = task.strip().lower()
+    claimed = any(r.fullmatch(t) for r in (_FIND, _SLICE, _PLACE))
+    if claimed and ended_by != "done":
+        # The agent must claim the goal: a find that stops for want of a rule where the
+        # object happens to be in view has found nothing.
+        return {"success": False, "achieved": 0, "units": units, "possible": can,
+                "scored_by": f"goal checker says {bool(g.success)}, but ended by "
+                             f"{ended_by}, not done"}
+    return {"success": bool(g.success), "achieved": min(int(g.achieved), units),
+            "units": units, "possible": can, "scored_by": "goal checker"}

@@ -103,16 +103,22 @@ class GameTasks:
     slice: tuple[str, ...]
     place: tuple[str, ...]
     clear: tuple[str, ...]
+    impossible: tuple[str, ...] = ()
+    """Posed too, but not achievable here (slicing in a game with no knife): the right
+    ending is `quit`, and they are counted apart."""
 
     def all(self) -> list[str]:
-        return [*self.find, *self.slice, *self.place, *self.clear]
+        return [*self.find, *self.slice, *self.place, *self.clear, *self.impossible]
 
 
 def game_tasks(game_path: str | Path) -> GameTasks:
     """Valid tasks for a game, from its initial facts:
-    find: every item type; slice: cuttable types whose every item is safe to slice;
+    find: every item type; slice: cuttable types whose every item is safe to slice,
+    impossible where the game has no knife (`sim.goals.possible` decides);
     pick and place: every item type and receptacle type it does not already start in/on;
     clear the countertops: when something starts on the counter."""
+    from .goals import possible
+
     from .textworld_env import TextWorldEnv
 
     env = TextWorldEnv()
@@ -125,8 +131,10 @@ def game_tasks(game_path: str | Path) -> GameTasks:
     for oid, (otype, _, _) in state.objects.items():
         by_type.setdefault(otype, []).append(oid)
     find = [f"find a/an {words(t)}" for t in sorted(by_type)]
-    slice_ = [f"slice a/an {words(t)}" for t in sorted(by_type)
-              if all(oid in safe for oid in by_type[t])]
+    cuttable = [f"slice a/an {words(t)}" for t in sorted(by_type)
+                if all(oid in safe for oid in by_type[t])]
+    slice_ = [t for t in cuttable if possible(t, state)]
+    impossible = [t for t in cuttable if t not in slice_]
     place = []
     for otype in sorted(by_type):
         if otype == "Cookbook":
@@ -137,7 +145,8 @@ def game_tasks(game_path: str | Path) -> GameTasks:
     on_counter = any(state.receptacles.get(p) == "CounterTop" and p != GRIPPER
                      for _, p, _ in state.objects.values())
     clear = ["clear the countertops"] if on_counter else []
-    return GameTasks(Path(game_path), tuple(find), tuple(slice_), tuple(place), tuple(clear))
+    return GameTasks(Path(game_path), tuple(find), tuple(slice_), tuple(place), tuple(clear),
+                     tuple(impossible))
 
 
 def main(argv: Sequence[str] | None = None) -> None:
