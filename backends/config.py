@@ -37,7 +37,7 @@ BACKEND_MODULES = {
 EXTRAS = {"llama_cpp": "llama", "transformers": "transformers", "openai": "openai",
           "replay": ""}
 _TOP_KEYS = {"id", "backend", "description", "weights", "chat_format", "context_length",
-             "generation", "price", "options"}
+             "generation", "price", "options", "decide"}
 _WEIGHT_KEYS = {"path", "package", "file", "chunks", "sha256", "filename", "hf_dir"}
 _CHUNK_KEYS = {"package", "file", "count", "first"}
 _GEN_KEYS = set(GenerationParams.__dataclass_fields__)
@@ -135,6 +135,8 @@ class ModelConfig:
     price_in_per_million: float = 0.0
     price_out_per_million: float = 0.0
     options: dict[str, Any] = field(default_factory=dict)
+    decide: dict[str, Any] = field(default_factory=dict)
+    """[decide]: how the learner asks this model for an option (cogagent.learn.decide)."""
 
     def cost(self, prompt_tokens: int, completion_tokens: int) -> float:
         """Estimated cost in the config's currency (USD for the shipped configs)."""
@@ -225,7 +227,7 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
             context_length=ctx, generation=GenerationParams(**gen),
             price_in_per_million=float(price.get("input_per_million", 0.0)),
             price_out_per_million=float(price.get("output_per_million", 0.0)),
-            options=dict(options))
+            options=dict(options), decide=_decide_table(source, data.get("decide", {})))
     except (TypeError, ValueError, OverflowError) as e:
         raise _err(source, f"bad value: {e}") from None
     if cfg.context_length < 16:
@@ -233,6 +235,14 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
     if cfg.backend in ("llama_cpp", "transformers") and weights is None:
         raise _err(source, f"backend {cfg.backend} needs a [weights] table")
     return cfg
+
+
+def _decide_table(source: str, d: Any) -> dict[str, Any]:
+    """[decide] way / prompt / normalise, checked where the learner reads them."""
+    if not isinstance(d, dict):
+        raise _err(source, "[decide] must be a table")
+    _check_keys(source, "decide", d, {"way", "prompt", "normalise"})
+    return dict(d)
 
 
 def load_config_file(path: str | Path) -> ModelConfig:

@@ -256,3 +256,65 @@ class LlamaCppBackend:
 
     def count_tokens(self, messages: Sequence[Message]) -> int:
         return len(self.tokenize(messages))
+
+    # -- scoring --------------------------------------------------------------------
+    can_score = True
+    """score() gives each candidate reply's token log-probabilities (cogagent.learn.decide)."""
+
+    def score(self, messages: Sequence[Message], prefix: str, candidates: Sequence[str], *,
+              reuse: bool = True) -> Completion:
+        """Log-probabilities of each candidate as the start of the reply after `prefix`.
+
+        The tokens every candidate shares (the prompt, the prefix) are evaluated once, on
+        top of the cached KV prefix as in generation; then for each candidate the KV cells
+        past the shared part are dropped and only its own tokens are evaluated, in one
+        batch with logits at every position. `reuse=False` evaluates each candidate from
+        scratch (the check that reuse changes nothing). Returns a Completion with no
+        text: `extra["logprobs"]` holds one list per candidate (its tokens after the
+        shared part); prompt_tokens counts the shared tokens and every candidate token.
+        """
+        if not candidates:
+            raise BackendError("score() needs at least one candidate")
+        t0 = time.perf_counter()
+        head = self.render(list(messages)) + prefix
+        seqs = [self.llm.tokenize((head + c).encode("utf-8"), add_bos=True, special=True)
+                for c in candidates]
+        shortest = min(len(q) for q in seqs)
+        common = 0
+        while common < shortest - 1 and all(q[common] == seqs[0][common] for q in seqs):
+            common += 1
+        self._check_context(max(len(q) for q in seqs), GenerationParams(max_tokens=1))
+        cached = 0
+        if reuse:
+            cached = self._reuse_prefix(seqs[0][:common])
+            self.llm.eval(seqs[0][cached:common])
+            first = self._log_softmax(-1)
+        out: list[list[float]] = []
+        for q in seqs:
+            rest = q[common:]
+            if not reuse:
+                self.llm.n_tokens = 0
+                self.llm.eval(q[:common])
+                first = self._log_softmax(-1)
+            lps = [float(first[rest[0]])]
+            if len(rest) > 1:
+                self.llm._ctx.kv_cache_seq_rm(-1, common, -1)
+                self.llm._batch.set_batch(rest[:-1], n_past=common, logits_all=True)
+                self.llm._ctx.decode(self.llm._batch)
+                lps += [float(self._log_softmax(i)[rest[i + 1]]) for i in range(len(rest) - 1)]
+            out.append(lps)
+        # leave the cache holding the shared part only, as eval() would
+        self.llm._ctx.kv_cache_seq_rm(-1, common, -1)
+        self.llm.n_tokens = common
+        self.llm.input_ids[:common] = seqs[0][:common]
+        return Completion(
+            text="", prompt_tokens=common + sum(len(q) - common for q in seqs),
+            completion_tokens=0, cached_tokens=cached, seconds=time.perf_counter() - t0,
+            finish_reason="score", model=self.config.id, backend=self.name,
+            extra={"logprobs": out, "shared_tokens": common})
+
+    def _log_softmax(self, i: int) -> np.ndarray:
+        ptr = llama_cpp.llama_get_logits_ith(self.llm.ctx, i)
+        z = np.ctypeslib.as_array(ptr, shape=(self.n_vocab,)).astype(np.float64)
+        z -= z.max()
+        return z - np.log(np.exp(z).sum())

@@ -44,6 +44,15 @@ def request_key(model: str, messages: Sequence[Message], constraint: Constraint 
     return hashlib.sha256(blob.encode("utf-8")).hexdigest(), req
 
 
+def score_key(model: str, messages: Sequence[Message], prefix: str,
+              candidates: Sequence[str]) -> tuple[str, dict[str, Any]]:
+    """The key of a scoring request (backend.score), like request_key's."""
+    req = {"model": model, "messages": [m.to_dict() for m in messages], "score": True,
+           "prefix": prefix, "candidates": list(candidates)}
+    blob = json.dumps(req, sort_keys=True, ensure_ascii=False, separators=(",", ":"))
+    return hashlib.sha256(blob.encode("utf-8")).hexdigest(), req
+
+
 class RecordingBackend:
     """Wraps a backend and appends every validated request/reply to a JSONL file.
 
@@ -74,6 +83,20 @@ class RecordingBackend:
     def generate_once(self, messages: list[Message], constraint: Constraint | None,
                       params: GenerationParams) -> Completion:
         return self._once(messages, constraint, params)
+
+    @property
+    def can_score(self) -> bool:
+        return bool(getattr(self.inner, "can_score", False))
+
+    def score(self, messages: Sequence[Message], prefix: str,
+              candidates: Sequence[str]) -> Completion:
+        """The inner backend's score(), recorded like a completion."""
+        c = self.inner.score(messages, prefix, candidates)  # type: ignore[attr-defined]
+        key, req = score_key(self.config.id, as_messages(messages), prefix, candidates)
+        with self._lock, open(self.path, "a", encoding="utf-8") as f:
+            f.write(json.dumps({"key": key, "request": req, "completion": c.to_dict()},
+                               ensure_ascii=False) + "\n")
+        return c
 
     def complete(self, messages: Sequence[Message | dict[str, str]],
                  constraint: Constraint | None = None,
@@ -140,3 +163,17 @@ class ReplayBackend:
                  params: GenerationParams | None = None) -> Completion:
         return complete_validated(self.generate_once, as_messages(messages), constraint,
                                   params or self.config.generation)
+
+    can_score = True
+    """Serves recorded score() calls (a miss is a ReplayMiss, as for completions)."""
+
+    def score(self, messages: Sequence[Message], prefix: str,
+              candidates: Sequence[str]) -> Completion:
+        key, req = score_key(self.model, as_messages(messages), prefix, candidates)
+        if key not in self.records:
+            raise ReplayMiss(f"replay miss: no recorded score() for key {key} in "
+                             f"{self.path} (model={self.model!r}, prefix={prefix!r}, "
+                             f"{len(candidates)} candidates, first {candidates[0]!r})", key)
+        c = Completion.from_dict(self.records[key])
+        c.extra = {**c.extra, "replayed": True}
+        return c

@@ -1,0 +1,378 @@
+"""Ways of asking the model for one option, chosen by config (`[decide]` in the model TOML,
+`--decide` on the command line), all answering the same DecisionRequest:
+
+* `sections`: the paper's sectioned reply (selection.select_action), for capable models.
+* `option`: the reply constrained to one legal option, nothing else (no chain of thought).
+* `score`: no generation. The options are grouped by kind (their template: `motor action:
+  move to <receptacle>`, a subtask family, done, quit) and the model's log-probability of
+  each kind as the reply picks one, then of each value of its slots in turn (a choice
+  among few, not among 300 filled-in subtasks); the backend evaluates the prompt once and
+  reuses its KV prefix for every candidate. Normalisations: `sum` (total log-probability),
+  `mean` (per token), `pmi` (minus its log-probability after a content-free prompt,
+  cached per candidate).
+
+Every way returns a legal option or None, and every call goes to the token ledger (a
+scoring call's evaluated tokens count as prompt tokens). A backend that cannot score (an
+OpenAI-compatible server: prompt log-probabilities are not implemented here) falls back
+to `option`, with a note in the run log and on standard error, once.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import sys
+from dataclasses import dataclass
+from typing import Any
+
+from ..backends import Choice, Completion, Message
+from ..engine.agent import DecisionRequest
+from ..productions.base import (
+    DONE,
+    MOTOR_PREFIX,
+    QUIT,
+    SUBTASK_PREFIX,
+    family_regex,
+    task_variables,
+)
+from ..sim.catalog import normalize_type
+from .caller import ModelCaller
+from .curriculum import describe_task
+from .prompts import bullet, knowledge_fields, render, system_prompt
+from .selection import ActionChoice, Options, build_options, select_action
+
+WAYS = ("sections", "option", "score")
+PROMPTS = ("paper", "compact")
+NORMALISATIONS = ("sum", "mean", "pmi")
+OPTION_REPLY_TOKENS = 60
+"""Enough for the longest filled-in option (about 30 tokens) and the end of the turn."""
+CONTENT_FREE = "Choose one option for the robot."
+THINGS_SHOWN = 4
+"""Objects listed in the compact prompt: the task's first, then others in view."""
+UNEXPLORED_SHOWN = 2
+RECEPTACLES_SHOWN = 6
+"""Receptacles listed: the current one, the task's that are unexplored or hold things,
+the nearest unexplored, the task's others; the rest are counted."""
+CONTENTS_SHOWN = 3
+HISTORY_COMPACT = 3
+"""The user message of the PMI prior: the same system prompt, no situation."""
+
+
+@dataclass(frozen=True)
+class DecideConfig:
+    way: str = "sections"
+    prompt: str = "paper"
+    normalise: str = "mean"
+
+    @classmethod
+    def parse(cls, table: dict[str, Any] | None, override: str | None = None) -> DecideConfig:
+        """From a model config's [decide] table; `override` is --decide's value:
+        `way`, `way:normalise` or `way:normalise:prompt` (score:pmi:compact)."""
+        d = dict(table or {})
+        if override:
+            parts = override.split(":")
+            d["way"] = parts[0]
+            if len(parts) > 1 and parts[1]:
+                d["normalise"] = parts[1]
+            if len(parts) > 2 and parts[2]:
+                d["prompt"] = parts[2]
+        unknown = sorted(set(d) - {"way", "prompt", "normalise"})
+        if unknown:
+            raise ValueError(f"unknown [decide] key(s) {unknown}; allowed: way, prompt, "
+                             "normalise")
+        cfg = cls(str(d.get("way", "sections")), str(d.get("prompt", "paper")),
+                  str(d.get("normalise", "mean")))
+        for name, value, allowed in (("way", cfg.way, WAYS), ("prompt", cfg.prompt, PROMPTS),
+                                     ("normalise", cfg.normalise, NORMALISATIONS)):
+            if value not in allowed:
+                raise ValueError(f"[decide] {name} {value!r} is not one of {allowed}")
+        return cfg
+
+    def label(self) -> str:
+        if self.way == "score":
+            return f"score:{self.normalise}:{self.prompt}"
+        return f"{self.way}:{self.prompt}"
+
+
+# ------------------------------------------------------------------ option kinds
+def option_kind(option: str, request: DecisionRequest) -> tuple[str, list[str]]:
+    """(template, slot values) of a legal option: ids become <receptacle>/<object> in a
+    motor action, a filled subtask becomes its family; done and quit are their own."""
+    if option.startswith(SUBTASK_PREFIX):
+        task = option[len(SUBTASK_PREFIX):]
+        for o in request.options:
+            if not o.startswith(SUBTASK_PREFIX):
+                continue
+            family = o[len(SUBTASK_PREFIX):]
+            m = family_regex(family).fullmatch(task)
+            if m is not None:
+                return o, [v.strip() for v in m.groups()]
+        return option, []
+    if option.startswith(MOTOR_PREFIX):
+        env = request.situation.env
+        values: list[str] = []
+
+        def slot(m: re.Match[str]) -> str:
+            word = m.group(0)
+            if word in env.receptacles:
+                values.append(word)
+                return "<receptacle>"
+            if word in env.objects:
+                values.append(word)
+                return "<object>"
+            return word
+        template = re.sub(r"[A-Za-z][A-Za-z0-9_|.+\-]*", slot, option)
+        return template, values
+    return option, []
+
+
+SLOT = re.compile(r"<[a-z_][a-z0-9_]*>")
+
+
+def split_template(template: str) -> list[str]:
+    """The text between a template's slots (one more piece than slots)."""
+    return SLOT.split(template)
+
+
+# --------------------------------------------------------------------- prompts
+def compact_user(request: DecisionRequest, history: list[tuple[str, str]], shown: list[str],
+                 descriptions: dict[str, str]) -> str:
+    """The compact, relevance-ordered view (prompts/decide_user.txt): the task's things
+    and where they are, the current place and the gripper, a count of the rest with the
+    nearest unexplored receptacles, the last few actions, the option kinds."""
+    sit = request.situation
+    env = sit.env
+    stack = [f.task for f in request.agent.stack.frames] or [sit.task]
+    families = [o[len(SUBTASK_PREFIX):] for o in request.options
+                if o.startswith(SUBTASK_PREFIX)] + [k for k in descriptions]
+    wanted = {normalize_type(v) for t in stack for f in families
+              for v in task_variables(t, f).values()}
+    if any(t.lower().startswith("slice") for t in stack):
+        wanted.add("knife")
+    if any(t.lower().startswith("clear") for t in stack):
+        wanted.add("countertop")
+
+    def named(ident: str, type_: str) -> bool:
+        return normalize_type(type_) in wanted or normalize_type(ident) in wanted
+
+    def where(o) -> str:
+        if o.location == "RobotGripper":
+            return "in the gripper"
+        return f"in/on {o.location}" if o.location else "place unknown"
+
+    here = env.location
+    place = (f"in front of {here}" if here else "at the starting position")
+    if here and here in env.receptacles:
+        r = env.receptacles[here]
+        if r.openable and r.is_open is not None:
+            place += " (open)" if r.is_open else " (closed)"
+    held = env.gripper
+    gripper = f"{held}({env.type_of(held)})" if held else "nothing"
+    task_things, in_view = [], []
+    for o in sorted(env.objects.values(), key=lambda o: (env.distance_to(o.id), o.id)):
+        text = (f" * {o.id} {where(o)}" + (", in view" if o.visible else "")
+                + (", sliced" if o.is_sliced else ""))
+        if named(o.id, o.type):
+            task_things.append(text)
+        elif o.visible:
+            in_view.append(text)
+    lines = task_things[:THINGS_SHOWN] + in_view[:max(0, THINGS_SHOWN - len(task_things))]
+    hidden = len(task_things) + len(in_view) - len(lines)
+    if hidden > 0:
+        lines.append(f" * and {hidden} more in view or named by the task")
+    by_distance = sorted(env.receptacles.values(),
+                         key=lambda r: (round(env.distance_to(r.id), 2), r.id))
+    unexplored = [r.id for r in by_distance if not r.explored][:UNEXPLORED_SHOWN]
+
+    def rank(r) -> int:
+        if r.id == here:
+            return 0
+        if named(r.id, r.type) and (not r.explored or r.contents):
+            return 1
+        return 2 if r.id in unexplored else 3 if named(r.id, r.type) else 9
+    picked = sorted((r for r in by_distance if rank(r) < 9), key=rank)[:RECEPTACLES_SHOWN]
+    recs = []
+    for r in by_distance:
+        if r not in picked:
+            continue
+        state = "explored" if r.explored else "not explored"
+        if r.openable and r.is_open is not None:
+            state += ", open" if r.is_open else ", closed"
+        if r.explored:
+            held_here = sorted(r.contents)
+            state += (": holds " + ", ".join(held_here[:CONTENTS_SHOWN])
+                      + (f" and {len(held_here) - CONTENTS_SHOWN} more"
+                         if len(held_here) > CONTENTS_SHOWN else "")) if held_here \
+                else ": empty"
+        recs.append(f" * {r.id} {env.distance_to(r.id):.1f} m, {state}")
+    n_explored = sum(1 for r in env.receptacles.values() if r.explored)
+    rest = (f"{len(env.receptacles)} receptacles known: {n_explored} explored, "
+            f"{len(env.receptacles) - n_explored} not explored.")
+    hist = []
+    for rec in request.agent.history[-HISTORY_COMPACT:]:
+        ok = "ok" if rec.success else f"failed: {rec.error[:50]}"
+        hist.append(f" * {rec.action} ({ok})")
+    if not hist and history:
+        hist = [f" * {a}" for a, _ in history[-HISTORY_COMPACT:]]
+    prev = [f" * {t}: {'done' if ok else 'quit'}" for t, ok in sit.previous_tasks[-1:]]
+    desc = describe_task(sit.task, descriptions)
+    return render("decide_user", task=sit.task + (f" ({desc})" if desc else ""),
+                  stack=" > ".join(stack), place=place, gripper=gripper,
+                  things=bullet(lines), receptacles=bullet(recs), rest=rest,
+                  previous=bullet(prev), history=bullet(hist), options=bullet(shown),
+                  blacklisted=("\nBlacklisted options (they lead in a circle):\n"
+                               + bullet([f" * {b}" for b in request.blacklisted])
+                               if request.blacklisted else ""))
+
+
+def kinds_shown(request: DecisionRequest, legal: list[str]) -> list[str]:
+    """One line per kind of legal option, in the order of the agent's options."""
+    return [f" * {k}" for k in dict.fromkeys(option_kind(o, request)[0] for o in legal)]
+
+
+def messages_for(request: DecisionRequest, history: list[tuple[str, str]], options: Options,
+                 descriptions: dict[str, str], prompt: str) -> list[Message]:
+    """System prompt (shared by every call) and the user message of a one-option reply."""
+    if prompt == "compact":
+        user = compact_user(request, history, kinds_shown(request, options.legal),
+                            descriptions)
+    else:
+        fields = knowledge_fields(request.situation, history,
+                                  describe_task(request.situation.task, descriptions))
+        user = render("action_user", **fields, options=bullet(options.shown),
+                      blacklisted=bullet([f" * {b}" for b in request.blacklisted]),
+                      format="the chosen option alone, copied exactly from [Possible "
+                      "Options] with every <variable> filled")
+    return [Message("system", system_prompt()), Message("user", user)]
+
+
+# ----------------------------------------------------------------------- scoring
+def can_score(backend: Any) -> bool:
+    return bool(getattr(backend, "can_score", False))
+
+
+_NOTED: set[str] = set()
+
+
+def fallback_note(call: ModelCaller) -> str:
+    """Say once per model that `score` became `option`, and why."""
+    model = call.backend.config.id
+    note = (f"model {model!r} ({call.backend.config.backend}) cannot score options "
+            "(no prompt log-probabilities here): asking with `option` instead")
+    if model not in _NOTED:
+        _NOTED.add(model)
+        print(f"note: {note}", file=sys.stderr)
+        call.log.event("decide_fallback", model=model, note=note)
+    return note
+
+
+class Scorer:
+    """Scores candidates through a ModelCaller's backend: ledger, log and usage kept.
+    The PMI prior of each (prefix, candidate) is cached for the scorer's lifetime."""
+
+    def __init__(self, call: ModelCaller, normalise: str = "mean"):
+        self.call = call
+        self.normalise = normalise
+        self.prior: dict[tuple[str, str], float] = {}
+
+    def _score(self, purpose: str, task: str, messages: list[Message], prefix: str,
+               candidates: list[str]) -> list[list[float]]:
+        c: Completion = self.call.backend.score(messages, prefix, candidates)
+        self.call.ledger.record(c, purpose, task, self.call.backend.config)
+        self.call.usage.add(c)
+        self.call.log.exchange(purpose, task, messages, c)
+        return c.extra["logprobs"]
+
+    def values(self, purpose: str, task: str, messages: list[Message], prefix: str,
+               candidates: list[str]) -> list[float]:
+        lps = self._score(purpose, task, messages, prefix, candidates)
+        if self.normalise == "mean":
+            return [sum(lp) / max(1, len(lp)) for lp in lps]
+        sums = [sum(lp) for lp in lps]
+        if self.normalise == "sum":
+            return sums
+        missing = [c for c in candidates if (prefix, c) not in self.prior]
+        if missing:
+            free = [messages[0], Message("user", CONTENT_FREE)]
+            for cand, lp in zip(missing, self._score(purpose, task, free, prefix, missing),
+                                strict=True):
+                self.prior[(prefix, cand)] = sum(lp)
+        return [s - self.prior[(prefix, c)] for s, c in zip(sums, candidates, strict=True)]
+
+    def choose(self, purpose: str, task: str, messages: list[Message], prefix: str,
+               candidates: list[str]) -> int:
+        if len(candidates) == 1:
+            return 0
+        v = self.values(purpose, task, messages, prefix, candidates)
+        return max(range(len(v)), key=lambda i: (v[i], -i))
+
+
+def score_option(scorer: Scorer, request: DecisionRequest, legal: list[str],
+                 messages: list[Message], purpose: str) -> str:
+    """The kind first (its template as the reply), then each slot's value in turn."""
+    task = request.situation.task
+    kinds: dict[str, list[tuple[str, list[str]]]] = {}
+    for o in legal:
+        t, values = option_kind(o, request)
+        kinds.setdefault(t, []).append((o, values))
+    names = list(kinds)
+    shown = [kinds[n][0][0] if len(kinds[n]) == 1 else n for n in names]
+    members = kinds[names[scorer.choose(purpose, task, messages, "", shown)]]
+    if len(members) == 1:
+        return members[0][0]
+    pieces = split_template(option_kind(members[0][0], request)[0])
+    chosen: list[str] = []
+    for i in range(len(pieces) - 1):
+        left = [m for m in members if m[1][:i] == chosen]
+        values = list(dict.fromkeys(m[1][i] for m in left))
+        prefix = "".join(p + v for p, v in zip(pieces, chosen, strict=False)) + pieces[i]
+        chosen.append(values[scorer.choose(purpose, task, messages, prefix, values)])
+    for o, v in members:
+        if v == chosen:
+            return o
+    raise AssertionError(f"no legal option with values {chosen}")  # members are legal
+
+
+def yes_no(scorer: Scorer, purpose: str, task: str, messages: list[Message]) -> float:
+    """log P(yes) - log P(no) as the reply to a yes/no question in `messages`."""
+    lp = scorer._score(purpose, task, messages, "", ["yes", "no"])
+    return sum(lp[0]) - sum(lp[1])
+
+
+# ------------------------------------------------------------------------ choose
+def choose_action(call: ModelCaller, request: DecisionRequest, history: list[tuple[str, str]],
+                  end_conditions: dict[str, str], descriptions: dict[str, str],
+                  decide: DecideConfig, *, scale: float = 1.0,
+                  purpose: str = "action_selection", scorer: Scorer | None = None
+                  ) -> ActionChoice | None:
+    """One legal option by the configured way (None: the reply broke its format)."""
+    if decide.way == "sections":
+        return select_action(call, request, history, end_conditions, descriptions,
+                             scale=scale, purpose=purpose)
+    options = build_options(request, end_conditions)
+    if not options.legal:
+        return None
+    messages = messages_for(request, history, options, descriptions, decide.prompt)
+    if decide.way == "score" and can_score(call.backend):
+        scorer = scorer if scorer is not None else Scorer(call, decide.normalise)
+        option = score_option(scorer, request, options.legal, messages, purpose)
+        return ActionChoice(option, "", [*messages, Message("assistant", option)])
+    note = fallback_note(call) if decide.way == "score" else ""
+    c = call(purpose, request.situation.task, messages, Choice(options.legal),
+             OPTION_REPLY_TOKENS)
+    if c is None:
+        return None
+    return ActionChoice(c.parsed, note, [*messages, Message("assistant", c.text)])
+
+
+def entropy(values: list[float]) -> float:
+    """Entropy of the softmax of scores (how sure a scoring was); for reports."""
+    top = max(values)
+    p = [math.exp(v - top) for v in values]
+    s = sum(p)
+    return -sum(q / s * math.log(q / s) for q in p if q > 0)
+
+
+__all__ = ["DONE", "QUIT", "DecideConfig", "NORMALISATIONS", "PROMPTS", "Scorer", "WAYS",
+           "can_score", "choose_action", "compact_user", "messages_for", "option_kind",
+           "score_option", "yes_no"]

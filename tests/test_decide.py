@@ -1,0 +1,170 @@
+"""Ways of asking (cogagent.learn.decide): scoring picks what the scores prefer, the
+normalisations differ where they should, the chosen option is always legal, every call is
+in the ledger, a backend that cannot score falls back to `option` with a note, and the
+[decide] table of a model config is read and checked."""
+
+import random
+
+import pytest
+from cogagent.backends import Completion, ConfigError, TokenLedger
+from cogagent.backends.config import parse_config
+
+from cogagent.learn.caller import ModelCaller
+from cogagent.learn.decide import (
+    CONTENT_FREE,
+    DecideConfig,
+    Scorer,
+    can_score,
+    choose_action,
+    option_kind,
+)
+from cogagent.learn.decision_set import DEFAULT_SET, item_request, load_items
+from cogagent.learn.selection import build_options
+from cogagent.productions.base import DONE, QUIT, SUBTASK_PREFIX
+
+EXPLORE = SUBTASK_PREFIX + "explore a/an <receptacle>"
+
+
+class ScriptedScores:
+    """A logits source: each candidate's token log-probabilities come from `table`
+    (prompt is content-free or not, prefix, candidate)."""
+
+    can_score = True
+
+    def __init__(self, table):
+        self.config = parse_config({"id": "scripted", "backend": "replay",
+                                    "options": {"path": "none"}}, "scripted")
+        self.table = table
+        self.calls = []
+
+    def score(self, messages, prefix, candidates):
+        free = messages[-1].content == CONTENT_FREE
+        lps = [self.table(free, prefix, c) for c in candidates]
+        self.calls.append((free, prefix, list(candidates)))
+        return Completion("", prompt_tokens=100 + sum(len(lp) for lp in lps),
+                          completion_tokens=0, cached_tokens=90, seconds=0.01,
+                          finish_reason="score", model="scripted", backend="scripted",
+                          extra={"logprobs": lps})
+
+
+def preferences(free, prefix, cand):
+    """sum prefers done, mean the explore subtask (long, sure tokens), PMI quit (unlikely
+    without the situation)."""
+    if prefix:
+        return [-1.0]  # every slot value alike: the first one
+    table = {DONE: ([-2.0], [-1.0]), QUIT: ([-2.5], [-9.0]),
+             EXPLORE: ([-0.5] * 6, [-1.0] * 6)}
+    normal, prior = table.get(cand, ([-3.0] * 4, [-3.0] * 4))
+    return prior if free else normal
+
+
+@pytest.fixture(scope="module")
+def items():
+    return load_items(DEFAULT_SET)
+
+
+def _explore_item(items):
+    for it in items:
+        req = item_request(it)
+        legal = build_options(req, {}).legal
+        kinds = {option_kind(o, req)[0] for o in legal}
+        if {DONE, QUIT, EXPLORE} <= kinds:
+            return it, req, legal
+    raise AssertionError("no item offers done, quit and explore")
+
+
+@pytest.mark.parametrize("normalise,expected", [("sum", DONE), ("mean", EXPLORE),
+                                                ("pmi", QUIT)])
+def test_scoring_picks_what_the_scores_prefer_under_each_normalisation(items, normalise,
+                                                                        expected):
+    _it, req, legal = _explore_item(items)
+    backend = ScriptedScores(preferences)
+    call = ModelCaller(backend)
+    choice = choose_action(call, req, [], {}, {}, DecideConfig("score", "compact", normalise))
+    assert choice.option in legal
+    if expected == EXPLORE:
+        explores = [o for o in legal if option_kind(o, req)[0] == EXPLORE]
+        assert choice.option == explores[0]  # then the slot's first value (all alike)
+        assert backend.calls[1][1] == SUBTASK_PREFIX + "explore a/an "
+    else:
+        assert choice.option == expected
+    assert all(free == (normalise == "pmi" and i == 1) for i, (free, _, _)
+               in enumerate(backend.calls[:2]))
+
+
+def test_the_pmi_prior_is_asked_once_per_candidate(items):
+    _it, req, _legal = _explore_item(items)
+    backend = ScriptedScores(preferences)
+    scorer = Scorer(ModelCaller(backend), "pmi")
+    for _ in range(2):
+        choose_action(scorer.call, req, [], {}, {}, DecideConfig("score", "compact", "pmi"),
+                      scorer=scorer)
+    assert sum(free for free, _, _ in backend.calls) == 1
+
+
+def test_the_chosen_option_is_always_legal(items):
+    rng = random.Random(0)
+
+    def noise(_free, _prefix, cand):
+        return [rng.uniform(-9, 0) for _ in range(1 + len(cand) % 5)]
+    call = ModelCaller(ScriptedScores(noise))
+    for it in items[::7]:
+        req = item_request(it)
+        legal = build_options(req, {}).legal
+        for norm in ("sum", "mean", "pmi"):
+            choice = choose_action(call, req, [], {}, {}, DecideConfig("score", "paper", norm))
+            assert choice.option in legal, (it["id"], choice.option)
+
+
+def test_every_scoring_call_is_in_the_ledger_as_prompt_tokens(items):
+    _it, req, _legal = _explore_item(items)
+    ledger = TokenLedger()
+    backend = ScriptedScores(preferences)
+    call = ModelCaller(backend, ledger)
+    choose_action(call, req, [], {}, {}, DecideConfig("score", "compact", "mean"))
+    usage = call.take_usage()
+    assert len(ledger.entries) == len(backend.calls) == usage.calls == 2
+    assert all(e.purpose == "action_selection" and e.completion_tokens == 0
+               and e.prompt_tokens > 100 for e in ledger.entries)
+    assert usage.prompt_tokens == sum(e.prompt_tokens for e in ledger.entries)
+
+
+def test_a_backend_that_cannot_score_is_asked_for_the_option(items, capsys):
+    cfg = parse_config({"id": "no-logprobs", "backend": "openai",
+                        "options": {"base_url": "http://127.0.0.1:9/v1", "api_key": "none",
+                                    "structured": "grammar"}}, "test")
+    from cogagent.backends.openai_backend import OpenAIBackend
+
+    assert not can_score(OpenAIBackend(cfg))
+    _it, req, legal = _explore_item(items)
+
+    class OptionOnly:
+        config = cfg
+        asked = []
+
+        def complete(self, messages, constraint=None, params=None):
+            self.asked.append(constraint)
+            return Completion(legal[-1], 10, 3, None, 0.1, "stop", "no-logprobs",
+                              parsed=constraint.parse(legal[-1]))
+    backend = OptionOnly()
+    choice = choose_action(ModelCaller(backend), req, [], {}, {},
+                           DecideConfig("score", "compact", "mean"))
+    assert choice.option == legal[-1]
+    assert backend.asked[0].options == legal  # a Choice over the legal options
+    assert "cannot score" in choice.purpose and "option" in choice.purpose
+    assert "cannot score options" in capsys.readouterr().err
+
+
+def test_decide_config_from_the_model_table_and_the_command_line():
+    cfg = parse_config({"id": "m", "backend": "replay", "options": {"path": "x"},
+                        "decide": {"way": "score", "normalise": "pmi",
+                                   "prompt": "compact"}}, "m.toml")
+    d = DecideConfig.parse(cfg.decide)
+    assert (d.way, d.normalise, d.prompt) == ("score", "pmi", "compact")
+    assert DecideConfig.parse(cfg.decide, "option").way == "option"
+    assert DecideConfig.parse({}, "score:sum:paper") == DecideConfig("score", "paper", "sum")
+    assert DecideConfig.parse({}) == DecideConfig("sections", "paper", "mean")
+    with pytest.raises(ValueError, match="way 'guess'"):
+        DecideConfig.parse({}, "guess")
+    with pytest.raises(ConfigError, match=r"\[decide\]"):
+        parse_config({"id": "m", "backend": "replay", "decide": {"style": "x"}}, "m.toml")
