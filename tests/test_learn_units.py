@@ -40,7 +40,7 @@ from cogagent.learn.rulegen import (
     REVISION_SECTIONS,
     _check_layout,
     check_rule,
-    family_of,
+    curriculum_family,
     rule_text,
     write_rule,
 )
@@ -640,15 +640,15 @@ def test_check_rule_binds_the_nearest_thing_whose_action_can_be_taken_now(kitche
                       ).error == f"precondition holds, action: motor action: move to {counter}"
 
 
-def test_family_of():
-    assert family_of("find a/an apple", PAPER_CURRICULUM) == FIND
-    assert family_of("  Find a/an Apple ", PAPER_CURRICULUM) == FIND
-    assert family_of("pick and place a/an apple in/on a/an fridge", PAPER_CURRICULUM) \
+def test_curriculum_family():
+    assert curriculum_family("find a/an apple", PAPER_CURRICULUM) == FIND
+    assert curriculum_family("  Find a/an Apple ", PAPER_CURRICULUM) == FIND
+    assert curriculum_family("pick and place a/an apple in/on a/an fridge", PAPER_CURRICULUM) \
         == "pick and place a/an <object> in/on a/an <receptacle>"
-    assert family_of("explore a/an Fridge_d90c928b", PAPER_CURRICULUM) \
+    assert curriculum_family("explore a/an Fridge_d90c928b", PAPER_CURRICULUM) \
         == "explore a/an <receptacle>"
-    assert family_of("clear the countertops", PAPER_CURRICULUM) == "clear the countertops"
-    assert family_of(" dance ", PAPER_CURRICULUM) == "dance"
+    assert curriculum_family("clear the countertops", PAPER_CURRICULUM) == "clear the countertops"
+    assert curriculum_family(" dance ", PAPER_CURRICULUM) == "dance"
 
 
 # --------------------------------------------------------------------------- critic

@@ -42,12 +42,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-FAMILIES = {
-    "find": "find a/an <object>",
-    "slice": "slice a/an <object>",
-    "place": "pick and place a/an <object> in/on a/an <receptacle>",
-    "clear": "clear the countertops",
-}
+from ..sim.families import TASK_FAMILIES, family_of
+
+FAMILIES = {f.name: f.pattern for f in TASK_FAMILIES if f.evaluated}
 """Short name -> task family, in the order results are reported."""
 
 FIND_PRESENT = 4
@@ -98,22 +95,6 @@ class EpisodeSpec:
 
 def _safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", text)
-
-
-def family_of(task: str) -> str:
-    """The short family name of a task instance."""
-    t = task.strip().lower()
-    if t.startswith("find "):
-        return "find"
-    if t.startswith("slice "):
-        return "slice"
-    if t.startswith("pick and place "):
-        return "place"
-    if t.startswith("clear the countertop") or t.startswith("put things on the countertop"):
-        return "clear"
-    if t.startswith("explore "):
-        return "explore"
-    return t.split()[0] if t else "?"
 
 
 def family_name(short: str) -> str:

@@ -36,6 +36,7 @@ from ..backends import Backend, TokenLedger
 from ..engine.episode import run_episode
 from ..knowledge.world import WorldKnowledge
 from ..productions.memory import ProceduralMemory
+from ..sim.families import family_of
 from ..sim.kitchen import KitchenSim
 from ..sim.types import Environment
 from ..userfile import read_json
@@ -141,7 +142,7 @@ def _is_learned(x: Any) -> bool:
 
 
 def absent_attempt(family: str, attempt: int) -> bool:
-    return family.lower().startswith("find") and attempt % ABSENT_EVERY == 0
+    return family_of(family) == "find" and attempt % ABSENT_EVERY == 0
 
 
 def episode_seed(seed: int, family_index: int, attempt: int) -> int:

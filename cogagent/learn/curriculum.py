@@ -13,6 +13,7 @@ from pathlib import Path
 
 from ..productions.base import family_regex, task_match
 from ..sim import catalog
+from ..sim.families import slot_of
 from ..sim.world_state import WorldState
 from ..userfile import read_text
 
@@ -94,7 +95,7 @@ def _props(type_name: str) -> catalog.ObjectType:
 def named_by_id(family: str, slot: str) -> bool:
     """How the curriculum fills a slot: the receptacle of an explore family is one place,
     an id; every other slot is a lower-case type, as the paper's tasks name things."""
-    return slot == "receptacle" and family.lower().startswith("explore")
+    return slot_of(family, slot).by_id
 
 
 def absent_types(world: WorldState) -> list[str]:
@@ -119,19 +120,17 @@ def fill_family(family: str, world: WorldState, rng: random.Random, *,
     slots = SLOT_RE.findall(family)
     if not slots:
         return family
-    fam = family.lower()
     types = sorted({t for t, _p, sliced in world.objects.values() if not sliced})
     values: dict[str, str] = {}
     if "object" in slots:
-        want = [t for t in types if (_props(t).sliceable if fam.startswith("slice")
-                                     else _props(t).pickupable)]
+        want = [t for t in types if getattr(_props(t), slot_of(family, "object").want)]
         if absent:
             want = absent_types(world)
         if not want:
             raise ValueError(f"the scene has no object to pose {family!r} on")
         values["object"] = rng.choice(want)
     if "receptacle" in slots:
-        if fam.startswith("explore"):
+        if named_by_id(family, "receptacle"):
             values["receptacle"] = rng.choice(sorted(world.receptacles))
         else:
             obj = values.get("object")

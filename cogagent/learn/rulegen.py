@@ -48,7 +48,7 @@ RULE_TOKENS = 260
 DEFAULT_MAX_REVISIONS = 2
 
 
-def family_of(task: str, families: list[str]) -> str:
+def curriculum_family(task: str, families: list[str]) -> str:
     """The curriculum family a task belongs to (the task itself if none matches)."""
     for f in families:
         if family_regex(f).fullmatch(task.strip()):

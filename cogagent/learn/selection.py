@@ -20,6 +20,7 @@ from ..productions.base import (
     Situation,
     task_variables,
 )
+from ..sim.families import slot_kind
 from .caller import ModelCaller
 from .curriculum import describe_task, named_by_id
 from .prompts import (
@@ -66,7 +67,7 @@ def fills(family: str, situation: Situation, extra_types: tuple[str, ...] = ()) 
     env = situation.env
     out = [family]
     for slot in SLOT_RE.findall(family):
-        receptacle_slot = "recept" in slot or "location" in slot
+        receptacle_slot = slot_kind(slot) == "receptacle"
         things = env.receptacles if receptacle_slot else env.objects
         values = (sorted(things) if named_by_id(family, slot)
                   else sorted({t.type.lower() for t in things.values()}
@@ -93,7 +94,7 @@ def unseen_types(request: DecisionRequest) -> tuple[str, ...]:
     for frame in request.agent.stack.frames:
         for family in families:
             for slot, value in task_variables(frame.task, family).items():
-                if not ("recept" in slot or "location" in slot):
+                if slot_kind(slot) == "object":
                     out.add(value.lower())
     return tuple(sorted(out))
 

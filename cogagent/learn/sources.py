@@ -22,7 +22,7 @@ from .curriculum import load_descriptions
 from .history import DecisionHistory, DecisionRecord
 from .induce import Inducer, check_history
 from .log import RunLog
-from .rulegen import DEFAULT_MAX_REVISIONS, family_of, write_rule
+from .rulegen import DEFAULT_MAX_REVISIONS, curriculum_family, write_rule
 from .selection import select_action
 
 RULE_WRITERS = ("llm", "induce")
@@ -142,7 +142,7 @@ class LearningSource:
     def _learn(self, request: DecisionRequest, option: str, messages,
                acceptable: list[str]):
         sit = request.situation
-        family = family_of(sit.task, self.families)
+        family = curriculum_family(sit.task, self.families)
         rec = self._record(request, option, family, acceptable)
         if self.rule_writer == "induce":
             assert self.inducer is not None

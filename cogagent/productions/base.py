@@ -10,12 +10,11 @@ from typing import Any
 
 from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
-from ..sim.actions import ActionParseError, MotorAction, parse_action
+from ..sim.actions import MOTOR_PREFIX, ActionParseError, MotorAction, parse_action
 
 DONE = "special action: 'done'"
 QUIT = "special action: 'quit'"
 SUBTASK_PREFIX = "attend to subtask: "
-MOTOR_PREFIX = "motor action: "
 
 UNTRIED_UTILITY = 1.0
 """Utility of a rule never rewarded. The authors' released code used U = 1: a new rule is

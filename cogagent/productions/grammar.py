@@ -11,6 +11,7 @@ from importlib import resources
 from string import Template
 
 from ..backends.constraints import section_text_term
+from ..sim.actions import VERBS
 from .base import family_regex
 from .predicates import PREDICATES
 
@@ -53,8 +54,13 @@ SUBTASK_SLOT = {True: "(VAR | CONST | WORD)", False: "(var | const | word)"}
 """A subtask's <slot> holds a variable or a type (Cabinet, or lower-case as the
 curriculum poses tasks: apple), in Lark (True) and GBNF (False)."""
 
-_MOTOR_VERBS = ("move to", "open", "close", "pick up", "put", "slice", "toggle on",
-                "toggle off")
+
+
+def _motor(upper: bool) -> str:
+    """The motor actions, from sim.actions.VERBS, every argument an `ent`."""
+    prep = "PREP" if upper else '(" in " | " on ")'
+    return " | ".join(_lit(v.words + " ") + " " + f" {prep} ".join(["ent"] * len(v.args))
+                      for v in VERBS)
 
 
 def action_shape(action: str, families: list[str], *, form: str) -> str:
@@ -76,7 +82,7 @@ def action_shape(action: str, families: list[str], *, form: str) -> str:
         slot = SUBTASK_SLOT[upper]
         return f'{_lit("attend to subtask: ")} ({_subtask(fams, slot, upper)})'
     motor = action[len("motor action: "):]
-    for verb in sorted(_MOTOR_VERBS, key=len, reverse=True):
+    for verb in sorted((v.words for v in VERBS), key=len, reverse=True):
         if motor.startswith(verb + " "):
             break
     else:
@@ -100,6 +106,7 @@ def rule_grammar(family: str, families: list[str], *, form: str,
     slot = SUBTASK_SLOT[upper]
     text = Template(tmpl).substitute(
         atoms=_atoms(upper),
+        motor=_motor(upper),
         subtasks=_subtask(families, slot, upper),
         family=_lit(family),
         max_text=_TEXT_MAX,

@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from ..knowledge.environment import EnvironmentKnowledge
-from ..sim.actions import ActionParseError, parse_action
+from ..sim.actions import VERBS, ActionParseError, parse_action
 from ..sim.catalog import normalize_type
 from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation, family_regex
 from .predicates import BINDS_TYPE, PREDICATES, UnknownStatement
@@ -36,11 +36,6 @@ VAR_RE = re.compile(r"<([a-z_][a-z0-9_]*)(:type)?>")
 CONST_RE = re.compile(r"[A-Za-z][A-Za-z0-9]*(?:_[A-Za-z0-9]+)*")
 STRING_RE = re.compile(r'"([^"\\\n]*)"')
 COND_RE = re.compile(r"(NOT\s+)?([a-z_]+)\s*\((.*)\)")
-MOTOR_FORMS = (
-    ("move to", ("R",)), ("open", ("E",)), ("close", ("E",)), ("pick up", ("O",)),
-    ("put", ("O", "in|on", "E")), ("slice", ("O",)), ("toggle on", ("O",)),
-    ("toggle off", ("O",)),
-)
 
 
 class RuleError(ValueError):
@@ -258,9 +253,11 @@ def _parse_action(rule: str, no: int, text: str, source: str) -> str:
         return SUBTASK_PREFIX + task
     if text.startswith(MOTOR_PREFIX):
         body = text[len(MOTOR_PREFIX):].strip()
-        for verb, shape in MOTOR_FORMS:
-            if body.startswith(verb + " "):
-                toks = body[len(verb):].split()
+        for v in VERBS:
+            # a second argument follows the preposition: put <o> in <r>
+            shape = v.args[:1] + ("in|on",) + v.args[1:] if len(v.args) > 1 else v.args
+            if body.startswith(v.words + " "):
+                toks = body[len(v.words):].split()
                 if len(toks) == len(shape) and all(
                     (re.fullmatch(s, t) if s == "in|on" else _parse_arg(t) is not None
                      and _parse_arg(t).kind in ("var", "const"))  # type: ignore[union-attr]

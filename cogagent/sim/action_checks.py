@@ -13,10 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable, Container
 
 from . import catalog
-from .actions import MotorAction
-
-VERB_PAST = {"pickup": "picked up", "put": "put anywhere", "slice": "sliced",
-             "toggle_on": "toggled", "toggle_off": "toggled"}
+from .actions import VERB, MotorAction
 
 
 def unknown_id(a: MotorAction, known: Callable[[str], bool]) -> str | None:
@@ -36,7 +33,7 @@ def move_error(a: MotorAction, receptacles: Container[str], location: str | None
 
 def receptacle_error(a: MotorAction) -> str:
     """A receptacle is the target of an action only objects take."""
-    return f"{a.target} is a receptacle; it cannot be {VERB_PAST[a.verb]}"
+    return f"{a.target} is a receptacle; it cannot be {VERB[a.verb].past}"
 
 
 def open_close_error(a: MotorAction, openable: bool, is_open: bool) -> str | None:

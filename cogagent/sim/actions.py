@@ -7,28 +7,45 @@ from dataclasses import dataclass
 
 MOTOR_PREFIX = "motor action: "
 
-ACTION_FORMS = (
-    "move to <receptacle>",
-    "open <receptacle>",
-    "close <receptacle>",
-    "pick up <object>",
-    "put <object> in/on <receptacle>",
-    "slice <object>",
-    "toggle on <object>",
-    "toggle off <object>",
+
+@dataclass(frozen=True)
+class Verb:
+    """One motor verb: every table of actions (parsing, the rule language, its grammar,
+    the failure messages) is read from VERBS, so a new verb is one entry here."""
+
+    name: str
+    """MotorAction.verb: `pickup`."""
+    words: str
+    """How actions spell it: `pick up`."""
+    args: tuple[str, ...]
+    """What each argument names: "R" a receptacle, "O" an object, "E" either; a second
+    argument follows the preposition in/on."""
+    past: str = ""
+    """For "a receptacle cannot be ...": what a receptacle cannot be."""
+
+    @property
+    def form(self) -> str:
+        """The action as the parse error shows it: `put <object> in/on <receptacle>`."""
+        slots = ["<object>" if k == "O" else "<receptacle>" for k in self.args]
+        return f"{self.words} " + " in/on ".join(slots)
+
+
+VERBS = (
+    Verb("move", "move to", ("R",)),
+    Verb("open", "open", ("E",)),
+    Verb("close", "close", ("E",)),
+    Verb("pickup", "pick up", ("O",), "picked up"),
+    Verb("put", "put", ("O", "E"), "put anywhere"),
+    Verb("slice", "slice", ("O",), "sliced"),
+    Verb("toggle_on", "toggle on", ("O",), "toggled"),
+    Verb("toggle_off", "toggle off", ("O",), "toggled"),
 )
+VERB = {v.name: v for v in VERBS}
+ACTION_FORMS = tuple(v.form for v in VERBS)
 
 _ID = r"([A-Za-z][A-Za-z0-9_|.+\-]*)"
-_PATTERNS: tuple[tuple[str, re.Pattern[str]], ...] = (
-    ("move", re.compile(rf"move to {_ID}")),
-    ("open", re.compile(rf"open {_ID}")),
-    ("close", re.compile(rf"close {_ID}")),
-    ("pickup", re.compile(rf"pick up {_ID}")),
-    ("put", re.compile(rf"put {_ID} (?:in|on|in/on) {_ID}")),
-    ("slice", re.compile(rf"slice {_ID}")),
-    ("toggle_on", re.compile(rf"toggle on {_ID}")),
-    ("toggle_off", re.compile(rf"toggle off {_ID}")),
-)
+_PATTERNS = tuple((v.name, re.compile(f"{v.words} " + " (?:in|on|in/on) ".join(
+    [_ID] * len(v.args)))) for v in VERBS)
 
 
 @dataclass(frozen=True)
@@ -65,16 +82,7 @@ def parse_action(action: str) -> MotorAction:
 
 
 def format_action(a: MotorAction, preposition: str = "in") -> str:
-    match a.verb:
-        case "move":
-            return f"move to {a.target}"
-        case "pickup":
-            return f"pick up {a.target}"
-        case "put":
-            return f"put {a.target} {preposition} {a.receptacle}"
-        case "toggle_on":
-            return f"toggle on {a.target}"
-        case "toggle_off":
-            return f"toggle off {a.target}"
-        case _:
-            return f"{a.verb} {a.target}"
+    words = VERB[a.verb].words
+    if a.receptacle is None:
+        return f"{words} {a.target}"
+    return f"{words} {a.target} {preposition} {a.receptacle}"

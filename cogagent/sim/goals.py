@@ -3,19 +3,16 @@ used only to score an episode; the agent never sees them (paper, Experiments).""
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from typing import Any
 
 from .catalog import KNIFE_TYPES, OBJECT_TYPES, RECEPTACLE_TYPES, normalize_type
+from .families import FAMILY, task_family
 from .types import GRIPPER
 from .world_state import WorldState
 
-_FIND = re.compile(r"find (?:a/an|a|an) (.+)")
-_SLICE = re.compile(r"slice (?:a/an|a|an) (.+)")
-_PLACE = re.compile(r"pick and place (?:a/an|a|an) (.+?) in/on (?:a/an|a|an) (.+)")
-_EXPLORE = re.compile(r"explore (?:a/an |a |an )?(.+)")
-_CLEAR = re.compile(r"(?:clear the countertops?|put things on the countertops? away)")
+_FIND, _SLICE, _PLACE, _CLEAR, _EXPLORE = (
+    FAMILY[n].regex for n in ("find", "slice", "place", "clear", "explore"))
 
 
 @dataclass(frozen=True)
@@ -141,7 +138,8 @@ def score_episode(task: str, ended_by: str, start: WorldState | None,
                 "scored_by": "no goal checker for this task"}
     units = max(g.total, 1)
     t = task.strip().lower()
-    claimed = any(r.fullmatch(t) for r in (_FIND, _SLICE, _PLACE))
+    family = task_family(t)
+    claimed = family is not None and family.claimed
     if claimed and ended_by != "done":
         # The agent must claim the goal: a find that stops for want of a rule where the
         # object happens to be in view has found nothing.
