@@ -75,14 +75,17 @@ def _unknown_ids(task: str, scene: str) -> list[str]:
 @click.option("--model", default=None, help="A model config id or TOML path (see `cogagent "
               "models`). Without it the bootstrapped agent runs on rules alone.")
 @click.option("--record", default=None, help="Record every model call to this JSONL file.")
+@click.option("--decide", default=None, help="How the model is asked for an option: "
+              "sections, option or score[:sum|mean|pmi[:paper|compact]] [default: the model "
+              "config's [decide]].")
 @click.option("--allow-python", is_flag=True, help="Run the rules folder's Python rules "
               "(python/*.py): code, so only for a folder you trust.")
 @click.option("--seed", type=int, default=None, help="Shuffle where small objects start.")
 @click.option("--max-steps", type=click.IntRange(min=1), default=100, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON summary at the end.")
 def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | None, agent: str,
-        model: str | None, record: str | None, allow_python: bool, seed: int | None,
-        max_steps: int, as_json: bool) -> None:
+        model: str | None, record: str | None, decide: str | None, allow_python: bool,
+        seed: int | None, max_steps: int, as_json: bool) -> None:
     """Run one episode of TASK (e.g. "slice a/an apple") with a rule set or the baseline."""
     from .backends import BackendError
     from .learn.runner import run_task
@@ -102,7 +105,7 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
     backend = None
     if model is not None:
         from .cli_learn import open_backend
-        backend = open_backend(model, record)
+        backend = open_backend(model, record, decide)
     on_step = None if as_json else (lambda r: click.echo(format_step(r)))
     with _open_env(env_kind) as env:
         try:

@@ -11,14 +11,31 @@ from .backends import BOOTSTRAP_MODEL, BackendError
 from .learn.rulegen import DEFAULT_MAX_REVISIONS
 
 
-def open_backend(model: str, record: str | None = None):
-    """Load a model config by id or path; click-friendly errors."""
+def open_backend(model: str, record: str | None = None, decide: str | None = None):
+    """Load a model config by id or path; click-friendly errors. `decide` (--decide)
+    replaces the config's [decide] way of asking (cogagent.learn.decide)."""
+    import dataclasses
+
     from .backends import load_backend
+    from .learn.decide import DecideConfig
 
     try:
-        return load_backend(model, record_to=record)
+        backend = load_backend(model, record_to=record)
     except BackendError as e:
         raise click.ClickException(str(e)) from None
+    if decide:
+        try:
+            d = DecideConfig.parse(backend.config.decide, decide)
+        except ValueError as e:
+            raise click.BadParameter(str(e), param_hint="--decide") from None
+        backend.config = dataclasses.replace(backend.config, decide={
+            "way": d.way, "prompt": d.prompt, "normalise": d.normalise})
+    return backend
+
+
+DECIDE_HELP = ("How the model is asked for an option: sections (the paper's reply), option, "
+               "or score, optionally :NORMALISE (sum, mean, pmi) and :PROMPT (paper, "
+               "compact), e.g. score:pmi:compact [default: the model config's [decide]].")
 
 
 @click.command()
@@ -48,9 +65,11 @@ def open_backend(model: str, record: str | None = None):
 @click.option("--no-critic", is_flag=True, help="Skip the critic after each family.")
 @click.option("--record", default=None,
               help="Also record every model call to this JSONL file (for the replay backend).")
+@click.option("--decide", default=None, help=DECIDE_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def bootstrap(curriculum_file, scene, model, teacher, rule_writer, out, seed, max_attempts,
-              max_steps, section_scale, max_revisions, no_critic, record, as_json) -> None:
+              max_steps, section_scale, max_revisions, no_critic, record, decide,
+              as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum."""
     from .learn.bootstrap import Bootstrap, BootstrapError, Settings
     from .learn.curriculum import load_curriculum, load_descriptions
@@ -73,7 +92,7 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, out, seed, ma
             raise click.ClickException(f"--teacher: {e}") from None
     if teacher and model is None and rule_writer == "llm":
         raise click.UsageError("--rule-writer llm needs a model (--model)")
-    backend = (open_backend(model or BOOTSTRAP_MODEL, record)
+    backend = (open_backend(model or BOOTSTRAP_MODEL, record, decide)
                if model is not None or not teacher else None)
     settings = Settings(scene=scene, model=backend.config.id if backend else "",
                         curriculum=families, seed=seed,

@@ -168,3 +168,22 @@ def test_decide_config_from_the_model_table_and_the_command_line():
         DecideConfig.parse({}, "guess")
     with pytest.raises(ConfigError, match=r"\[decide\]"):
         parse_config({"id": "m", "backend": "replay", "decide": {"style": "x"}}, "m.toml")
+
+
+def test_decide_on_the_command_line_replaces_the_config_table(tmp_path):
+    import click
+
+    from cogagent.cli_learn import open_backend
+    from cogagent.learn.decide import configured
+
+    rec = tmp_path / "rec.jsonl"
+    rec.write_text("", encoding="utf-8")
+    toml = tmp_path / "m.toml"
+    toml.write_text(f'id = "m"\nbackend = "replay"\n[options]\npath = "{rec}"\n'
+                    '[decide]\nway = "option"\nprompt = "compact"\n', encoding="utf-8")
+    backend = open_backend(str(toml))
+    assert configured(ModelCaller(backend)) == DecideConfig("option", "compact", "mean")
+    backend = open_backend(str(toml), None, "score:pmi")
+    assert configured(ModelCaller(backend)) == DecideConfig("score", "compact", "pmi")
+    with pytest.raises(click.BadParameter, match="normalise 'max'"):
+        open_backend(str(toml), None, "score:max")

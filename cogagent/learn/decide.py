@@ -36,6 +36,7 @@ from ..productions.base import (
     task_variables,
 )
 from ..sim.catalog import normalize_type
+from ..usage import Usage
 from .caller import ModelCaller
 from .curriculum import describe_task
 from .prompts import bullet, knowledge_fields, render, system_prompt
@@ -92,6 +93,11 @@ class DecideConfig:
         if self.way == "score":
             return f"score:{self.normalise}:{self.prompt}"
         return f"{self.way}:{self.prompt}"
+
+
+def configured(call: ModelCaller) -> DecideConfig:
+    """The way the model's config asks for ([decide]; `--decide` overrides it there)."""
+    return DecideConfig.parse(getattr(call.backend.config, "decide", None) or {})
 
 
 # ------------------------------------------------------------------ option kinds
@@ -279,7 +285,7 @@ class Scorer:
                candidates: list[str]) -> list[list[float]]:
         c: Completion = self.call.backend.score(messages, prefix, candidates)
         self.call.ledger.record(c, purpose, task, self.call.backend.config)
-        self.call.usage.add(c)
+        self.call.usage += Usage.of(c)
         self.call.log.exchange(purpose, task, messages, c)
         return c.extra["logprobs"]
 
@@ -343,12 +349,14 @@ def yes_no(scorer: Scorer, purpose: str, task: str, messages: list[Message]) -> 
 def choose_action(call: ModelCaller, request: DecisionRequest, history: list[tuple[str, str]],
                   end_conditions: dict[str, str], descriptions: dict[str, str],
                   decide: DecideConfig, *, scale: float = 1.0,
-                  purpose: str = "action_selection", scorer: Scorer | None = None
-                  ) -> ActionChoice | None:
-    """One legal option by the configured way (None: the reply broke its format)."""
+                  purpose: str = "action_selection", scorer: Scorer | None = None,
+                  fixed_sections: bool = False) -> ActionChoice | None:
+    """One legal option by the configured way (None: the reply broke its format).
+    `fixed_sections`: the sections way with the fixed options too (the benchmark; the
+    learner keeps the options its recordings were made with, see build_options)."""
     if decide.way == "sections":
         return select_action(call, request, history, end_conditions, descriptions,
-                             scale=scale, purpose=purpose)
+                             scale=scale, purpose=purpose, fixed_options=fixed_sections)
     options = build_options(request, end_conditions)
     if not options.legal:
         return None

@@ -19,11 +19,11 @@ from copy import deepcopy
 from ..engine.agent import Decision, DecisionRequest
 from .caller import ModelCaller
 from .curriculum import load_descriptions
+from .decide import choose_action, configured
 from .history import DecisionHistory, DecisionRecord
 from .induce import Inducer, check_history
 from .log import RunLog
 from .rulegen import DEFAULT_MAX_REVISIONS, curriculum_family, write_rule
-from .selection import select_action
 
 RULE_WRITERS = ("llm", "induce")
 """Who writes a rule from a decision: the model (the paper's two steps) or induction
@@ -96,8 +96,8 @@ class LearningSource:
             option, purpose, acceptable = got
         else:
             assert self.call is not None
-            choice = select_action(self.call, request, _history(request), self.end_conditions,
-                                   self.descriptions, scale=self.scale)
+            choice = choose_action(self.call, request, _history(request), self.end_conditions,
+                                   self.descriptions, configured(self.call), scale=self.scale)
             if choice is None:
                 return self._decision(action="", end="no_reply",
                                       purpose="the model's action selection broke its "
@@ -193,8 +193,9 @@ class ActionOnlySource:
             return _usage_decision(self.call, action="", end="failed",
                                    purpose=f"the chosen action failed {self.failures} times "
                                    f"in a row: {hist[-1].error}")
-        choice = select_action(self.call, request, _history(request), {},
-                               self.descriptions, scale=self.scale, purpose="baseline_action")
+        choice = choose_action(self.call, request, _history(request), {}, self.descriptions,
+                               configured(self.call), scale=self.scale,
+                               purpose="baseline_action")
         if choice is None:
             return _usage_decision(self.call, action="", end="no_reply",
                                    purpose="the model's reply broke its format on every "
