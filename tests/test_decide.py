@@ -88,18 +88,25 @@ def test_scoring_picks_what_the_scores_prefer_under_each_normalisation(items, no
         assert backend.calls[1][1] == SUBTASK_PREFIX + "explore a/an "
     else:
         assert choice.option == expected
-    assert all(free == (normalise == "pmi" and i == 1) for i, (free, _, _)
-               in enumerate(backend.calls[:2]))
+    frees = [free for free, _, _ in backend.calls]
+    if normalise == "pmi":  # every prior first, so the situation's prompt stays cached
+        assert frees[0] and not frees[-1] and frees == sorted(frees, reverse=True)
+    else:
+        assert not any(frees)
 
 
 def test_the_pmi_prior_is_asked_once_per_candidate(items):
     _it, req, _legal = _explore_item(items)
     backend = ScriptedScores(preferences)
     scorer = Scorer(ModelCaller(backend), "pmi")
-    for _ in range(2):
-        choose_action(scorer.call, req, [], {}, {}, DecideConfig("score", "compact", "pmi"),
-                      scorer=scorer)
-    assert sum(free for free, _, _ in backend.calls) == 1
+    choose_action(scorer.call, req, [], {}, {}, DecideConfig("score", "compact", "pmi"),
+                  scorer=scorer)
+    n = len(backend.calls)
+    asked = [(p, c) for free, p, cs in backend.calls if free for c in cs]
+    assert len(asked) == len(set(asked)) > 0
+    choose_action(scorer.call, req, [], {}, {}, DecideConfig("score", "compact", "pmi"),
+                  scorer=scorer)
+    assert not any(free for free, _, _ in backend.calls[n:])
 
 
 def test_the_chosen_option_is_always_legal(items):

@@ -305,6 +305,21 @@ class Scorer:
                 self.prior[(prefix, cand)] = sum(lp)
         return [s - self.prior[(prefix, c)] for s, c in zip(sums, candidates, strict=True)]
 
+    def prefetch(self, purpose: str, task: str, messages: list[Message],
+                 asks: list[tuple[str, list[str]]]) -> None:
+        """Ask the PMI priors of (prefix, candidates) pairs now, before the situation's
+        prompt is evaluated: a content-free call between two calls on that prompt would
+        push it out of the backend's KV cache."""
+        if self.normalise != "pmi":
+            return
+        free = [messages[0], Message("user", CONTENT_FREE)]
+        for prefix, candidates in asks:
+            missing = [c for c in dict.fromkeys(candidates) if (prefix, c) not in self.prior]
+            if len(missing) > 1 or (missing and len(candidates) > 1):
+                for cand, lp in zip(missing, self._score(purpose, task, free, prefix, missing),
+                                    strict=True):
+                    self.prior[(prefix, cand)] = sum(lp)
+
     def choose(self, purpose: str, task: str, messages: list[Message], prefix: str,
                candidates: list[str]) -> int:
         if len(candidates) == 1:
@@ -323,6 +338,9 @@ def score_option(scorer: Scorer, request: DecisionRequest, legal: list[str],
         kinds.setdefault(t, []).append((o, values))
     names = list(kinds)
     shown = [kinds[n][0][0] if len(kinds[n]) == 1 else n for n in names]
+    firsts = [(split_template(n)[0], [v[0] for _, v in kinds[n]]) for n in names
+              if len(kinds[n]) > 1 and kinds[n][0][1]]
+    scorer.prefetch(purpose, task, messages, [("", shown), *firsts])
     members = kinds[names[scorer.choose(purpose, task, messages, "", shown)]]
     if len(members) == 1:
         return members[0][0]
