@@ -194,3 +194,21 @@ def test_decide_on_the_command_line_replaces_the_config_table(tmp_path):
     assert configured(ModelCaller(backend)) == DecideConfig("score", "compact", "pmi")
     with pytest.raises(click.BadParameter, match="normalise 'max'"):
         open_backend(str(toml), None, "score:max")
+
+
+def test_the_oracle_scores_true_against_false_when_the_config_says_score():
+    import dataclasses
+
+    from cogagent.learn.oracle import llm_oracle
+
+    def truth(_free, _prefix, cand):
+        return [-0.2] if cand == "true" else [-1.9]
+    backend = ScriptedScores(truth)
+    backend.config = dataclasses.replace(backend.config, decide={"way": "score"})
+    ledger = TokenLedger()
+    ask = llm_oracle(ModelCaller(backend, ledger))
+    assert ask("apples are commonly stored in a fridge") is True
+    assert backend.calls[0][2] == ["true", "false"]
+    assert [e.purpose for e in ledger.entries] == ["oracle"]
+    backend.table = lambda _f, _p, cand: [-3.0] if cand == "true" else [-0.1]
+    assert ask("knives are commonly stored in a sink") is False
