@@ -120,8 +120,7 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
         goal = ("no goal checker for this task" if result.success is None else
                 f"goal {'reached' if result.success else 'not reached'}")
         click.echo(f"ended by {result.ended_by} after {result.steps} steps; {goal}; "
-                   f"{result.llm_calls} LLM calls, "
-                   f"{result.prompt_tokens + result.completion_tokens} tokens"
+                   f"{result.usage.calls} LLM calls, {result.usage.tokens} tokens"
                    + (f"; {result.detail}" if result.detail else ""))
 
 

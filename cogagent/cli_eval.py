@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from .envs import ENV_KINDS
+from .usage import Usage
 
 
 def _split(text: str) -> list[str]:
@@ -17,7 +18,7 @@ def _split(text: str) -> list[str]:
 
 
 def _progress(i: int, n: int, rec: dict, resumed: bool) -> None:
-    toks = int(rec.get("prompt_tokens", 0)) + int(rec.get("completion_tokens", 0))
+    toks = Usage.from_record(rec).tokens
     verdict = "error" if rec.get("ended_by") == "error" else \
         "success" if rec.get("success") else "failure"
     units = f" {rec.get('achieved')}/{rec.get('units')}" if rec.get("units", 1) != 1 else ""

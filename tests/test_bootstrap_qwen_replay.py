@@ -94,7 +94,7 @@ def test_a_rule_learned_after_a_revision_serves_a_new_task_without_the_model(rep
     second = result.trace[1]
     assert (second.production, second.action, second.success, second.llm) == (
         "explore_a_an_receptacle_2", f"motor action: open {target}", True, False)
-    assert (result.ended_by, result.steps, result.llm_calls) == ("no_rule", 2, 0)
+    assert (result.ended_by, result.steps, result.usage.calls) == ("no_rule", 2, 0)
 
 
 def test_discarded_rules_leave_memory_alone_and_their_action_is_taken(replayed):

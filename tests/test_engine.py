@@ -14,6 +14,7 @@ from cogagent.productions.memory import ProceduralMemory, RulesFolderError
 from cogagent.productions.rule_lang import compile_rules
 from cogagent.sim.kitchen import KitchenSim
 from cogagent.sim.scene_file import load_scene
+from cogagent.usage import Usage
 
 
 def counters(scene="train_kitchen"):
@@ -120,7 +121,7 @@ def test_cycle_asks_the_source_with_the_looping_option_blacklisted():
 
     def source(req):
         requests.append(req)
-        return Decision(DONE, "break the loop", llm_calls=1, prompt_tokens=7)
+        return Decision(DONE, "break the loop", usage=Usage(1, 7))
 
     env = KitchenSim()
     res = Agent(ProceduralMemory(rules), source=source).run(
@@ -132,7 +133,7 @@ def test_cycle_asks_the_source_with_the_looping_option_blacklisted():
     assert requests[0].situation.location == c1
     assert requests[0].blacklisted == [f"motor action: move to {c2}"]
     assert f"motor action: move to {c2}" not in requests[0].options
-    assert res.llm_calls == 1 and res.prompt_tokens == 7
+    assert res.usage == Usage(1, 7)
 
 
 def test_cycle_without_source_takes_another_rule_or_stops():
@@ -255,7 +256,7 @@ def test_learned_rule_from_the_source_is_added_and_saved(tmp_path):
 
     def source(req):
         calls.append(req.reason)
-        return Decision("special action: 'quit'", production=rule, llm_calls=1)
+        return Decision("special action: 'quit'", production=rule, usage=Usage(1))
 
     env = KitchenSim()
     res = Agent(mem, WorldKnowledge(), source=source).run(

@@ -12,6 +12,7 @@ from cogagent.engine.episode import run_episode
 from cogagent.productions.memory import ProceduralMemory, ruleset_path
 from cogagent.sim.goals import check_goal
 from cogagent.sim.kitchen import KitchenSim
+from cogagent.usage import Usage
 
 MEM_DIR = ruleset_path("handwritten")
 TASKS = ["find a/an apple", "find a/an egg", "find a/an knife", "slice a/an tomato",
@@ -28,7 +29,7 @@ def test_handwritten_rules_solve_the_task(scene, seed, task):
                       max_steps=150)
     assert res.ended_by == "done", res.detail
     assert res.success is True
-    assert res.llm_calls == 0 and res.prompt_tokens == 0
+    assert res.usage == Usage()
 
 
 @pytest.mark.parametrize("scene", ["train_kitchen", "test_kitchen"])

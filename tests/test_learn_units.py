@@ -61,6 +61,7 @@ from cogagent.sim import catalog
 from cogagent.sim.kitchen import KitchenSim
 from cogagent.sim.types import StepResult
 from cogagent.sim.world_state import WorldState
+from cogagent.usage import Usage
 
 PAPER_CURRICULUM = [
     "explore a/an <receptacle>",
@@ -717,7 +718,7 @@ def test_run_task_bootstrapped_on_rules_alone(tmp_path):
     trace = tmp_path / "t.jsonl"
     r = run_task(KitchenSim(), "test_kitchen", "find a/an apple", agent="bootstrapped",
                  rules_dir="handwritten", trace_path=trace)
-    assert r.success is True and r.ended_by == "done" and r.llm_calls == 0
+    assert r.success is True and r.ended_by == "done" and r.usage.calls == 0
     lines = [json.loads(x) for x in trace.read_text().splitlines()]
     assert len(lines) == r.steps + 1
     assert all("step" in x for x in lines[:-1])
@@ -831,8 +832,7 @@ def test_action_only_gives_up_after_two_retries():
     r = run_episode(Stuck(), "test_kitchen", "find a/an apple", ProceduralMemory(),
                     source=ActionOnlySource(call, scale=DEFAULT_SCALE))
     assert r.ended_by == "failed" and "failed 3 times in a row" in r.detail
-    assert r.steps == 3 and r.llm_calls == 3 and len(backend.replies) == 2
-    assert r.prompt_tokens == 300 and r.completion_tokens == 60
+    assert r.steps == 3 and r.usage == Usage(3, 300, 60) and len(backend.replies) == 2
 
 
 def test_learning_source_learns_a_rule_that_serves_the_next_task():
@@ -845,11 +845,11 @@ def test_learning_source_learns_a_rule_that_serves_the_next_task():
                              code_reply(rule)])
     src = LearningSource(call, PAPER_CURRICULUM, scale=DEFAULT_SCALE)
     r = run_episode(KitchenSim(), "test_kitchen", "find a/an apple", mem, source=src)
-    assert (r.ended_by, r.success, r.llm_calls) == ("done", True, 3)
+    assert (r.ended_by, r.success, r.usage.calls) == ("done", True, 3)
     assert src.outcomes == ["learned"] and "done_when_seen" in mem.productions
     assert r.trace[-1].production == "done_when_seen" and r.trace[-1].llm
     r2 = run_episode(KitchenSim(), "test_kitchen", "find a/an egg", mem, source=src)
-    assert (r2.ended_by, r2.success, r2.llm_calls) == ("done", True, 0)
+    assert (r2.ended_by, r2.success, r2.usage.calls) == ("done", True, 0)
     assert not backend.replies
 
 

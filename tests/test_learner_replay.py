@@ -63,7 +63,7 @@ def test_a_cycle_is_broken_by_blacklisting_the_looping_option(tmp_path):
     assert asked.llm and asked.production is None and asked.action != loop
     # Once away from the loop, the same rules apply again: only the state that closed the
     # circle was blacklisted (the recorded episode then runs out of steps).
-    assert res.llm_calls == 1 and res.steps == 6 and res.ended_by == "max_steps"
+    assert res.usage.calls == 1 and res.steps == 6 and res.ended_by == "max_steps"
     assert res.trace[5].production == "loop_go_b" and not res.trace[5].llm
     # The recorded request's constraint did not even allow the blacklisted option.
     rec = [json.loads(x) for x in (sc.DATA / "cycle_broken.jsonl").read_text().splitlines()]

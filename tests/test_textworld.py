@@ -284,7 +284,7 @@ def test_handwritten_rules_run_on_textworld(env: TextWorldEnv, game: Path) -> No
         result = agent.run(env, task, max_steps=60, observation=obs)
         goal = check_goal(task, env.start_state, env.world_state())
         assert goal.success, (task, result.ended_by, result.detail)
-        assert result.ended_by == "done" and result.llm_calls == 0
+        assert result.ended_by == "done" and result.usage.calls == 0
 
 
 def test_cli_run_on_a_textworld_game(game: Path) -> None:

@@ -20,6 +20,7 @@ from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Product
 from ..productions.memory import ProceduralMemory
 from ..sim.actions import parse_action, strip_prefix
 from ..sim.types import Environment
+from ..usage import Usage
 from .tasks import TaskStack
 from .utility import GAMMA, reward_path
 
@@ -47,9 +48,8 @@ class Decision:
     purpose: str = ""
     production: Production | None = None
     """A rule the source learned for this decision (the agent adds it to memory)."""
-    llm_calls: int = 0
-    prompt_tokens: int = 0
-    completion_tokens: int = 0
+    usage: Usage = Usage()
+    """What asking for this decision cost."""
     end: str = ""
     """Set by a source that gives up (e.g. 'failed'): the episode ends with this as
     ended_by and `purpose` as the detail; `action` is ignored."""
@@ -83,9 +83,7 @@ class EpisodeResult:
     """'done', 'quit', 'max_steps', 'no_rule', 'env_done', or what a source ended it with
     ('failed', 'no_reply')."""
     steps: int
-    llm_calls: int = 0
-    prompt_tokens: int = 0
-    completion_tokens: int = 0
+    usage: Usage = Usage()
     decisions: int = 0
     """Steps the action source decided (a model's or a rules teacher's answers)."""
     seconds: float = 0.0
@@ -96,9 +94,7 @@ class EpisodeResult:
 
     def summary(self) -> dict[str, Any]:
         return {"task": self.task, "success": self.success, "ended_by": self.ended_by,
-                "steps": self.steps, "llm_calls": self.llm_calls,
-                "prompt_tokens": self.prompt_tokens,
-                "completion_tokens": self.completion_tokens,
+                "steps": self.steps, **self.usage.to_record(),
                 "seconds": round(self.seconds, 3), "detail": self.detail}
 
 
@@ -188,10 +184,8 @@ class Agent:
                 decision = self.source(DecisionRequest(sit, opts, sorted(blocked), reason, self))
             if decision is not None:
                 result.decisions += 1
-                result.llm_calls += decision.llm_calls
-                result.prompt_tokens += decision.prompt_tokens
-                result.completion_tokens += decision.completion_tokens
-                llm = decision.llm_calls > 0
+                result.usage += decision.usage
+                llm = decision.usage.calls > 0
                 if decision.end:
                     result.ended_by, result.detail = decision.end, decision.purpose
                     return False
@@ -217,10 +211,8 @@ class Agent:
                                            action)
                 if decision is not None and decision.action:
                     result.decisions += 1
-                    result.llm_calls += decision.llm_calls
-                    result.prompt_tokens += decision.prompt_tokens
-                    result.completion_tokens += decision.completion_tokens
-                    llm = decision.llm_calls > 0
+                    result.usage += decision.usage
+                    llm = decision.usage.calls > 0
                     production, action, purpose = None, decision.action, decision.purpose
         return self._execute(env, result, state, production, action, purpose, llm)
 

@@ -21,12 +21,14 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from ..atomic import read_jsonl, write_json, write_text
 from ..sim.types import Environment
+from ..usage import Usage
+from .outcome import EpisodeOutcome
 from .protocol import EpisodeSpec
 from .stats import score
 
@@ -174,10 +176,9 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend
         paths[p].unlink(missing_ok=True)  # left by an interrupted attempt
     paths["record"].parent.mkdir(parents=True, exist_ok=True)
     ledger = TokenLedger(paths["ledger"], run=spec.key)
-    rec: dict[str, Any] = {**spec.to_dict(), "model": settings.model or "none",
-                           "config": settings.fingerprint,
-                           "trace": str(paths["trace"].relative_to(settings.out)),
-                           "ledger": str(paths["ledger"].relative_to(settings.out))}
+    where = {"model": settings.model or "none", "config": settings.fingerprint,
+             "trace": str(paths["trace"].relative_to(settings.out)),
+             "ledger": str(paths["ledger"].relative_to(settings.out))}
     try:
         result = _call(_run_task(), env=env, scene=spec.scene, task=spec.task,
                        agent=spec.agent,
@@ -187,17 +188,14 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend
                        trace_path=paths["trace"], options=spec.reset,
                        python=settings.python)
     except Exception as e:  # an episode that crashed is scored, logged, and retried later
-        rec.update({"ended_by": "error", "steps": 0, "llm_calls": len(ledger.entries),
-                    "prompt_tokens": sum(x.prompt_tokens for x in ledger.entries),
-                    "completion_tokens": sum(x.completion_tokens for x in ledger.entries),
-                    "seconds": 0.0, "cost": sum(x.cost for x in ledger.entries),
-                    "success": False, "achieved": 0, "units": 1,
-                    "detail": f"{type(e).__name__}: {e}",
-                    "traceback": traceback.format_exc(limit=8)})
+        failed = EpisodeOutcome(spec, "error", usage=Usage.total(ledger.entries),
+                                cost=sum(x.cost for x in ledger.entries),
+                                detail=f"{type(e).__name__}: {e}",
+                                traceback=traceback.format_exc(limit=8), **where)
         if not paths["ledger"].exists():
             paths["ledger"].touch()
-        write_json(paths["record"], rec)
-        return rec
+        write_json(paths["record"], failed.to_dict())
+        return failed.to_dict()
     if not paths["ledger"].exists():
         paths["ledger"].touch()  # no LLM call: an empty ledger, so every episode has one
     if not paths["trace"].exists() or not read_jsonl(paths["trace"]):
@@ -205,18 +203,17 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend
         write_text(paths["trace"], "".join(x + "\n" for x in lines))
     start, end = env.start_state, env.world_state()
     scored = score(spec.task, result.ended_by, start, end, spec.possible)
-    calls = max(int(result.llm_calls), len(ledger.entries))
-    p_tok, c_tok = int(result.prompt_tokens), int(result.completion_tokens)
-    if ledger.entries:  # the ledger sees every call, oracle questions included
-        p_tok = max(p_tok, sum(x.prompt_tokens for x in ledger.entries))
-        c_tok = max(c_tok, sum(x.completion_tokens for x in ledger.entries))
-    rec.update({"ended_by": result.ended_by, "steps": int(result.steps), "llm_calls": calls,
-                "prompt_tokens": p_tok, "completion_tokens": c_tok,
-                "seconds": round(float(result.seconds), 4),
-                "cost": round(sum(x.cost for x in ledger.entries), 8),
-                "agent_success": result.success, "detail": result.detail, **scored})
-    write_json(paths["record"], rec)
-    return rec
+    # the ledger sees every call, oracle questions included
+    run, seen = result.usage, Usage.total(ledger.entries)
+    usage = Usage(max(run.calls, seen.calls), max(run.prompt_tokens, seen.prompt_tokens),
+                  max(run.completion_tokens, seen.completion_tokens))
+    outcome = EpisodeOutcome(
+        replace(spec, possible=scored["possible"]), result.ended_by, int(result.steps),
+        usage, round(float(result.seconds), 4), round(sum(x.cost for x in ledger.entries), 8),
+        scored["success"], scored["achieved"], scored["units"], scored["scored_by"],
+        result.success, result.detail, **where)
+    write_json(paths["record"], outcome.to_dict())
+    return outcome.to_dict()
 
 
 # ---------------------------------------------------------------- worker process

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import read_jsonl, write_json, write_text
+from ..usage import Usage
 from ..userfile import UserFileError, read_json
 from . import plots
 from .protocol import FAMILIES, family_of
@@ -274,7 +275,7 @@ def results_section(d: Path, results: dict[str, Any]) -> str:
             continue
         eps.append([r.get("agent"), r.get("task"), r.get("trial"), r.get("seed"),
                     f"{r.get('achieved')}/{r.get('units')}", r.get("ended_by"), r.get("steps"),
-                    int(r.get("prompt_tokens", 0)) + int(r.get("completion_tokens", 0))])
+                    Usage.from_record(r).tokens])
     if eps:
         parts.append(f"<details><summary>All {len(eps)} episodes</summary>" + _html_table(
             ["Agent", "Task", "Trial", "Seed", "Achieved", "Ended by", "Steps", "Tokens"], eps)

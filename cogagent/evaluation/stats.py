@@ -19,6 +19,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 from ..sim.goals import score_episode as score  # the one success rule, shared with `run`
+from ..usage import Usage
 from .protocol import FAMILIES, family_name, family_of
 
 BASELINE = "action-only"
@@ -26,11 +27,12 @@ OURS = "bootstrapped"
 
 
 def tokens(rec: dict[str, Any]) -> int:
-    return int(rec.get("prompt_tokens", 0) or 0) + int(rec.get("completion_tokens", 0) or 0)
+    return Usage.from_record(rec).tokens
 
 
 def used_llm(rec: dict[str, Any]) -> bool:
-    return bool(rec.get("llm_calls", 0)) or tokens(rec) > 0
+    u = Usage.from_record(rec)
+    return u.calls > 0 or u.tokens > 0
 
 
 # --------------------------------------------------------------------- statistics
@@ -117,10 +119,11 @@ def _row(fam: str, agent: str, recs: list[dict[str, Any]]) -> dict[str, Any]:
     no_llm = sum(int(r.get("achieved", int(bool(r.get("success"))))) for r in recs
                  if not used_llm(r))
     steps = sum(int(r.get("steps", 0)) for r in recs)
-    toks = sum(tokens(r) for r in recs)
+    usage = sum((Usage.from_record(r) for r in recs), Usage())
+    toks = usage.tokens
     secs = sum(float(r.get("seconds", 0.0)) for r in recs)
     cost = sum(float(r.get("cost", 0.0) or 0.0) for r in recs)
-    calls = sum(int(r.get("llm_calls", 0) or 0) for r in recs)
+    calls = usage.calls
     ended: dict[str, int] = {}
     for r in recs:
         ended[r.get("ended_by", "?")] = ended.get(r.get("ended_by", "?"), 0) + 1
@@ -152,8 +155,8 @@ def _row(fam: str, agent: str, recs: list[dict[str, Any]]) -> dict[str, Any]:
         "mean_steps_per_episode": r3(_mean(steps, n)),
         "mean_tokens_per_episode": r3(_mean(toks, n)),
         "total_tokens": toks,
-        "total_prompt_tokens": sum(int(r.get("prompt_tokens", 0) or 0) for r in recs),
-        "total_completion_tokens": sum(int(r.get("completion_tokens", 0) or 0) for r in recs),
+        "total_prompt_tokens": usage.prompt_tokens,
+        "total_completion_tokens": usage.completion_tokens,
         "total_cost": round(cost, 6),
         "ended_by": dict(sorted(ended.items())),
     }

@@ -103,6 +103,9 @@ class Settings:
 
 @dataclass
 class EpisodeRecord:
+    """One bootstrap episode as the checkpoint (state.json) keeps it: flat keys, so the
+    usage is spelt out as Usage.to_record writes it."""
+
     family: str
     attempt: int
     task: str
@@ -300,16 +303,16 @@ class Bootstrap:
                              max_steps=s.max_steps, learn_utilities=True,
                              end_conditions=self.end_conditions,
                              on_step=lambda r, a=attempt, t=task: self._on_step(family, a, t, r))
-            rec = EpisodeRecord(family, attempt, task, ep.ended_by, ep.steps, ep.llm_calls,
-                                ep.prompt_tokens, ep.completion_tokens, round(ep.seconds, 2),
-                                ep.success, len(self.memory) - before, len(self.memory),
-                                ep.decisions)
+            rec = EpisodeRecord(family=family, attempt=attempt, task=task,
+                                ended_by=ep.ended_by, steps=ep.steps, **ep.usage.to_record(),
+                                seconds=round(ep.seconds, 2), success=ep.success,
+                                rules_learned=len(self.memory) - before,
+                                rules_total=len(self.memory), decisions=ep.decisions)
             self.state["episodes"].append(asdict(rec))
             self._save_state()
             self.progress(f"    {ep.ended_by} in {ep.steps} steps, {ep.decisions} decided by "
                           f"{'the teacher' if s.teacher else 'the model'}, "
-                          f"{ep.llm_calls} LLM calls, "
-                          f"{ep.prompt_tokens + ep.completion_tokens} tokens, "
+                          f"{ep.usage.calls} LLM calls, {ep.usage.tokens} tokens, "
                           f"{rec.rules_learned} rules learned ({rec.rules_total} in all), "
                           + ("no goal checker" if ep.success is None else
                              f"goal {'reached' if ep.success else 'not reached'}"))

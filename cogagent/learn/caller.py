@@ -9,7 +9,6 @@ the backend's message.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 from ..backends import (
     Backend,
@@ -20,19 +19,8 @@ from ..backends import (
     Message,
     TokenLedger,
 )
+from ..usage import Usage
 from .log import RunLog
-
-
-@dataclass
-class Usage:
-    calls: int = 0
-    prompt_tokens: int = 0
-    completion_tokens: int = 0
-
-    def add(self, c: Completion) -> None:
-        self.calls += 1
-        self.prompt_tokens += c.prompt_tokens
-        self.completion_tokens += c.completion_tokens
 
 
 class ModelCaller:
@@ -56,9 +44,9 @@ class ModelCaller:
             c = self.ledger.call(self.backend, messages, constraint, params,
                                  purpose=purpose, task=task)
         except ConstraintViolation as e:
-            self.usage.add(e.completion)
+            self.usage += Usage.of(e.completion)
             self.log.exchange(purpose, task, messages, e.completion, ok=False, error=e.error)
             return None
-        self.usage.add(c)
+        self.usage += Usage.of(c)
         self.log.exchange(purpose, task, messages, c)
         return c

@@ -35,9 +35,7 @@ def _history(request: DecisionRequest) -> list[tuple[str, str]]:
 
 
 def _usage_decision(call: ModelCaller, **kwargs) -> Decision:
-    u = call.take_usage()
-    return Decision(llm_calls=u.calls, prompt_tokens=u.prompt_tokens,
-                    completion_tokens=u.completion_tokens, **kwargs)
+    return Decision(usage=call.take_usage(), **kwargs)
 
 
 Chooser = Callable[[DecisionRequest], tuple[str, str, list[str]] | None]
