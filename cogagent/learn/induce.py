@@ -28,266 +28,26 @@ The English line is generated from the conditions. Provenance says `induce`.
 
 from __future__ import annotations
 
-import json
 import re
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..atomic import write_json
 from ..knowledge.world import WorldKnowledge
-from ..productions.base import (
-    DONE,
-    MOTOR_PREFIX,
-    QUIT,
-    SUBTASK_PREFIX,
-    Situation,
-    family_regex,
-    task_match,
-)
+from ..productions.base import DONE, Situation, family_regex, task_match
 from ..productions.memory import ProceduralMemory
-from ..productions.predicates import PREDICATES
-from ..productions.rule_lang import (
-    VAR_RE,
-    Rule,
-    RuleError,
-    RuleProduction,
-    compile_rules,
-)
+from ..productions.rule_lang import Rule, RuleError, RuleProduction, compile_rules
 from ..sim.catalog import normalize_type
 from ..sim.types import GRIPPER
+from ..userfile import UserFileError, read_json
+from .facts import Feature, candidate_features, canon_type, english, thing_kind
 from .history import DecisionRecord
 from .rulegen import same_up_to_type
+from .shapes import Shape, Term, action_shape, anti_unify, initial_terms, is_thing, render_action
 
 MAX_CONDITIONS = 8
 """Conditions a rule may gain beyond the binders of its action's things."""
-HOLE = "\x00"
-
-UNARY_STATE = {"R": ("at", "explored", "fully_explored", "is_open", "is_empty", "visible"),
-               "O": ("holding", "visible", "in_gripper_or_view", "location_known", "sliced",
-                     "toggled_on", "is_open")}
-UNARY_STATIC = {"R": ("openable",),
-                "O": ("pickupable", "sliceable", "toggleable", "openable")}
-EXIST_PROPS = ("in_gripper_or_view", "visible", "sliced", "holding", "location_known")
-
-
-# ------------------------------------------------------------------ action shapes
-@dataclass(frozen=True)
-class Term:
-    """One argument of a rule's action: a task `slot`, a `const` type word, a thing
-    `var` (written <v>), or a thing whose type is written (`tvar`, <v:type>)."""
-
-    kind: str
-    value: str
-
-    def text(self) -> str:
-        if self.kind == "const":
-            return self.value
-        return f"<{self.value}{':type' if self.kind == 'tvar' else ''}>"
-
-
-@dataclass(frozen=True)
-class Shape:
-    key: str
-    """What decisions must share to be anti-unified: the option with its arguments cut
-    out (`motor action: move to \\0`)."""
-    values: tuple[str, ...]
-
-
-def action_shape(action: str, sit: Situation, families: Iterable[str]) -> Shape:
-    """Cut the things out of an option: ids of a motor action, slot values of a subtask
-    (matched against the families it may belong to)."""
-    if action in (DONE, QUIT):
-        return Shape(action, ())
-    if action.startswith(SUBTASK_PREFIX):
-        sub = action[len(SUBTASK_PREFIX):].strip()
-        for fam in sorted(families, key=len, reverse=True):
-            slots = task_match(sub, family_regex(fam))
-            if slots:
-                names = VAR_RE.findall(fam)
-                key = fam
-                for n, _ in names:
-                    key = key.replace(f"<{n}>", HOLE, 1)
-                return Shape(SUBTASK_PREFIX + key, tuple(slots[n] for n, _ in names))
-        return Shape(action, ())
-    toks = action[len(MOTOR_PREFIX):].split()
-    values = tuple(t for t in toks if sit.env.type_of(t) is not None)
-    key = " ".join(HOLE if sit.env.type_of(t) is not None else t for t in toks)
-    return Shape(MOTOR_PREFIX + key, values)
-
-
-def render_action(key: str, terms: list[Term]) -> str:
-    parts = key.split(HOLE)
-    out = parts[0]
-    for t, rest in zip(terms, parts[1:], strict=True):
-        out += t.text() + rest
-    return out
-
-
-def _is_entity(sit: Situation, v: str) -> bool:
-    return sit.env.type_of(v) is not None and v != GRIPPER
-
-
-def initial_terms(shape: Shape, sit: Situation, slots: dict[str, str]) -> list[Term]:
-    terms = []
-    for i, v in enumerate(shape.values, 1):
-        slot = next((s for s, sv in slots.items() if sv.lower() == v.lower()), None)
-        if slot is not None:
-            terms.append(Term("slot", slot))
-        elif _is_entity(sit, v):
-            terms.append(Term("var", f"a{i}"))
-        else:
-            terms.append(Term("const", v))
-    return terms
-
-
-def anti_unify(terms: list[Term], shape: Shape, sit: Situation,
-               slots: dict[str, str]) -> list[Term] | None:
-    """The least general terms covering both the rule's and this decision's option;
-    None when no rule action can (an id where a type word was, another slot)."""
-    out = []
-    for i, (t, v) in enumerate(zip(terms, shape.values, strict=True), 1):
-        entity = _is_entity(sit, v)
-        if t.kind == "slot":
-            if slots.get(t.value, "").lower() != v.lower():
-                return None
-            out.append(t)
-        elif t.kind == "var":
-            if not entity:
-                return None
-            out.append(t)
-        elif t.kind == "const":
-            if entity:
-                return None
-            out.append(t if v.lower() == t.value.lower() else Term("tvar", f"a{i}"))
-        else:  # tvar
-            if entity:
-                return None
-            out.append(t)
-    return out
-
-
-# ----------------------------------------------------------------- features
-@dataclass(frozen=True)
-class Feature:
-    conds: tuple[str, ...]
-    rank: int
-    """Preference among equally useful conditions (lower first): the state of the
-    decision's own things, then whether a thing of the task's type is known (seen,
-    sliced, ...), where the things lie, the gripper and the place the robot is at, static
-    properties, other types; naming a type of the kitchen's is the last resort (it
-    generalises least)."""
-
-    @property
-    def key(self) -> str:
-        return " AND ".join(self.conds)
-
-
-def _kind(sit: Situation, v: str) -> str:
-    return "R" if v in sit.env.receptacles else "O"
-
-
-def _canon(word: str, sit: Situation) -> str:
-    """A type word as the kitchen spells the type (`knife` -> `Knife`) where known."""
-    n = normalize_type(word)
-    for t in [*(r.type for r in sit.env.receptacles.values()),
-              *(o.type for o in sit.env.objects.values())]:
-        if normalize_type(t) == n:
-            return t
-    return word[:1].upper() + word[1:]
-
-
-def _ok_const(t: str) -> bool:
-    return bool(re.fullmatch(r"[A-Za-z][A-Za-z0-9]*", t))
-
-
-def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str, str],
-                       vocab: Iterable[str]) -> list[Feature]:
-    """Every candidate condition about a decision's things, both polarities (the caller
-    keeps those true in the state). `anchors`: variable -> id of the task's and the
-    option's things; `words`: slots whose value is a type word (`<object>` = apple)."""
-    env = sit.env
-    fs: list[Feature] = []
-
-    def add(rank: int, *conds: str) -> None:
-        fs.append(Feature(tuple(conds), rank))
-
-    for v, ident in anchors.items():
-        k = _kind(sit, ident)
-        for p in UNARY_STATE[k]:
-            add(0, f"{p}(<{v}>)")
-            add(0, f"NOT {p}(<{v}>)")
-        for p in UNARY_STATIC[k]:
-            add(4, f"{p}(<{v}>)")
-            add(4, f"NOT {p}(<{v}>)")
-        for s in words:
-            add(1, f"is_a(<{v}>, <{s}>)")
-            add(1, f"NOT is_a(<{v}>, <{s}>)")
-        t = env.type_of(ident)
-        if t and _ok_const(t):
-            add(6, f"is_a(<{v}>, {t})")
-        if k == "O":
-            loc = env.objects[ident].location
-            if loc and loc != GRIPPER and env.type_of(loc):
-                where = f"located_in(<{v}>, <{v}_in>)"
-                add(2, where)
-                add(2, where, f"receptacle(<{v}_in>)")
-                add(2, where, f"NOT receptacle(<{v}_in>)")
-                add(2, where, f"at(<{v}_in>)")
-                add(2, where, f"NOT at(<{v}_in>)")
-                for s in words:
-                    add(2, where, f"is_a(<{v}_in>, <{s}>)")
-                    add(2, where, f"NOT is_a(<{v}_in>, <{s}>)")
-                lt = env.type_of(loc)
-                if lt and _ok_const(lt):
-                    add(6, where, f"is_a(<{v}_in>, {lt})")
-                    add(6, where, f"NOT is_a(<{v}_in>, {lt})")
-            for v2, _id2 in anchors.items():
-                if v2 != v:
-                    add(2, f"located_in(<{v}>, <{v2}>)")
-                    add(2, f"NOT located_in(<{v}>, <{v2}>)")
-    add(3, "gripper_empty()")
-    add(3, "NOT gripper_empty()")
-    types = sorted({t for t in vocab if _ok_const(t)})
-    if env.gripper and env.gripper in env.objects:
-        h = "holding(<held>)"
-        for s in words:
-            add(3, h, f"is_a(<held>, <{s}>)")
-            add(3, h, f"NOT is_a(<held>, <{s}>)")
-        for t in types:
-            add(5, h, f"is_a(<held>, {t})")
-            add(5, h, f"NOT is_a(<held>, {t})")
-    if env.location and env.location in env.receptacles:
-        here = "at(<here>)"
-        for p in ("is_open", "openable", "explored", "fully_explored"):
-            add(3, here, f"{p}(<here>)")
-            add(3, here, f"NOT {p}(<here>)")
-        for s in words:
-            add(3, here, f"is_a(<here>, <{s}>)")
-            add(3, here, f"NOT is_a(<here>, <{s}>)")
-        for t in types:
-            add(5, here, f"is_a(<here>, {t})")
-            add(5, here, f"NOT is_a(<here>, {t})")
-    kinds = [(f"<{s}>", 1) for s in words] + [(t, 5) for t in types]
-    for x, rank in kinds:
-        add(rank, f"NOT is_a(<q>, {x})")
-        add(rank, f"is_a(<q>, {x})")
-        for p in EXIST_PROPS:
-            add(rank, f"is_a(<q>, {x})", f"{p}(<q>)")
-            add(rank, f"is_a(<q>, {x})", f"NOT {p}(<q>)")
-            add(rank, f"NOT (is_a(<q>, {x}) AND {p}(<q>))")
-        for y, _r in kinds:
-            if y != x:
-                add(rank, f"is_a(<q>, {x})", "located_in(<q>, <u>)", f"is_a(<u>, {y})")
-                add(rank, f"NOT (is_a(<q>, {x}) AND located_in(<q>, <u>) AND is_a(<u>, {y}))")
-    add(5, "NOT (receptacle(<q>) AND NOT explored(<q>))")
-    add(5, "receptacle(<q>)", "NOT explored(<q>)")
-    for t in types:
-        add(5, f"NOT (receptacle(<q>) AND is_a(<q>, {t}) AND NOT explored(<q>))")
-        add(5, f"NOT (located_in(<q>, <u>) AND is_a(<u>, {t}) AND pickupable(<q>))")
-        add(5, "located_in(<q>, <u>)", f"is_a(<u>, {t})", "pickupable(<q>)")
-    return fs
 
 
 # ------------------------------------------------------------------ the rules
@@ -328,27 +88,6 @@ def _rename(conds: tuple[str, ...], n: int) -> tuple[str, ...]:
     return tuple(re.sub(r"<(q|u)>", lambda m: f"<{m.group(1)}{n}>", c) for c in conds)
 
 
-def english(conds: list[str], action: str) -> str:
-    """A readable line from the conditions (what the rule checks, in the predicates'
-    own words)."""
-    def phrase(c: str) -> str:
-        neg = c.startswith("NOT ")
-        body = c[4:] if neg else c
-        if body.startswith("("):
-            inner = [phrase(x) for x in body[1:-1].split(" AND ")]
-            return "there is no case where " + " and ".join(inner)
-        m = re.fullmatch(r"([a-z_]+)\((.*)\)", body)
-        if not m:
-            return c
-        pred = PREDICATES[m.group(1)]
-        args = [a.strip() for a in m.group(2).split(",")] if m.group(2) else []
-        doc = re.sub(r"\s*\(.*?\)", "", pred.doc)
-        for a in args:
-            doc = re.sub(r"<(receptacle|object|thing|type)>", a, doc, count=1)
-        return ("not: " if neg else "") + doc
-    parts = [phrase(c) for c in conds]
-    return ("IF " + " AND ".join(parts) + " " if parts else "") + f"THEN choose {action}."
-
 
 class Inducer:
     """Builds and keeps the induced rules of a bootstrap, from its decision history."""
@@ -363,11 +102,16 @@ class Inducer:
         self.world = WorldKnowledge()
         self._sits: dict[str, Situation] = {}
         self._feats: dict[tuple, dict[str, Feature] | None] = {}
+        self._probes: dict[tuple[str, str], RuleProduction | None] = {}
         if self.state_path is not None and self.state_path.exists():
-            data = json.loads(self.state_path.read_text(encoding="utf-8"))
-            self.rules = {d["name"]: InducedRule.from_dict(d) for d in data["rules"]
-                          if d["name"] in memory.productions}
-            self.vocab = {f: set(v) for f, v in data.get("vocab", {}).items()}
+            data = read_json(self.state_path, "induced rules file")
+            try:
+                self.rules = {d["name"]: InducedRule.from_dict(d) for d in data["rules"]
+                              if d["name"] in memory.productions}
+                self.vocab = {f: set(v) for f, v in data.get("vocab", {}).items()}
+            except (KeyError, TypeError, ValueError, AttributeError) as e:
+                raise UserFileError(f"{self.state_path}: not an induced rules file "
+                                    f"cogagent wrote ({e})") from None
 
     def save(self) -> None:
         if self.state_path is not None:
@@ -443,20 +187,17 @@ class Inducer:
         self._feats[ck] = out
         return out
 
-    _probes: dict[tuple[str, str], RuleProduction | None] = {}
-
     def _holds(self, family: str, f: Feature, sit: Situation, theta: dict[str, str]) -> bool:
+        """Whether feature f holds in sit with the decision's things bound (theta); a
+        feature that does not compile (a type the rule language cannot write) never."""
         pk = (family, f.key)
-        probe = Inducer._probes.get(pk, 0)
-        if probe == 0:
+        if pk not in self._probes:
             try:
-                probe = self._compile(family, list(f.conds), DONE, "probe")
+                self._probes[pk] = self._compile(family, list(f.conds), DONE, "probe")
             except RuleError:
-                probe = None
-            Inducer._probes[pk] = probe
-        if probe is None:
-            return False
-        return next(probe._solve(sit, 0, dict(theta), [0]), None) is not None
+                self._probes[pk] = None
+        probe = self._probes[pk]
+        return probe is not None and probe.holds_with(sit, theta)
 
     def _compile(self, family: str, conds: list[str], action: str, name: str
                  ) -> RuleProduction:
@@ -490,7 +231,7 @@ class Inducer:
                 a = self._anchors(rule, d)
                 if a is None:
                     return None
-                kinds.add(_kind(self._sit(d), a[t.value]))
+                kinds.add(thing_kind(self._sit(d), a[t.value]))
             if len(kinds) != 1:
                 return None
             out.append(("receptacle" if kinds == {"R"} else "object") + f"(<{t.value}>)")
@@ -593,9 +334,9 @@ class Inducer:
         slots = self._slots(d)
         voc = self.vocab.setdefault(fam, set())
         for v in shape.values:
-            if not _is_entity(sit, v) and v not in slots.values():
-                voc.add(_canon(v, sit))
-            elif _is_entity(sit, v):
+            if not is_thing(sit, v) and v not in slots.values():
+                voc.add(canon_type(v, sit))
+            elif is_thing(sit, v):
                 voc.add(sit.env.type_of(v) or "")
         voc.discard("")
         decisions = [r for r in history if r.family == fam]

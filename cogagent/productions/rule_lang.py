@@ -289,6 +289,8 @@ def _indexed(s: Situation, predicate: str, i: int, values: list[Any]) -> list[st
         return _index(s, "_by_location", s.objects_by_distance,
                       lambda x: env.objects[x].location).get(values[1], [])
     if predicate == "is_a" and i == 0 and values[1] is not _UNBOUND:
+        if values[1] in env.receptacles or values[1] in env.objects:
+            return [values[1]]  # a task naming the very thing by its id (see _is_a)
         return _index(s, "_by_type", s.receptacles_by_distance + s.objects_by_distance,
                       lambda x: normalize_type(env.type_of(x) or "")).get(
             normalize_type(values[1]), [])
@@ -448,6 +450,11 @@ class RuleProduction(Production):
         if self.unknown_statements:
             return False, f"got unknown statement: {self.unknown_statements[0]}"
         return False, self._reasons[furthest[0]]
+
+    def holds_with(self, situation: Situation, bindings: dict[str, str]) -> bool:
+        """Whether the conditions hold with some of their variables bound beforehand (the
+        induce writer tests candidate conditions on a decision's own things)."""
+        return next(self._solve(situation, 0, dict(bindings), [0]), None) is not None
 
     def can_give(self, situation: Situation, action: str, limit: int = 1000) -> bool:
         """Whether some binding under which the precondition holds (not only the first,

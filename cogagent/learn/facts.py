@@ -1,0 +1,167 @@
+"""The candidate conditions of an induced rule: every fact of the predicate vocabulary
+about a decision's things (the task's and the option's), what is held, where the robot
+stands, where things lie, and whether a thing of a task's type is known, seen, sliced, in
+both polarities, each with a preference rank; and the English line of a rule."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from ..productions.base import Situation
+from ..productions.predicates import PREDICATES
+from ..sim.catalog import normalize_type
+from ..sim.types import GRIPPER
+
+UNARY_STATE = {"R": ("at", "explored", "fully_explored", "is_open", "is_empty", "visible"),
+               "O": ("holding", "visible", "in_gripper_or_view", "location_known", "sliced",
+                     "toggled_on", "is_open")}
+UNARY_STATIC = {"R": ("openable",),
+                "O": ("pickupable", "sliceable", "toggleable", "openable")}
+EXIST_PROPS = ("in_gripper_or_view", "visible", "sliced", "holding", "location_known")
+
+
+@dataclass(frozen=True)
+class Feature:
+    conds: tuple[str, ...]
+    rank: int
+    """Preference among equally useful conditions (lower first): the state of the
+    decision's own things, then whether a thing of the task's type is known (seen,
+    sliced, ...), where the things lie, the gripper and the place the robot is at, static
+    properties, other types; naming a type of the kitchen's is the last resort (it
+    generalises least)."""
+
+    @property
+    def key(self) -> str:
+        return " AND ".join(self.conds)
+
+
+def thing_kind(sit: Situation, v: str) -> str:
+    return "R" if v in sit.env.receptacles else "O"
+
+
+def canon_type(word: str, sit: Situation) -> str:
+    """A type word as the kitchen spells the type (`knife` -> `Knife`) where known."""
+    n = normalize_type(word)
+    for t in [*(r.type for r in sit.env.receptacles.values()),
+              *(o.type for o in sit.env.objects.values())]:
+        if normalize_type(t) == n:
+            return t
+    return word[:1].upper() + word[1:]
+
+
+def _ok_const(t: str) -> bool:
+    return bool(re.fullmatch(r"[A-Za-z][A-Za-z0-9]*", t))
+
+
+def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str, str],
+                       vocab: Iterable[str]) -> list[Feature]:
+    """Every candidate condition about a decision's things, both polarities (the caller
+    keeps those true in the state). `anchors`: variable -> id of the task's and the
+    option's things; `words`: slots whose value is a type word (`<object>` = apple)."""
+    env = sit.env
+    fs: list[Feature] = []
+
+    def add(rank: int, *conds: str) -> None:
+        fs.append(Feature(tuple(conds), rank))
+
+    for v, ident in anchors.items():
+        k = thing_kind(sit, ident)
+        for p in UNARY_STATE[k]:
+            add(0, f"{p}(<{v}>)")
+            add(0, f"NOT {p}(<{v}>)")
+        for p in UNARY_STATIC[k]:
+            add(4, f"{p}(<{v}>)")
+            add(4, f"NOT {p}(<{v}>)")
+        for s in words:
+            add(1, f"is_a(<{v}>, <{s}>)")
+            add(1, f"NOT is_a(<{v}>, <{s}>)")
+        t = env.type_of(ident)
+        if t and _ok_const(t):
+            add(6, f"is_a(<{v}>, {t})")
+        if k == "O":
+            loc = env.objects[ident].location
+            if loc and loc != GRIPPER and env.type_of(loc):
+                where = f"located_in(<{v}>, <{v}_in>)"
+                add(2, where)
+                add(2, where, f"receptacle(<{v}_in>)")
+                add(2, where, f"NOT receptacle(<{v}_in>)")
+                add(2, where, f"at(<{v}_in>)")
+                add(2, where, f"NOT at(<{v}_in>)")
+                for s in words:
+                    add(2, where, f"is_a(<{v}_in>, <{s}>)")
+                    add(2, where, f"NOT is_a(<{v}_in>, <{s}>)")
+                lt = env.type_of(loc)
+                if lt and _ok_const(lt):
+                    add(6, where, f"is_a(<{v}_in>, {lt})")
+                    add(6, where, f"NOT is_a(<{v}_in>, {lt})")
+            for v2, _id2 in anchors.items():
+                if v2 != v:
+                    add(2, f"located_in(<{v}>, <{v2}>)")
+                    add(2, f"NOT located_in(<{v}>, <{v2}>)")
+    add(3, "gripper_empty()")
+    add(3, "NOT gripper_empty()")
+    types = sorted({t for t in vocab if _ok_const(t)})
+    if env.gripper and env.gripper in env.objects:
+        h = "holding(<held>)"
+        for s in words:
+            add(3, h, f"is_a(<held>, <{s}>)")
+            add(3, h, f"NOT is_a(<held>, <{s}>)")
+        for t in types:
+            add(5, h, f"is_a(<held>, {t})")
+            add(5, h, f"NOT is_a(<held>, {t})")
+    if env.location and env.location in env.receptacles:
+        here = "at(<here>)"
+        for p in ("is_open", "openable", "explored", "fully_explored"):
+            add(3, here, f"{p}(<here>)")
+            add(3, here, f"NOT {p}(<here>)")
+        for s in words:
+            add(3, here, f"is_a(<here>, <{s}>)")
+            add(3, here, f"NOT is_a(<here>, <{s}>)")
+        for t in types:
+            add(5, here, f"is_a(<here>, {t})")
+            add(5, here, f"NOT is_a(<here>, {t})")
+    kinds = [(f"<{s}>", 1) for s in words] + [(t, 5) for t in types]
+    for x, rank in kinds:
+        add(rank, f"NOT is_a(<q>, {x})")
+        add(rank, f"is_a(<q>, {x})")
+        for p in EXIST_PROPS:
+            add(rank, f"is_a(<q>, {x})", f"{p}(<q>)")
+            add(rank, f"is_a(<q>, {x})", f"NOT {p}(<q>)")
+            add(rank, f"NOT (is_a(<q>, {x}) AND {p}(<q>))")
+        for y, _r in kinds:
+            if y != x:
+                add(rank, f"is_a(<q>, {x})", "located_in(<q>, <u>)", f"is_a(<u>, {y})")
+                add(rank, f"NOT (is_a(<q>, {x}) AND located_in(<q>, <u>) AND is_a(<u>, {y}))")
+    add(5, "NOT (receptacle(<q>) AND NOT explored(<q>))")
+    add(5, "receptacle(<q>)", "NOT explored(<q>)")
+    for t in types:
+        add(5, f"NOT (receptacle(<q>) AND is_a(<q>, {t}) AND NOT explored(<q>))")
+        add(5, f"NOT (located_in(<q>, <u>) AND is_a(<u>, {t}) AND pickupable(<q>))")
+        add(5, "located_in(<q>, <u>)", f"is_a(<u>, {t})", "pickupable(<q>)")
+    return fs
+
+
+def english(conds: list[str], action: str) -> str:
+    """A readable line from the conditions (what the rule checks, in the predicates'
+    own words)."""
+    def phrase(c: str) -> str:
+        neg = c.startswith("NOT ")
+        body = c[4:] if neg else c
+        if body.startswith("("):
+            inner = [phrase(x) for x in body[1:-1].split(" AND ")]
+            return "there is no case where " + " and ".join(inner)
+        m = re.fullmatch(r"([a-z_]+)\((.*)\)", body)
+        if not m:
+            return c
+        pred = PREDICATES[m.group(1)]
+        args = [a.strip() for a in m.group(2).split(",")] if m.group(2) else []
+        doc = re.sub(r"\s*\(.*?\)", "", pred.doc)
+        for a in args:
+            doc = re.sub(r"<(receptacle|object|thing|type)>", a, doc, count=1)
+        return ("not: " if neg else "") + doc
+    parts = [phrase(c) for c in conds]
+    return ("IF " + " AND ".join(parts) + " " if parts else "") + f"THEN choose {action}."
+
+

@@ -1,0 +1,118 @@
+"""Options as the shapes of rule actions: the things cut out of an option (ids of a
+motor action, the slot values of a subtask), written back as rule terms, and two
+decisions' terms anti-unified (Plotkin's least general generalisation of the action)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from ..productions.base import (
+    DONE,
+    MOTOR_PREFIX,
+    QUIT,
+    SUBTASK_PREFIX,
+    Situation,
+    family_regex,
+    task_match,
+)
+from ..productions.rule_lang import VAR_RE
+from ..sim.types import GRIPPER
+
+HOLE = "\x00"
+
+@dataclass(frozen=True)
+class Term:
+    """One argument of a rule's action: a task `slot`, a `const` type word, a thing
+    `var` (written <v>), or a thing whose type is written (`tvar`, <v:type>)."""
+
+    kind: str
+    value: str
+
+    def text(self) -> str:
+        if self.kind == "const":
+            return self.value
+        return f"<{self.value}{':type' if self.kind == 'tvar' else ''}>"
+
+
+@dataclass(frozen=True)
+class Shape:
+    key: str
+    """What decisions must share to be anti-unified: the option with its arguments cut
+    out (`motor action: move to \\0`)."""
+    values: tuple[str, ...]
+
+
+def action_shape(action: str, sit: Situation, families: Iterable[str]) -> Shape:
+    """Cut the things out of an option: ids of a motor action, slot values of a subtask
+    (matched against the families it may belong to)."""
+    if action in (DONE, QUIT):
+        return Shape(action, ())
+    if action.startswith(SUBTASK_PREFIX):
+        sub = action[len(SUBTASK_PREFIX):].strip()
+        for fam in sorted(families, key=len, reverse=True):
+            slots = task_match(sub, family_regex(fam))
+            if slots:
+                names = VAR_RE.findall(fam)
+                key = fam
+                for n, _ in names:
+                    key = key.replace(f"<{n}>", HOLE, 1)
+                return Shape(SUBTASK_PREFIX + key, tuple(slots[n] for n, _ in names))
+        return Shape(action, ())
+    toks = action[len(MOTOR_PREFIX):].split()
+    values = tuple(t for t in toks if sit.env.type_of(t) is not None)
+    key = " ".join(HOLE if sit.env.type_of(t) is not None else t for t in toks)
+    return Shape(MOTOR_PREFIX + key, values)
+
+
+def render_action(key: str, terms: list[Term]) -> str:
+    parts = key.split(HOLE)
+    out = parts[0]
+    for t, rest in zip(terms, parts[1:], strict=True):
+        out += t.text() + rest
+    return out
+
+
+def is_thing(sit: Situation, v: str) -> bool:
+    return sit.env.type_of(v) is not None and v != GRIPPER
+
+
+def initial_terms(shape: Shape, sit: Situation, slots: dict[str, str]) -> list[Term]:
+    terms = []
+    for i, v in enumerate(shape.values, 1):
+        slot = next((s for s, sv in slots.items() if sv.lower() == v.lower()), None)
+        if slot is not None:
+            terms.append(Term("slot", slot))
+        elif is_thing(sit, v):
+            terms.append(Term("var", f"a{i}"))
+        else:
+            terms.append(Term("const", v))
+    return terms
+
+
+def anti_unify(terms: list[Term], shape: Shape, sit: Situation,
+               slots: dict[str, str]) -> list[Term] | None:
+    """The least general terms covering both the rule's and this decision's option;
+    None when no rule action can (an id where a type word was, another slot)."""
+    out = []
+    for i, (t, v) in enumerate(zip(terms, shape.values, strict=True), 1):
+        entity = is_thing(sit, v)
+        if t.kind == "slot":
+            if slots.get(t.value, "").lower() != v.lower():
+                return None
+            out.append(t)
+        elif t.kind == "var":
+            if not entity:
+                return None
+            out.append(t)
+        elif t.kind == "const":
+            if entity:
+                return None
+            out.append(t if v.lower() == t.value.lower() else Term("tvar", f"a{i}"))
+        else:  # tvar
+            if entity:
+                return None
+            out.append(t)
+    return out
+
+
