@@ -12,36 +12,11 @@ generation whatever enforced it, because enforcement can fail silently.
 from __future__ import annotations
 
 import hashlib
-import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-
-def lark_literal(s: str) -> str:
-    """A Lark/llguidance string literal (JSON escaping is what llguidance accepts)."""
-    return json.dumps(s, ensure_ascii=False)
-
-
-def gbnf_literal(s: str) -> str:
-    """A GBNF string literal: escape backslash, quote and control characters."""
-    out = []
-    for ch in s:
-        if ch == "\\":
-            out.append("\\\\")
-        elif ch == '"':
-            out.append('\\"')
-        elif ch == "\n":
-            out.append("\\n")
-        elif ch == "\r":
-            out.append("\\r")
-        elif ch == "\t":
-            out.append("\\t")
-        elif ord(ch) < 0x20:
-            out.append(f"\\x{ord(ch):02x}")
-        else:
-            out.append(ch)
-    return '"' + "".join(out) + '"'
+from ..grammar_text import gbnf_literal, lark_literal, section_text_term
 
 
 class Constraint:
@@ -106,16 +81,6 @@ class SectionParse:
 
     sections: dict[str, str]
     option: str
-
-
-def section_text_term(name: str, bound: int, form: str) -> str:
-    """The grammar rule of one bounded free-text section, `form` "lark" or "gbnf": 1 to
-    `bound` characters, no square brackets, not opening with whitespace or "(", closed by
-    a newline (see SectionReply). Shared by SectionReply, the rule-reply grammar and the
-    critic's grammar."""
-    if form == "lark":
-        return f"{name}: /[^\\[\\]\\s(][^\\[\\]]{{0,{bound - 1}}}\\n/"
-    return f"{name} ::= [^\\[\\] \\t\\n\\r(] [^\\[\\]]{{0,{bound - 1}}} \"\\n\""
 
 
 class SectionReply(Constraint):

@@ -19,7 +19,7 @@ from .terminal import safe
 def _load_memory(rules: str | None) -> ProceduralMemory:
     """The rules of a rules folder (read-only) to show: Python rules are code, never run
     to be shown; a note says which were left out."""
-    from .learn.runner import load_ruleset
+    from .productions.memory import load_ruleset
 
     try:
         memory = load_ruleset(rules, python="skip")[0]
@@ -104,7 +104,7 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
             f"(`cogagent scenes` lists each kitchen's receptacles and objects)")
     backend = None
     if model is not None:
-        from .cli_learn import open_backend
+        from .cli_common import open_backend
         backend = open_backend(model, record, decide)
     on_step = None if as_json else (lambda r: click.echo(format_step(r)))
     with _open_env(env_kind) as env:

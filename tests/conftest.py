@@ -12,3 +12,22 @@ install then failed with "No module named 'cogagent.backends'". PYTHONSAFEPATH (
 import os
 
 os.environ["PYTHONSAFEPATH"] = "1"
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def scripted_backend():
+    """The tests' one fake backend (tests/scripted.py): call it with the replies."""
+    from scripted import ScriptedBackend
+
+    return ScriptedBackend
+
+
+@pytest.fixture(scope="module")
+def kitchen():
+    """The training kitchen at a countertop with an apple (learn_helpers.kitchen_situation)."""
+    from learn_helpers import kitchen_situation
+
+    return kitchen_situation()

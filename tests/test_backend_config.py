@@ -172,23 +172,9 @@ def test_ledger_totals_cost_and_jsonl(tmp_path):
     assert "by_purpose" in led.summary()
 
 
-class ScriptedBackend:
-    """A backend whose generate_once returns scripted text (to record and replay)."""
-
-    name = "scripted"
-
-    def __init__(self, replies):
-        self.config = parse_config({"id": "scripted", "backend": "replay",
-                                    "options": {"path": "x"}}, "scripted")
-        self.replies = list(replies)
-
-    def generate_once(self, messages, constraint, params):
-        return Completion(self.replies.pop(0), 7, 1, 0, 0.1, "stop", "scripted", self.name)
-
-
-def test_record_then_replay_and_loud_miss(tmp_path):
+def test_record_then_replay_and_loud_miss(tmp_path, scripted_backend):
     rec_path = tmp_path / "rec.jsonl"
-    rb = RecordingBackend(ScriptedBackend(["maybe", "true", "free text"]), rec_path)
+    rb = RecordingBackend(scripted_backend(["maybe", "true", "free text"]), rec_path)
     msgs = [Message("system", "s"), Message("user", "is an egg food?")]
     c = rb.complete(msgs, TriState(), GenerationParams())
     assert c.parsed == "true" and c.attempts == 2

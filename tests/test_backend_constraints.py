@@ -116,33 +116,21 @@ def test_grammars_compile_in_llguidance_and_gbnf():
             assert llama_cpp.LlamaGrammar.from_string(c.gbnf(), verbose=False) is not None
 
 
-class FakeBackend:
-    """Returns scripted replies; records what it was asked."""
-
-    def __init__(self, replies: list[str]):
-        self.replies = list(replies)
-        self.seen: list[list[Message]] = []
-
-    def __call__(self, messages, constraint, params) -> Completion:
-        self.seen.append(messages)
-        return Completion(self.replies.pop(0), 10, 5, 0, 0.01, "stop", "fake", "fake")
-
-
-def test_retry_appends_the_parse_error_then_succeeds():
-    fake = FakeBackend(["garbage", "unknown"])
+def test_retry_appends_the_parse_error_then_succeeds(scripted_backend):
+    fake = scripted_backend(["garbage", "unknown"], prompt_tokens=10, completion_tokens=5)
     c = complete_validated(fake, [Message("user", "q")], TriState(), GenerationParams())
     assert c.parsed == "unknown" and c.attempts == 2
     assert c.prompt_tokens == 20 and c.completion_tokens == 10
-    assert len(fake.seen[1]) == 3 and "garbage" in fake.seen[1][1].content
-    assert "not one of" in fake.seen[1][2].content
+    assert len(fake.prompts[1]) == 3 and "garbage" in fake.prompts[1][1].content
+    assert "not one of" in fake.prompts[1][2].content
 
 
-def test_broken_constraint_is_caught_with_raw_reply():
+def test_broken_constraint_is_caught_with_raw_reply(scripted_backend):
     """An 'enforced' grammar that admits anything, with a validator that disagrees:
     the loop must not return the reply as valid, and must say what came back."""
     broken = Grammar("broken", lark="start: /.*/", gbnf="root ::= [^\\n]*",
                      validate=lambda s: None if s.startswith("IF ") else "rule must start IF")
-    fake = FakeBackend(["THEN nothing", "still wrong", "nope"])
+    fake = scripted_backend(["THEN nothing", "still wrong", "nope"])
     with pytest.raises(ConstraintViolation) as ei:
         complete_validated(fake, [Message("user", "q")], broken, GenerationParams(max_retries=2))
     e = ei.value

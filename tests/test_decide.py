@@ -180,7 +180,7 @@ def test_decide_config_from_the_model_table_and_the_command_line():
 def test_decide_on_the_command_line_replaces_the_config_table(tmp_path):
     import click
 
-    from cogagent.cli_learn import open_backend
+    from cogagent.cli_common import open_backend
     from cogagent.learn.decide import configured
 
     rec = tmp_path / "rec.jsonl"

@@ -1,1 +1,1 @@
-"""engine layer of the agent; see ../shared/DESIGN.md."""
+"""engine layer of the agent; see docs/ARCHITECTURE.md."""

@@ -2,23 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from ..knowledge.world import WorldKnowledge
 from ..productions.memory import ProceduralMemory
 from ..sim.goals import score_episode
 from ..sim.types import Environment, ResetOptions
-from ..userfile import UserFileError, read_json
 from .agent import ActionSource, Agent, EpisodeResult, StepRecord, Supervisor
-
-
-def load_end_conditions(rules_dir: Path) -> dict[str, str]:
-    f = rules_dir / "end_conditions.json"
-    ends = read_json(f, "end conditions file") if f.exists() else {}
-    if not isinstance(ends, dict) or not all(isinstance(v, str) for v in ends.values()):
-        raise UserFileError(f"{f}: end conditions must be a JSON object of task family -> "
-                            "text")
-    return ends
 
 
 def run_episode(

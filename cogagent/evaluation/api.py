@@ -61,10 +61,8 @@ class EvalRequest:
 
 
 def known_agents() -> tuple[str, ...]:
-    try:
-        from ..learn.runner import AGENTS
-    except ModuleNotFoundError:
-        return DEFAULT_AGENTS
+    from ..learn.runner import AGENTS
+
     return tuple(AGENTS)
 
 
@@ -209,7 +207,7 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
 def _check_rules(rules_path: Path, python: str) -> None:
     """Load the rules once before any episode: a folder that cannot be loaded stops the
     evaluation with its error, instead of scoring every episode as a failure."""
-    from ..learn.runner import load_ruleset
+    from ..productions.memory import load_ruleset
     from ..productions.rule_lang import RuleError
     from ..userfile import UserFileError
 

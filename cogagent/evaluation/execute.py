@@ -12,7 +12,6 @@ number of workers changes nothing but the wall-clock time.
 from __future__ import annotations
 
 import hashlib
-import inspect
 import json
 import multiprocessing
 import os
@@ -124,52 +123,12 @@ def load_record(out: str | Path, spec: EpisodeSpec, settings: EvalSettings) -> d
 
 
 # ------------------------------------------------------------------ one episode
-def _fallback_run_task(env: Any, scene: str, task: str, *, agent: str = "bootstrapped",
-                       rules_dir: Path | None = None, backend: Any = None, seed: int | None,
-                       agent_seed: int = 0, max_steps: int = 100, python: str = "refuse",
-                       **_: Any) -> Any:
-    """The bootstrapped agent on rules alone, for when the learner's runner is absent."""
-    from ..engine.episode import load_end_conditions, run_episode
-    from ..knowledge.world import WorldKnowledge
-    from ..productions.memory import ProceduralMemory
-
-    if agent != "bootstrapped" or backend is not None:
-        raise RuntimeError(f"agent {agent!r} with a model needs cogagent.learn.runner")
-    if rules_dir is None:
-        raise RuntimeError("the bootstrapped agent needs a rules folder")
-    memory = ProceduralMemory.load(rules_dir, python=python)
-    memory.path = None  # test time writes nothing back
-    wk = rules_dir / "world_knowledge.json"
-    world = WorldKnowledge.load(wk) if wk.exists() else WorldKnowledge()
-    world.path = None
-    return run_episode(env, scene, task, memory, world=world, seed=seed,
-                       agent_seed=agent_seed, max_steps=max_steps,
-                       end_conditions=load_end_conditions(rules_dir))
-
-
-def _run_task() -> Callable[..., Any]:
-    try:
-        from ..learn.runner import run_task
-    except ModuleNotFoundError as e:
-        if e.name not in ("cogagent.learn.runner", "cogagent.learn"):
-            raise
-        return _fallback_run_task
-    return run_task
-
-
-def _call(fn: Callable[..., Any], **kwargs: Any) -> Any:
-    """Call with the keyword arguments `fn` accepts (the runner's signature may grow)."""
-    params = inspect.signature(fn).parameters
-    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        kwargs = {k: v for k, v in kwargs.items() if k in params}
-    return fn(**kwargs)
-
-
 def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend: Any
             ) -> dict:
     """Run, score and write one episode; return its record. An exception inside the
     episode becomes a record with ended_by 'error' (run again on resume)."""
     from ..backends import TokenLedger
+    from ..learn.runner import run_task
 
     paths = episode_paths(settings.out, spec)
     for p in ("trace", "ledger"):
@@ -180,13 +139,12 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend
              "trace": str(paths["trace"].relative_to(settings.out)),
              "ledger": str(paths["ledger"].relative_to(settings.out))}
     try:
-        result = _call(_run_task(), env=env, scene=spec.scene, task=spec.task,
-                       agent=spec.agent,
-                       rules_dir=Path(settings.rules) if settings.rules else None,
-                       backend=backend, ledger=ledger, seed=spec.seed,
-                       agent_seed=spec.agent_seed, max_steps=settings.max_steps,
-                       trace_path=paths["trace"], options=spec.reset,
-                       python=settings.python)
+        result = run_task(env, spec.scene, spec.task, agent=spec.agent,
+                          rules_dir=Path(settings.rules) if settings.rules else None,
+                          backend=backend, ledger=ledger, seed=spec.seed,
+                          agent_seed=spec.agent_seed, max_steps=settings.max_steps,
+                          trace_path=paths["trace"], options=spec.reset,
+                          python=settings.python)
     except Exception as e:  # an episode that crashed is scored, logged, and retried later
         failed = EpisodeOutcome(spec, "error", usage=Usage.total(ledger.entries),
                                 cost=sum(x.cost for x in ledger.entries),

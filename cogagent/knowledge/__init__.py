@@ -1,1 +1,1 @@
-"""knowledge layer of the agent; see ../shared/DESIGN.md."""
+"""knowledge layer of the agent; see docs/ARCHITECTURE.md."""

@@ -13,7 +13,7 @@ import re
 from dataclasses import dataclass, field, replace
 
 from ..backends import Grammar, Message
-from ..backends.constraints import section_text_term
+from ..grammar_text import section_text_term
 from ..productions.base import DONE
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import RuleProduction

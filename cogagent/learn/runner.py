@@ -15,9 +15,9 @@ from pathlib import Path
 from ..atomic import write_text
 from ..backends import Backend, TokenLedger
 from ..engine.agent import EpisodeResult
-from ..engine.episode import load_end_conditions, run_episode
+from ..engine.episode import run_episode
 from ..knowledge.world import WorldKnowledge
-from ..productions.memory import ProceduralMemory, RulesFolderError, ruleset_path
+from ..productions.memory import ProceduralMemory, load_ruleset
 from ..sim.types import Environment, ResetOptions
 from .caller import ModelCaller
 from .log import RunLog
@@ -25,22 +25,6 @@ from .selection import DEFAULT_SCALE
 from .sources import ActionOnlySource, LearningSource
 
 AGENTS = ("bootstrapped", "action-only")
-
-
-def load_ruleset(rules: str | Path | None, python: str = "refuse"
-                 ) -> tuple[ProceduralMemory, WorldKnowledge, dict[str, str]]:
-    """A rules folder (or shipped set) opened read-only: test time writes nothing. A
-    folder with no rule is an error: it would only end every episode with no_rule.
-    `python`: what to do with its Python rule files (ProceduralMemory.load)."""
-    path = ruleset_path(rules)
-    memory = ProceduralMemory.load(path, python=python)
-    if not len(memory) and not memory.skipped_python:
-        raise RulesFolderError(f"{path}: no rule in this rules folder (rules/*.rule)")
-    memory.path = None
-    wk_file = path / "world_knowledge.json"
-    world = WorldKnowledge.load(wk_file) if wk_file.exists() else WorldKnowledge()
-    world.path = None
-    return memory, world, load_end_conditions(path)
 
 
 def run_task(env: Environment, scene: str, task: str, *, agent: str = "bootstrapped",
@@ -78,4 +62,4 @@ def write_trace(path: str | Path, result: EpisodeResult, **extra) -> None:
     write_text(path, "\n".join(lines) + "\n")
 
 
-__all__ = ["AGENTS", "load_ruleset", "run_task", "write_trace"]
+__all__ = ["AGENTS", "run_task", "write_trace"]

@@ -16,8 +16,8 @@ from pathlib import Path
 
 from ..engine.agent import DecisionRequest
 from ..productions.base import MOTOR_PREFIX, SUBTASK_PREFIX, family_regex
+from ..productions.memory import load_ruleset
 from ..sim.actions import parse_action
-from .runner import load_ruleset
 
 
 class RulesTeacher:

@@ -1,1 +1,1 @@
-"""productions layer of the agent; see ../shared/DESIGN.md."""
+"""productions layer of the agent; see docs/ARCHITECTURE.md."""

@@ -10,7 +10,7 @@ import re
 from importlib import resources
 from string import Template
 
-from ..backends.constraints import section_text_term
+from ..grammar_text import section_text_term
 from ..sim.actions import VERBS
 from .base import family_regex
 from .predicates import PREDICATES

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import write_json, write_text
+from ..knowledge.world import WorldKnowledge
 from ..userfile import UserFileError, read_json, read_text
 from .base import Production, Situation, family_regex
 from .rule_lang import RuleError, RuleProduction, compile_rules
@@ -253,3 +254,29 @@ def ruleset_path(name_or_path: str | Path | None) -> Path:
         return shipped[name]
     raise FileNotFoundError(f"no rules folder {name!r}; shipped rule sets: "
                             f"{', '.join(sorted(shipped))}")
+
+
+def load_end_conditions(rules_dir: Path) -> dict[str, str]:
+    """A rules folder's end_conditions.json: task family -> when it is achieved."""
+    f = rules_dir / "end_conditions.json"
+    ends = read_json(f, "end conditions file") if f.exists() else {}
+    if not isinstance(ends, dict) or not all(isinstance(v, str) for v in ends.values()):
+        raise UserFileError(f"{f}: end conditions must be a JSON object of task family -> "
+                            "text")
+    return ends
+
+
+def load_ruleset(rules: str | Path | None, python: str = "refuse"
+                 ) -> tuple[ProceduralMemory, WorldKnowledge, dict[str, str]]:
+    """A rules folder (or shipped set) opened read-only: test time writes nothing. A
+    folder with no rule is an error: it would only end every episode with no_rule.
+    `python`: what to do with its Python rule files (ProceduralMemory.load)."""
+    path = ruleset_path(rules)
+    memory = ProceduralMemory.load(path, python=python)
+    if not len(memory) and not memory.skipped_python:
+        raise RulesFolderError(f"{path}: no rule in this rules folder (rules/*.rule)")
+    memory.path = None
+    wk_file = path / "world_knowledge.json"
+    world = WorldKnowledge.load(wk_file) if wk_file.exists() else WorldKnowledge()
+    world.path = None
+    return memory, world, load_end_conditions(path)

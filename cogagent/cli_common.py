@@ -1,0 +1,33 @@
+"""What several commands share: opening a model backend from --model and its options."""
+
+from __future__ import annotations
+
+import click
+
+from .backends import BackendError
+
+DECIDE_HELP = ("How the model is asked for an option: sections (the paper's reply), option, "
+               "or score, optionally :NORMALISE (sum, mean, pmi) and :PROMPT (paper, "
+               "compact), e.g. score:pmi:compact [default: the model config's [decide]].")
+
+
+def open_backend(model: str, record: str | None = None, decide: str | None = None):
+    """Load a model config by id or path; click-friendly errors. `decide` (--decide)
+    replaces the config's [decide] way of asking (cogagent.learn.decide)."""
+    import dataclasses
+
+    from .backends import load_backend
+    from .learn.decide import DecideConfig
+
+    try:
+        backend = load_backend(model, record_to=record)
+    except BackendError as e:
+        raise click.ClickException(str(e)) from None
+    if decide:
+        try:
+            d = DecideConfig.parse(backend.config.decide, decide)
+        except ValueError as e:
+            raise click.BadParameter(str(e), param_hint="--decide") from None
+        backend.config = dataclasses.replace(backend.config, decide={
+            "way": d.way, "prompt": d.prompt, "normalise": d.normalise})
+    return backend

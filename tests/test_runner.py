@@ -1,0 +1,118 @@
+"""The test-time runner and the action sources around the engine: a source that gives up,
+the baseline's retries, a learning source, rules opened read-only, the CLI's usage errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from click.testing import CliRunner
+from learn_helpers import (
+    PAPER_CURRICULUM,
+    _caller,
+    _choose,
+    _free_text,
+    code_reply,
+)
+
+from cogagent.engine.agent import Decision, DecisionRequest
+from cogagent.engine.episode import run_episode
+from cogagent.learn.rulegen import (
+    ENGLISH_SECTIONS,
+)
+from cogagent.learn.runner import run_task
+from cogagent.learn.selection import (
+    DEFAULT_SCALE,
+)
+from cogagent.learn.sources import ActionOnlySource, LearningSource
+from cogagent.productions.base import DONE, QUIT
+from cogagent.productions.memory import ProceduralMemory, load_ruleset, ruleset_path
+from cogagent.sim.kitchen import KitchenSim
+from cogagent.sim.types import StepResult
+from cogagent.usage import Usage
+
+
+def test_a_source_that_gives_up_ends_the_episode():
+    seen = []
+
+    def give_up(req: DecisionRequest) -> Decision:
+        seen.append(req)
+        return Decision(action="ignored", end="failed", purpose="nothing works")
+
+    r = run_episode(KitchenSim(), "test_kitchen", "find a/an apple", ProceduralMemory(),
+                    source=give_up)
+    assert (r.ended_by, r.detail, r.steps) == ("failed", "nothing works", 0)
+    assert len(seen) == 1 and seen[0].reason == "no_rule"
+    assert DONE in seen[0].options and QUIT in seen[0].options
+
+
+def test_run_task_bootstrapped_on_rules_alone(tmp_path):
+    trace = tmp_path / "t.jsonl"
+    r = run_task(KitchenSim(), "test_kitchen", "find a/an apple", agent="bootstrapped",
+                 rules_dir="handwritten", trace_path=trace)
+    assert r.success is True and r.ended_by == "done" and r.usage.calls == 0
+    lines = [json.loads(x) for x in trace.read_text().splitlines()]
+    assert len(lines) == r.steps + 1
+    assert all("step" in x for x in lines[:-1])
+    assert lines[-1]["summary"]["agent"] == "bootstrapped"
+    assert lines[-1]["summary"]["ended_by"] == "done"
+
+
+def test_run_task_refuses_what_it_cannot_run():
+    with pytest.raises(ValueError, match="needs a model"):
+        run_task(KitchenSim(), "test_kitchen", "find a/an apple", agent="action-only")
+    with pytest.raises(ValueError, match="unknown agent"):
+        run_task(KitchenSim(), "test_kitchen", "find a/an apple", agent="oracle")
+
+
+def test_load_ruleset_is_read_only():
+    memory, world, ends = load_ruleset("handwritten")
+    assert memory.path is None and world.path is None
+    assert len(memory.productions) >= 20 and isinstance(ends, dict)
+
+
+def _cli(*args: str):
+    from cogagent.cli import main
+
+    return CliRunner().invoke(main, list(args))
+
+
+def test_cli_usage_errors_and_help():
+    r = _cli("run", "find a/an apple", "--agent", "action-only")
+    assert r.exit_code == 2 and "--agent action-only needs --model" in r.output
+    r = _cli("run", "find a/an apple", "--env", "textworld")
+    assert r.exit_code == 2 and "--game" in r.output
+    r = _cli("run", "find a/an apple", "--game", "x.z8")
+    assert r.exit_code == 2 and "only for --env textworld" in r.output
+    r = _cli("bootstrap", "--help")
+    assert r.exit_code == 0 and "--curriculum" in r.output and "--out" in r.output
+
+
+def test_action_only_gives_up_after_two_retries():
+    class Stuck(KitchenSim):
+        def step(self, action):
+            return StepResult(self.observe(), False, "the robot is stuck")
+
+    call, backend = _caller([_choose(lambda o: next(x for x in o if "move to" in x))] * 5)
+    r = run_episode(Stuck(), "test_kitchen", "find a/an apple", ProceduralMemory(),
+                    source=ActionOnlySource(call, scale=DEFAULT_SCALE))
+    assert r.ended_by == "failed" and "failed 3 times in a row" in r.detail
+    assert r.steps == 3 and r.usage == Usage(3, 300, 60) and len(backend.replies) == 2
+
+
+def test_learning_source_learns_a_rule_that_serves_the_next_task():
+    mem = ProceduralMemory.load(ruleset_path("handwritten"))
+    mem.path = None  # never write into the shipped folder
+    mem.remove("find_done")
+    rule = ('RULE done_when_seen\nFAMILY "find a/an <object>"\nIF is_a(<o>, <object>)\n'
+            "AND in_gripper_or_view(<o>)\nTHEN special action: 'done'\n")
+    call, backend = _caller([_choose(lambda o: DONE), _free_text(ENGLISH_SECTIONS),
+                             code_reply(rule)])
+    src = LearningSource(call, PAPER_CURRICULUM, scale=DEFAULT_SCALE)
+    r = run_episode(KitchenSim(), "test_kitchen", "find a/an apple", mem, source=src)
+    assert (r.ended_by, r.success, r.usage.calls) == ("done", True, 3)
+    assert src.outcomes == ["learned"] and "done_when_seen" in mem.productions
+    assert r.trace[-1].production == "done_when_seen" and r.trace[-1].llm
+    r2 = run_episode(KitchenSim(), "test_kitchen", "find a/an egg", mem, source=src)
+    assert (r2.ended_by, r2.success, r2.usage.calls) == ("done", True, 0)
+    assert not backend.replies
