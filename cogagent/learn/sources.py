@@ -76,7 +76,9 @@ class LearningSource:
         self.history = history if history is not None else DecisionHistory()
         self.inducer = inducer
         self.outcomes: list[str] = []
-        self._pending: list[DecisionRecord] = []
+        self._made: list[tuple[object, DecisionRecord]] = []
+        """This episode's recorded decisions, with the agent that asked (its history says
+        whether each action then failed)."""
 
     def _decision(self, **kwargs) -> Decision:
         if self.call is None:
@@ -117,14 +119,18 @@ class LearningSource:
         return self(request)
 
     def _mark_failures(self, request: DecisionRequest) -> None:
-        """A decision whose action then failed in the environment is no evidence
-        against a rule (the robot knew less than the environment)."""
+        """A decision whose action then failed in the environment, or that the cycle check
+        later blacklisted in the state it was made in, is no evidence against a rule (the
+        robot knew less than the environment; the choice looped)."""
         hist = request.agent.history
-        for rec in list(self._pending):
-            if rec.step <= len(hist):
-                self._pending.remove(rec)
-                if not hist[rec.step - 1].success:
-                    self.history.mark_failed(rec)
+        mine = [(a, r) for a, r in self._made if a is request.agent]
+        for _agent, rec in mine:
+            if rec.step <= len(hist) and not hist[rec.step - 1].success:
+                self.history.mark_failed(rec)
+            elif request.blacklisted and rec.action in request.blacklisted \
+                    and rec.env.state_key() == request.agent.state():
+                self.history.mark_failed(rec)
+        self._made = mine  # an earlier episode's decisions are settled
 
     def _record(self, request: DecisionRequest, option: str, family: str,
                 acceptable: list[str]) -> DecisionRecord:
@@ -134,7 +140,7 @@ class LearningSource:
                              list(sit.previous_tasks), self.chooser_name,
                              len(request.agent.history) + 1, acceptable=acceptable)
         if self.history.add(rec):
-            self._pending = [r for r in self._pending if r.step < rec.step] + [rec]
+            self._made.append((request.agent, rec))
         return rec
 
     def _learn(self, request: DecisionRequest, option: str, messages,
