@@ -37,6 +37,15 @@ def _input_errors() -> tuple[type[BaseException], ...]:
 class _Main(click.Group):
     """The command group: each input error ends a command with one line and exit code 1."""
 
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """Each command's first sentence in full (click cuts it to fit one line)."""
+        rows = [(name, cmd.get_short_help_str(limit=1000))
+                for name in self.list_commands(ctx)
+                if (cmd := self.get_command(ctx, name)) is not None and not cmd.hidden]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)

@@ -41,6 +41,17 @@ def _open_env(kind: str):
         raise click.ClickException(f"--env {kind}: {e}") from None
 
 
+EXIT_NOT_SUCCEEDED = 3
+"""`cogagent run`'s exit code when the episode did not succeed (1 and 2 are click's input
+and usage errors), so that a script can tell a failed episode from a broken command."""
+
+
+def succeeded(result) -> bool:
+    """Whether `cogagent run` exits 0: the goal checker's yes; with no checker for the
+    task (explore), the agent ending with done."""
+    return bool(result.success) if result.success is not None else result.ended_by == "done"
+
+
 ID_LIKE = re.compile(r"\b[A-Z][A-Za-z]*_[0-9A-Za-z]+\b")
 """What reads as a thing's id in a task (`Fridge_d90c928b`): ids differ between kitchens."""
 
@@ -86,7 +97,11 @@ def _unknown_ids(task: str, scene: str) -> list[str]:
 def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | None, agent: str,
         model: str | None, record: str | None, decide: str | None, allow_python: bool,
         seed: int | None, max_steps: int, as_json: bool) -> None:
-    """Run one episode of TASK (e.g. "slice a/an apple") with a rule set or the baseline."""
+    """Run one episode of TASK, like "slice a/an apple", with a rule set or the baseline.
+
+    Exit code 0 when the episode succeeded, 3 when it did not (the goal not reached, or,
+    for a task with no goal checker such as explore, an ending other than done); 1 for a
+    bad file or value, 2 for a bad option."""
     from .backends import BackendError
     from .learn.runner import run_task
 
@@ -122,6 +137,8 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
         click.echo(f"ended by {result.ended_by} after {result.steps} steps; {goal}; "
                    f"{result.usage.calls} LLM calls, {result.usage.tokens} tokens"
                    + (f"; {result.detail}" if result.detail else ""))
+    if not succeeded(result):
+        click.get_current_context().exit(EXIT_NOT_SUCCEEDED)
 
 
 @click.group()
@@ -133,14 +150,16 @@ def rules() -> None:
 @click.argument("rules_dir")
 @click.option("--json", "as_json", is_flag=True)
 def rules_show(rules_dir: str, as_json: bool) -> None:
-    """Every rule with its English description, utility U and count N."""
+    """Every rule with its English description, utility U and count N, and the conditions
+    and action it was compiled to (what it does; a learned rule's English may say
+    otherwise)."""
     memory = _load_memory(rules_dir)
     items = sorted(memory, key=lambda p: (p.family, -p.utility, p.name))
     if as_json:
         click.echo(json.dumps([{"name": p.name, "family": p.family, "description":
                                 p.description, "utility": p.utility, "count": p.count,
-                                "provenance": p.provenance, "source": p.source_text()}
-                               for p in items], indent=2))
+                                "provenance": p.provenance, "source": p.source_text(),
+                                **compiled(p)} for p in items], indent=2))
         return
     family = None
     for p in items:
@@ -148,6 +167,18 @@ def rules_show(rules_dir: str, as_json: bool) -> None:
             family = p.family
             click.echo(f"\n== {safe(family)}")
         click.echo(f"{p.name}  U={p.utility:.3f}  N={p.count}\n  {safe(p.description)}")
+        code = compiled(p)
+        for i, c in enumerate(code["conditions"]):
+            click.echo(f"    {'IF' if i == 0 else 'AND'} {safe(c)}")
+        click.echo(f"    THEN {safe(code['action'])}")
+
+
+def compiled(p) -> dict:
+    """A rule's conditions and action as compiled (the rule language's text of each)."""
+    rule = getattr(p, "rule", None)
+    if rule is None:  # a Python rule: its code is the class
+        return {"conditions": [], "action": f"(Python rule {type(p).__name__})"}
+    return {"conditions": [c.text() for c in rule.conditions], "action": rule.action}
 
 
 @rules.command("tree")

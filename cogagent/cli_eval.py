@@ -32,6 +32,14 @@ def _progress(i: int, n: int, rec: dict, resumed: bool) -> None:
     click.echo(line, err=True)
 
 
+def text_table(header: list[str], rows: list[list[str]]) -> str:
+    """Columns padded to their widest cell under a header row, for a terminal."""
+    cells = [header, *[[str(c) for c in r] for r in rows]]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
+                     for r in cells)
+
+
 @click.command("eval")
 @click.option("--rules", default=None,
               help="A rules folder, or a shipped rule set by name (default: the shipped "
@@ -80,7 +88,7 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
     OUT/results.md, OUT/success.png, OUT/tokens.png and OUT/episodes/."""
     from .backends import BackendError
     from .evaluation.api import EvalError, EvalRequest, EvalUsageError, evaluate
-    from .evaluation.report import table_rows
+    from .evaluation.report import HEADER, table_rows
 
     out = Path(out_dir)
     req = EvalRequest(out=out, rules=rules, model=model, replay=replay, record=record,
@@ -104,8 +112,7 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
     if as_json:
         click.echo(json.dumps(results, indent=2, sort_keys=True))
     else:
-        for row in table_rows(results):
-            click.echo("  ".join(str(c) for c in row))
+        click.echo(text_table(HEADER, table_rows(results)))
 
 
 @click.command("report")

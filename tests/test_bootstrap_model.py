@@ -56,7 +56,7 @@ def short_bootstrap(tmp_path, model: str, steps: int) -> tuple[dict, list[dict],
     assert all(p.provenance.get("model") == model for p in mem)
     r = CliRunner().invoke(main, ["run", ep["task"], "--scene", "train_kitchen", "--rules",
                                   str(out), "--json"])
-    assert r.exit_code == 0, r.output
+    assert r.exit_code == (0 if json.loads(r.stdout)["ended_by"] == "done" else 3), r.output
     assert json.loads(r.stdout)["llm_calls"] == 0
     events = [json.loads(x) for x in (out / "logs/events.jsonl").read_text().splitlines()]
     return ep, steps_log, events

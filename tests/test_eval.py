@@ -240,7 +240,7 @@ def test_bootstrap_tokens_per_curriculum_task():
     ]
     out = bootstrap_tokens(entries)
     assert [t["task"] for t in out] == ["explore a/an <receptacle>", "find a/an <object>",
-                                        "put things on the countertop away", "(no task)"]
+                                        "clear the countertops", "(no task)"]
     assert out[1]["tokens"] == 61 and out[1]["calls"] == 2
     assert out[1]["by_purpose"] == {"rule_code": 55, "oracle": 6}
 

@@ -77,7 +77,7 @@ def test_cli_run_json_summary():
 def test_cli_run_prints_each_step():
     out = cli("run", "find a/an egg", "--scene", "train_kitchen", "--rules", str(MEM_DIR),
               "--max-steps", "3")
-    assert out.returncode == 0, out.stderr
+    assert out.returncode == 3, out.stderr  # the episode did not succeed
     lines = out.stdout.rstrip().splitlines()
     assert lines[0].startswith("  1 [find a/an egg]")
     assert "ended by max_steps after 3 steps" in lines[-1]

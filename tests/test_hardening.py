@@ -83,7 +83,7 @@ def test_running_rules_with_python_is_refused_unless_asked(tmp_path):
     assert not pwned.exists() and not (tmp_path / "ev" / "episodes").exists()
     code, out = invoke(["run", "find a/an egg", "--rules", str(d), "--allow-python",
                         "--json"])
-    assert code == 0, out
+    assert code == 3, out  # it quits where the egg is: the episode did not succeed
     assert pwned.exists() and json.loads(out)["ended_by"] == "quit"  # the Python rule ran
 
 

@@ -11,6 +11,7 @@ from click.testing import CliRunner
 from learner_scenarios import handwritten_without
 
 from cogagent.cli import main
+from cogagent.cli_engine import EXIT_NOT_SUCCEEDED
 
 DATA = Path(__file__).parent / "data" / "run"
 
@@ -27,7 +28,7 @@ def test_run_asks_the_model_where_no_rule_applies_and_learns_nothing(tmp_path):
     args = ["run", "explore a/an Fridge_d90c928b", "--scene", "train_kitchen", "--seed", "1",
             "--rules", str(rules), "--model", str(cfg), "--max-steps", "6"]
     r = CliRunner().invoke(main, args)
-    assert r.exit_code == 0, r.output
+    assert r.exit_code == EXIT_NOT_SUCCEEDED, r.output  # no goal reached
     lines = r.output.strip().splitlines()
     # The rules act first; the model fills in only where none applies.
     assert "explore_move: motor action: move to Fridge_d90c928b -> ok" in lines[0]
@@ -49,6 +50,6 @@ def test_run_without_a_model_ends_with_no_rule_where_rules_run_out(tmp_path):
     r = CliRunner().invoke(main, ["run", "explore a/an Fridge_d90c928b", "--scene",
                                   "train_kitchen", "--seed", "1", "--rules", str(rules),
                                   "--json"])
-    assert r.exit_code == 0, r.output
+    assert r.exit_code == EXIT_NOT_SUCCEEDED, r.output  # no goal reached
     s = json.loads(r.stdout)
     assert s["ended_by"] == "no_rule" and s["steps"] == 2 and s["llm_calls"] == 0

@@ -109,8 +109,10 @@ def _thor_types(scene: str) -> list[str]:
     return out
 
 
-def _check_resume(out: Path, settings: EvalSettings) -> None:
-    """An out folder holds one evaluation: refuse to mix settings in it."""
+def _check_resume(out: Path, settings: EvalSettings, meta: dict[str, Any]) -> None:
+    """An out folder holds one evaluation: refuse to mix settings in it, or to rewrite a
+    finished one's results.json with other tasks, trials, seed or agents (its report.html
+    would go stale)."""
     f = out / "eval.json"
     ident = settings.identity()
     if f.exists():
@@ -122,6 +124,17 @@ def _check_resume(out: Path, settings: EvalSettings) -> None:
             diff = ", ".join(sorted(k for k in ident if old.get(k) != ident[k]))
             raise EvalError(f"{out} holds an evaluation made with other settings ({diff}); "
                             "use another --out, or delete it to start over")
+    done = out / "results.json"
+    if done.is_file():
+        try:
+            old_meta = json.loads(done.read_text(encoding="utf-8")).get("settings")
+        except (json.JSONDecodeError, AttributeError):
+            old_meta = None
+        new_meta = json.loads(json.dumps(meta["settings"]))  # as results.json holds it
+        if isinstance(old_meta, dict) and old_meta != new_meta:
+            diff = ", ".join(sorted(k for k in new_meta if old_meta.get(k) != new_meta[k]))
+            raise EvalError(f"{out} holds a finished evaluation made with other settings "
+                            f"({diff}); use another --out, or delete it to start over")
     write_json(f, ident)
 
 
@@ -229,7 +242,7 @@ def evaluate(req: EvalRequest, progress: ProgressFn | None = None,
     if req.replay:
         settings = EvalSettings(**{**settings.__dict__,
                                    "replay": _replay_file(req.replay, out)})
-    _check_resume(out, settings)
+    _check_resume(out, settings, meta)
     log(f"{len(specs)} episodes ({', '.join(meta['settings']['agents'])}) -> {out}")
     records = run_episodes(specs, settings, workers=req.workers, progress=progress)
     results = write_results(out, records, meta)

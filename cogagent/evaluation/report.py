@@ -30,8 +30,8 @@ PAPER_TABLE = [
 PAPER_TTEST = {"find a/an <object>": 0.446, "slice a/an <object>": 0.347,
                "clear the countertops": 0.001}
 
-CURRICULUM = {"explore": "explore a/an <receptacle>", **FAMILIES,
-              "clear": "put things on the countertop away"}
+CURRICULUM = {"explore": "explore a/an <receptacle>", **FAMILIES}
+"""Short name -> the family as the curriculum (prompts/curriculum.txt) names it."""
 
 
 # ----------------------------------------------------------------- results files

@@ -1,0 +1,91 @@
+"""Outputs a script or a newcomer can trust (issue 19, item 4): `run`'s exit code says
+whether the episode succeeded, `rules show` prints what a rule does beside what its
+English says, the eval table has a header, the report names families as the curriculum
+does, a finished evaluation is not rewritten with other settings, `--help` cuts nothing."""
+
+import json
+
+from click.testing import CliRunner
+
+from cogagent.cli import main
+from cogagent.cli_engine import EXIT_NOT_SUCCEEDED
+from cogagent.evaluation.report import bootstrap_tokens
+
+
+def invoke(*args: str):
+    return CliRunner().invoke(main, list(args))
+
+
+def test_run_exit_code_says_whether_the_episode_succeeded():
+    assert invoke("run", "slice a/an apple").exit_code == 0
+    r = invoke("run", "find a/an egg", "--scene", "train_kitchen", "--max-steps", "3")
+    assert EXIT_NOT_SUCCEEDED not in (0, 1, 2)
+    assert r.exit_code == EXIT_NOT_SUCCEEDED, r.output
+    assert "goal not reached" in r.output.splitlines()[-1]
+    # --json too: the summary is printed, and the code still says it failed
+    r = invoke("run", "find a/an egg", "--scene", "train_kitchen", "--max-steps", "3",
+               "--json")
+    assert r.exit_code == EXIT_NOT_SUCCEEDED and json.loads(r.stdout)["success"] is False
+    # no goal checker (explore): ending with done is success
+    r = invoke("run", "explore a/an Fridge_d90c928b", "--scene", "train_kitchen", "--json")
+    assert r.exit_code == 0 and json.loads(r.stdout)["success"] is None
+    r = invoke("run", "explore a/an Fridge_d90c928b", "--scene", "train_kitchen",
+               "--max-steps", "1")
+    assert r.exit_code == EXIT_NOT_SUCCEEDED
+
+
+LYING_RULE = """RULE clear_countertops
+FAMILY "clear the countertops"
+DESCRIPTION "IF the robot holds the <object> AND a faucet in view is off THEN toggle on the faucet"
+IF gripper_empty()
+THEN special action: 'done'
+"""
+
+
+def test_rules_show_prints_the_compiled_rule_beside_its_english(tmp_path):
+    (tmp_path / "rules").mkdir()
+    (tmp_path / "rules" / "clear.rule").write_text(LYING_RULE)
+    r = invoke("rules", "show", str(tmp_path))
+    assert r.exit_code == 0, r.output
+    lines = [x.strip() for x in r.output.splitlines() if x.strip()]
+    i = lines.index("clear_countertops  U=1.000  N=0")
+    assert lines[i + 1].endswith("THEN toggle on the faucet")
+    assert lines[i + 2:i + 4] == ["IF gripper_empty()", "THEN special action: 'done'"]
+    rule = json.loads(invoke("rules", "show", str(tmp_path), "--json").stdout)[0]
+    assert rule["conditions"] == ["gripper_empty()"]
+    assert rule["action"] == "special action: 'done'"
+
+
+def test_eval_table_has_a_header_and_a_finished_eval_is_not_rewritten(tmp_path):
+    out = tmp_path / "ev"
+    r = CliRunner().invoke(main, ["eval", "--rules", "handwritten", "--tasks", "find",
+                                  "--trials", "1", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    table = [x for x in r.stdout.splitlines() if x.strip()]
+    assert table[0].split("  ")[0] == "Task" and "Agent" in table[0] and "Tokens" in table[0]
+    assert table[1].startswith("find a/an <object>")
+    # the header's columns line up with the row's
+    assert table[1].index("bootstrapped") == table[0].index("Agent")
+    before = (out / "results.json").read_text()
+    r = CliRunner().invoke(main, ["eval", "--rules", "handwritten", "--tasks", "find,slice",
+                                  "--trials", "1", "--out", str(out)])
+    assert r.exit_code == 1 and "other settings (tasks)" in r.output
+    assert (out / "results.json").read_text() == before
+    # the same settings again resume (nothing to run) and succeed
+    r = CliRunner().invoke(main, ["eval", "--rules", "handwritten", "--tasks", "find",
+                                  "--trials", "1", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+
+
+def test_report_names_families_as_the_curriculum_does():
+    rows = bootstrap_tokens([{"task": "clear the countertops", "prompt_tokens": 3},
+                             {"task": "find a/an egg", "completion_tokens": 2}])
+    assert [t["task"] for t in rows] == ["clear the countertops", "find a/an <object>"]
+
+
+def test_main_help_cuts_no_description():
+    text = " ".join(invoke("--help").output.split("Commands:")[1].split())
+    assert "..." not in text
+    assert 'run Run one episode of TASK, like "slice a/an apple", with a rule set or the ' \
+           "baseline." in text
+    assert "over a curriculum." in text
