@@ -45,7 +45,6 @@ class _Main(click.Group):
         with formatter.section("Commands"):
             formatter.write_dl(rows)
 
-
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
