@@ -89,3 +89,24 @@ def test_main_help_cuts_no_description():
     assert 'run Run one episode of TASK, like "slice a/an apple", with a rule set or the ' \
            "baseline." in text
     assert "over a curriculum." in text
+
+
+README_FILES = ["rules", "utilities.json", "world_knowledge.json", "end_conditions.json",
+                "ledger.jsonl", "logs/llm.jsonl", "logs/events.jsonl", "logs/steps.jsonl",
+                "state.json"]
+
+
+def test_a_bootstrap_writes_every_file_the_readme_lists(tmp_path):
+    """A teacher asks no fact and makes no model call: the files are there all the same."""
+    from pathlib import Path
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    assert all(f"`{f}`" in readme or f"`{f}/`" in readme for f in README_FILES)
+    curriculum = Path(__file__).parent / "data" / "bootstrap" / "curriculum.txt"
+    r = invoke("bootstrap", "--teacher", "handwritten", "--max-attempts", "1",
+               "--max-steps", "30", "--curriculum", str(curriculum), "--out",
+               str(tmp_path / "b"))
+    assert r.exit_code == 0, r.output
+    missing = [f for f in README_FILES if not (tmp_path / "b" / f).exists()]
+    assert missing == []
+    assert json.loads((tmp_path / "b" / "world_knowledge.json").read_text()) == {}

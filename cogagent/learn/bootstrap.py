@@ -168,6 +168,9 @@ class Bootstrap:
         self._roll_back()
         self.log = RunLog(self.out / "logs")
         self.ledger = TokenLedger(self.out / "ledger.jsonl", run=str(self.out.name))
+        (self.out / "logs").mkdir(exist_ok=True)
+        for f in ("ledger.jsonl", "logs/llm.jsonl"):  # there, if empty, with no model call
+            (self.out / f).touch()
         self.call = ModelCaller(backend, self.ledger, self.log) if backend is not None \
             else None
         if self.call is None and not settings.teacher:
@@ -245,6 +248,7 @@ class Bootstrap:
     def _save_state(self) -> None:
         self.state["end_conditions"] = self.end_conditions
         self.memory.save_utilities()
+        self.world.save()  # written even when no fact was asked (the folder's layout)
         self.state["learned"] = self._learned()
         write_json(self.state_path, self.state)
         write_json(self.out / "end_conditions.json", self.end_conditions)
