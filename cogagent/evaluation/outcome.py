@@ -63,8 +63,12 @@ class EpisodeOutcome:
         spec_keys = {f.name for f in fields(EpisodeSpec)}
         spec = EpisodeSpec(**{k: v for k, v in d.items() if k in spec_keys})
         known = spec_keys | set(cls._SCALARS) | {"key", *Usage().to_record()}
-        return cls(spec=spec, usage=Usage.from_record(d),
-                   **{k: d[k] for k in cls._SCALARS if k in d},
+        given = {k: d[k] for k in cls._SCALARS if d.get(k) is not None}
+        given.setdefault("ended_by", "?")
+        given.setdefault("achieved", int(bool(d.get("success"))))  # a record of one unit
+        if "success" in d:
+            given["success"] = d["success"]  # None is a verdict: nothing could judge
+        return cls(spec=spec, usage=Usage.from_record(d), **given,
                    extra={k: v for k, v in d.items() if k not in known})
 
 

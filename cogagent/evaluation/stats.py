@@ -18,21 +18,17 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from ..sim.goals import score_episode as score  # the one success rule, shared with `run`
+from ..sim.goals import score_episode as score  # noqa: F401  (the one success rule, as `run`'s)
 from ..usage import Usage
-from .protocol import FAMILIES, family_name, family_of
+from .outcome import EpisodeOutcome
+from .protocol import FAMILIES, family_name
 
 BASELINE = "action-only"
 OURS = "bootstrapped"
 
 
-def tokens(rec: dict[str, Any]) -> int:
-    return Usage.from_record(rec).tokens
-
-
-def used_llm(rec: dict[str, Any]) -> bool:
-    u = Usage.from_record(rec)
-    return u.calls > 0 or u.tokens > 0
+def used_llm(o: EpisodeOutcome) -> bool:
+    return o.usage.calls > 0 or o.usage.tokens > 0
 
 
 # --------------------------------------------------------------------- statistics
@@ -70,65 +66,66 @@ def paired_ttest(a: Sequence[float], b: Sequence[float]) -> dict[str, Any]:
     return out
 
 
-def _pair_key(rec: dict[str, Any]) -> tuple:
-    return (rec.get("family"), rec.get("scene"), rec.get("task"), rec.get("trial"),
-            rec.get("seed"))
+def _pair_key(o: EpisodeOutcome) -> tuple:
+    s = o.spec
+    return (s.family, s.scene, s.task, s.trial, s.seed)
 
 
 def _mean(total: float, n: int) -> float | None:
     return None if n == 0 else total / n
 
 
-def aggregate(records: Iterable[dict[str, Any]],
+def aggregate(records: Iterable[dict[str, Any] | EpisodeOutcome],
               agents: Sequence[str] | None = None) -> dict[str, Any]:
-    """Table 1 from episode records: {"results": [row...], "ttest": {task: p},
-    "ttest_detail": {task: {...}}}. Rows are ordered by family, then agent."""
-    recs = list(records)
-    fams = [f for f in FAMILIES if any(r["family"] == f for r in recs)]
-    fams += sorted({r["family"] for r in recs} - set(fams))
+    """Table 1 from episode records (or outcomes): {"results": [row...], "ttest": {task:
+    p}, "ttest_detail": {task: {...}}}. Rows are ordered by family, then agent."""
+    recs = [r if isinstance(r, EpisodeOutcome) else EpisodeOutcome.from_dict(r)
+            for r in records]
+    fams = [f for f in FAMILIES if any(r.spec.family == f for r in recs)]
+    fams += sorted({r.spec.family for r in recs} - set(fams))
     if agents is None:
         seen: list[str] = []
         for r in recs:
-            if r["agent"] not in seen:
-                seen.append(r["agent"])
+            if r.spec.agent not in seen:
+                seen.append(r.spec.agent)
         agents = sorted(seen, key=lambda a: (a != BASELINE, a != OURS, a))
     rows = []
     for fam in fams:
         for agent in agents:
-            mine = [r for r in recs if r["family"] == fam and r["agent"] == agent]
+            mine = [r for r in recs if r.spec.family == fam and r.spec.agent == agent]
             if mine:
                 rows.append(_row(fam, agent, mine))
     ttest: dict[str, float | None] = {}
     detail: dict[str, dict[str, Any]] = {}
     if BASELINE in agents and OURS in agents:
         for fam in fams:
-            base = {_pair_key(r): r for r in recs if r["family"] == fam and r["agent"] == BASELINE}
-            ours = {_pair_key(r): r for r in recs if r["family"] == fam and r["agent"] == OURS}
+            base = {_pair_key(r): r for r in recs
+                    if r.spec.family == fam and r.spec.agent == BASELINE}
+            ours = {_pair_key(r): r for r in recs if r.spec.family == fam and r.spec.agent == OURS}
             keys = [k for k in base if k in ours]
-            res = paired_ttest([ours[k]["steps"] for k in keys], [base[k]["steps"] for k in keys])
+            res = paired_ttest([ours[k].steps for k in keys], [base[k].steps for k in keys])
             res["pairs_of"] = "steps per episode, bootstrapped vs action-only, same task/seed"
             ttest[family_name(fam)] = res["p"]
             detail[family_name(fam)] = res
     return {"results": rows, "ttest": ttest, "ttest_detail": detail}
 
 
-def _row(fam: str, agent: str, recs: list[dict[str, Any]]) -> dict[str, Any]:
-    units = sum(int(r.get("units", 1)) for r in recs)
+def _row(fam: str, agent: str, recs: list[EpisodeOutcome]) -> dict[str, Any]:
+    units = sum(r.units for r in recs)
     n = len(recs)
-    success = sum(int(r.get("achieved", int(bool(r.get("success"))))) for r in recs)
-    no_llm = sum(int(r.get("achieved", int(bool(r.get("success"))))) for r in recs
-                 if not used_llm(r))
-    steps = sum(int(r.get("steps", 0)) for r in recs)
-    usage = sum((Usage.from_record(r) for r in recs), Usage())
+    success = sum(r.achieved for r in recs)
+    no_llm = sum(r.achieved for r in recs if not used_llm(r))
+    steps = sum(r.steps for r in recs)
+    usage = sum((r.usage for r in recs), Usage())
     toks = usage.tokens
-    secs = sum(float(r.get("seconds", 0.0)) for r in recs)
-    cost = sum(float(r.get("cost", 0.0) or 0.0) for r in recs)
+    secs = sum(r.seconds for r in recs)
+    cost = sum(r.cost for r in recs)
     calls = usage.calls
     ended: dict[str, int] = {}
     for r in recs:
-        ended[r.get("ended_by", "?")] = ended.get(r.get("ended_by", "?"), 0) + 1
-    models = sorted({str(r.get("model") or "none") for r in recs})
-    impossible = [r for r in recs if r.get("possible") is False]
+        ended[r.ended_by] = ended.get(r.ended_by, 0) + 1
+    models = sorted({r.model or "none" for r in recs})
+    impossible = [r for r in recs if r.spec.possible is False]
 
     def r3(x: float | None) -> float | None:
         return None if x is None else round(x, 3)
@@ -147,7 +144,7 @@ def _row(fam: str, agent: str, recs: list[dict[str, Any]]) -> dict[str, Any]:
         "success_without_llm": None if agent == BASELINE else no_llm,
         # Counted apart too: tasks the world makes impossible, achieved by `quit`.
         "impossible": {"trials": len(impossible),
-                       "success": sum(int(bool(r.get("success"))) for r in impossible)},
+                       "success": sum(int(bool(r.success)) for r in impossible)},
         "mean_steps": r3(_mean(steps, units)),
         "mean_tokens": r3(_mean(toks, units)),
         "mean_seconds": r3(_mean(secs, units)),
