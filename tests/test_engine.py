@@ -111,12 +111,18 @@ def test_quit_gives_no_update():
     assert all(p.utility == 1.0 and p.count == 0 for p in mem)
 
 
-def test_cycle_asks_the_source_with_the_looping_option_blacklisted():
+def back_and_forth():
+    """Two counters and two rules that move between them for ever: a cycle."""
     c1, c2 = counters()[:2]
     rules = [python_rule("there", "t", lambda s: s.env.location != c2,
                          f"motor action: move to {c2}"),
              python_rule("back", "t", lambda s: s.env.location == c2,
                          f"motor action: move to {c1}")]
+    return c1, c2, rules
+
+
+def test_cycle_asks_the_source_with_the_looping_option_blacklisted():
+    c1, c2, rules = back_and_forth()
     requests = []
 
     def source(req):
@@ -137,11 +143,7 @@ def test_cycle_asks_the_source_with_the_looping_option_blacklisted():
 
 
 def test_cycle_without_source_takes_another_rule_or_stops():
-    c1, c2 = counters()[:2]
-    rules = [python_rule("there", "t", lambda s: s.env.location != c2,
-                         f"motor action: move to {c2}"),
-             python_rule("back", "t", lambda s: s.env.location == c2,
-                         f"motor action: move to {c1}")]
+    c1, c2, rules = back_and_forth()
     env = KitchenSim()
     res = Agent(ProceduralMemory(rules)).run(env, "t", observation=env.reset("train_kitchen"),
                                              max_steps=50)

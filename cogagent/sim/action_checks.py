@@ -36,14 +36,18 @@ def receptacle_error(a: MotorAction) -> str:
     return f"{a.target} is a receptacle; it cannot be {VERB[a.verb].past}"
 
 
-def open_close_error(a: MotorAction, openable: bool, is_open: bool) -> str | None:
-    if not openable:
-        return f"{a.target} is not openable"
-    if a.verb == "open" and is_open:
-        return f"{a.target} is already open"
-    if a.verb == "close" and not is_open:
-        return f"{a.target} is already closed"
+def _switch_error(a: MotorAction, able: bool, now_on: bool, adjective: str, on_verb: str,
+                  states: tuple[str, str]) -> str | None:
+    """Opening what is open or closing what is closed (toggling likewise) fails."""
+    if not able:
+        return f"{a.target} is not {adjective}"
+    if (a.verb == on_verb) == now_on:
+        return f"{a.target} is already {states[0] if now_on else states[1]}"
     return None
+
+
+def open_close_error(a: MotorAction, openable: bool, is_open: bool) -> str | None:
+    return _switch_error(a, openable, is_open, "openable", "open", ("open", "closed"))
 
 
 def pickup_error(a: MotorAction, gripper: str | None) -> str | None:
@@ -71,10 +75,4 @@ def knife_error(a: MotorAction, held_type: str | None) -> str | None:
 
 
 def toggle_error(a: MotorAction, toggleable: bool, is_on: bool) -> str | None:
-    if not toggleable:
-        return f"{a.target} is not toggleable"
-    if a.verb == "toggle_on" and is_on:
-        return f"{a.target} is already on"
-    if a.verb == "toggle_off" and not is_on:
-        return f"{a.target} is already off"
-    return None
+    return _switch_error(a, toggleable, is_on, "toggleable", "toggle_on", ("on", "off"))

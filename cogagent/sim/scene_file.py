@@ -87,6 +87,14 @@ _RECEPTACLE_FIELDS = {"id", "type", "position"}
 _OBJECT_FIELDS = {"id", "type", "in", "isToggled", "isOpen"}
 
 
+def _id_and_type(path: str, where: str, entry: Any, fields: set[str]) -> tuple[str, str]:
+    """An entry's id and type, once it is known to be an object of known fields only."""
+    if not isinstance(entry, dict):
+        raise _fail(path, where, "must be an object")
+    _only_fields(path, where, entry, fields)
+    return _str(path, where, entry, "id"), _str(path, where, entry, "type")
+
+
 def _only_fields(path: str, where: str, entry: dict[str, Any], known: set[str]) -> None:
     """A misspelt field would otherwise be silently ignored."""
     for key in entry:
@@ -115,11 +123,7 @@ def parse_scene(data: Any, path: str = "<scene>") -> Scene:
     receptacles = []
     for i, entry in enumerate(recs):
         where = f"receptacles[{i}]"
-        if not isinstance(entry, dict):
-            raise _fail(path, where, "must be an object")
-        _only_fields(path, where, entry, _RECEPTACLE_FIELDS)
-        rid = _str(path, where, entry, "id")
-        rtype = _str(path, where, entry, "type")
+        rid, rtype = _id_and_type(path, where, entry, _RECEPTACLE_FIELDS)
         if rtype not in catalog.RECEPTACLE_TYPES:
             raise _fail(path, f"{where}.type", f"unknown receptacle type {rtype!r} "
                         f"(known: {', '.join(sorted(catalog.RECEPTACLE_TYPES))})")
@@ -137,11 +141,7 @@ def parse_scene(data: Any, path: str = "<scene>") -> Scene:
     obj_types = {}
     for i, entry in enumerate(objs):
         where = f"objects[{i}]"
-        if not isinstance(entry, dict):
-            raise _fail(path, where, "must be an object")
-        _only_fields(path, where, entry, _OBJECT_FIELDS)
-        oid = _str(path, where, entry, "id")
-        otype = _str(path, where, entry, "type")
+        oid, otype = _id_and_type(path, where, entry, _OBJECT_FIELDS)
         if otype not in catalog.OBJECT_TYPES:
             raise _fail(path, f"{where}.type", f"unknown object type {otype!r}")
         _check_id(path, f"{where}.id", oid, otype, ids)
