@@ -198,7 +198,14 @@ def test_kitchen_protocol_is_the_papers():
     assert len({s.task for s in by_fam["find"]}) == 5
     assert [s.possible for s in by_fam["find"]].count(False) == 3
     assert {s.seed for s in ours} == {7, 8, 9}
-    assert all(s.reset == {"countertop_objects": 5} for s in by_fam["clear"])
+    # every shuffle nests objects and adds a twin, on purpose
+    assert all(s.reset == {"countertop_objects": 5, "nesting": True, "twins": 1}
+               for s in by_fam["clear"])
+    assert all(s.reset == {"nesting": True, "twins": 1}
+               for s in by_fam["find"] + by_fam["slice"])
+    thor = kitchen_protocol("FloorPlan1", ["bootstrapped"], types=["Apple", "Mug"],
+                            clear_objects=None, env="ai2thor")
+    assert all(s.reset == {} for s in thor)  # AI2THOR's reset takes no options
     assert len({s.key for s in specs}) == len(specs)
     # the same arguments, the same episodes
     assert kitchen_protocol("test_kitchen", ["bootstrapped", "action-only"], seed=7) == specs

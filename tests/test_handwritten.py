@@ -116,3 +116,74 @@ def test_cli_rules_show_and_tree():
 def test_cli_bad_rules_folder_is_a_clear_error():
     out = cli("run", "find a/an egg", "--rules", "/nonexistent/rules")
     assert out.returncode != 0 and "no rules folder" in out.stderr
+
+
+def _kitchen(tmp_path, name, receptacles, objects):
+    """A small kitchen file: receptacles [(type, id hex)], objects [(type, hex, in)]."""
+    recs = [{"id": f"{t}_{h}", "type": t, "position": [2.0 * i, 0.9, 0.0]}
+            for i, (t, h) in enumerate(receptacles)]
+    objs = [{"id": f"{t}_{h}", "type": t, "in": parent} for t, h, parent in objects]
+    path = tmp_path / f"{name}.json"
+    path.write_text(json.dumps({"name": name, "receptacles": recs, "objects": objs}))
+    return str(path)
+
+
+@pytest.mark.parametrize("other_cup", ["Cabinet_00000002", "CounterTop_00000001"])
+def test_clearing_twins_does_not_loop(tmp_path, other_cup):
+    """Two cups: with the other one already in a cabinet, 'a cup in a cabinet' held at
+    once; with both on the counter and nowhere typed apart, the nearest cup taken was the
+    one just put away. The subtask names the very cup, so both end put away."""
+    scene = _kitchen(tmp_path, "twins", [("CounterTop", "00000001"), ("Cabinet", "00000002"),
+                                         ("Shelf", "00000003")],
+                     [("Cup", "0000000a", "CounterTop_00000001"),
+                      ("Cup", "0000000b", other_cup),
+                      ("Apple", "0000000c", "CounterTop_00000001")])
+    env = KitchenSim()
+    res = run_episode(env, scene, "clear the countertops", ProceduralMemory.load(MEM_DIR),
+                      max_steps=100)
+    g = check_goal("clear the countertops", env.start_state, env.world_state())
+    assert res.ended_by == "done" and g.success, (res.ended_by, res.detail)
+    assert g.total == (3 if other_cup.startswith("CounterTop") else 2)
+
+
+def test_clearing_twins_without_a_cabinet_does_not_loop(tmp_path):
+    """TextWorld's case: no cabinet, two potatoes on the counter; each goes elsewhere."""
+    scene = _kitchen(tmp_path, "twins2", [("CounterTop", "00000001"),
+                                          ("SinkBasin", "00000003"),
+                                          ("DiningTable", "00000004")],
+                     [("Potato", "0000000a", "CounterTop_00000001"),
+                      ("Potato", "0000000b", "CounterTop_00000001")])
+    env = KitchenSim()
+    res = run_episode(env, scene, "clear the countertops", ProceduralMemory.load(MEM_DIR),
+                      max_steps=100)
+    g = check_goal("clear the countertops", env.start_state, env.world_state())
+    assert res.ended_by == "done" and (g.achieved, g.total) == (2, 2), res.detail
+
+
+@pytest.mark.parametrize("task", ["slice a/an egg", "find a/an egg",
+                                  "pick and place a/an egg in/on a/an sinkbasin"])
+def test_an_egg_in_a_bowl_in_the_fridge(tmp_path, task):
+    """Things inside a container inside a large receptacle are gone back to."""
+    scene = _kitchen(tmp_path, "nested", [("CounterTop", "00000001"), ("Fridge", "00000002"),
+                                          ("SinkBasin", "00000003"), ("Drawer", "00000004")],
+                     [("Bowl", "0000000a", "Fridge_00000002"),
+                      ("Egg", "0000000b", "Bowl_0000000a"),
+                      ("Mug", "0000000c", "Drawer_00000004"),
+                      ("Knife", "0000000d", "Mug_0000000c")])
+    env = KitchenSim()
+    res = run_episode(env, scene, task, ProceduralMemory.load(MEM_DIR), max_steps=100)
+    assert res.ended_by == "done" and res.success is True, res.detail
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])
+@pytest.mark.parametrize("task", ["slice a/an egg", "slice a/an bread", "find a/an egg",
+                                  "clear the countertops"])
+def test_handwritten_rules_with_nesting_and_twins(seed, task):
+    """The protocol's shuffles: nested objects and a twin, the seed deciding."""
+    env = KitchenSim()
+    opts = {"nesting": True, "twins": 1}
+    if task.startswith("clear"):
+        opts["countertop_objects"] = 5
+    res = run_episode(env, "test_kitchen", task, ProceduralMemory.load(MEM_DIR), seed=seed,
+                      max_steps=150, options=opts)
+    assert res.ended_by == "done" and res.success is True, res.detail

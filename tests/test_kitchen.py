@@ -560,3 +560,41 @@ def test_reset_restores_the_kitchen(env: KitchenSim) -> None:
     env.reset("test_kitchen")
     assert env.world_state() == first
     assert env.observe().location is None
+
+
+def test_twins_and_nesting_are_decided_by_the_seed() -> None:
+    """Reset options of the protocol's shuffles: a twin (a second thing of a type the
+    kitchen has, its own id) and objects inside containers; the same seed, the same world;
+    without the options, the world of the seed alone."""
+    env = KitchenSim()
+    env.reset("test_kitchen", 3)
+    plain = env.world_state().objects
+    opts = {"nesting": True, "twins": 1, "countertop_objects": 5}
+    worlds = []
+    for seed in range(6):
+        env.reset("test_kitchen", seed, options=opts)
+        worlds.append(env.world_state())
+    env.reset("test_kitchen", 3, options=opts)
+    assert env.world_state().objects == worlds[3].objects
+    env.reset("test_kitchen", 3)
+    assert env.world_state().objects == plain
+    nested = 0
+    for w in worlds:
+        extra = set(w.objects) - set(plain)
+        assert len(extra) == 1
+        twin = extra.pop()
+        assert sum(t == w.objects[twin][0] for t, _, _ in w.objects.values()) == 2
+        on_counter = [o for o in w.objects if w.receptacles.get(w.top(o)) == "CounterTop"]
+        assert len(on_counter) == 5
+        for oid, (otype, parent, _) in w.objects.items():
+            if parent in w.objects:
+                nested += 1
+                assert catalog.accepts(w.objects[parent][0], otype)
+    assert nested >= len(worlds)  # about a third of the small objects fit somewhere
+    assert any(w.receptacles.get(w.top(t)) == "CounterTop" for w in worlds
+               for t in set(w.objects) - set(plain))
+
+
+def test_an_unknown_reset_option_is_an_error() -> None:
+    with pytest.raises(ValueError, match="unknown reset option 'twin'"):
+        KitchenSim().reset("test_kitchen", 0, options={"twin": 1})

@@ -23,10 +23,13 @@ file, the types come from the scene's objects after one reset, in id order, and 
 countertops hold whatever the shuffle puts there.
 
 Trial t (0, 1, 2) of every target uses the shuffle seed `seed + t`, so both agents, and
-every target, meet the same three layouts; the agent's own softmax generator is seeded
-with the same number. On TextWorld the protocol is every game's valid tasks
-(`cogagent.sim.tw_games.game_tasks`), one trial each, since a game fixes its world; a
-slice in a game with no knife is posed as impossible (the right ending is `quit`).
+every target, meet the same three layouts. In the embedded kitchen every shuffle also
+nests objects (in bowls, on plates, in mugs) and adds a twin of one object
+(`KITCHEN_SHUFFLE`; for clearing, a twin of a countertop object), the seed deciding
+which; the agent's own softmax generator is seeded with the same number. On TextWorld
+the protocol is every game's valid tasks (`cogagent.sim.tw_games.game_tasks`), one trial
+each, since a game fixes its world; a slice in a game with no knife is posed as
+impossible (the right ending is `quit`).
 
 Every episode is scored by `cogagent.sim.goals.score_episode`, the rule `cogagent run`
 uses too; a task the world makes impossible is counted apart in each row
@@ -53,6 +56,9 @@ SLICE_TARGETS = 5
 TRIALS = 3
 CLEAR_TRIALS = 3
 CLEAR_OBJECTS = 5
+KITCHEN_SHUFFLE = {"nesting": True, "twins": 1}
+"""What every shuffle of the embedded kitchen adds (KitchenSim.reset): objects inside
+bowls, on plates, in mugs, and a twin of one object, so that rules must handle both."""
 
 
 @dataclass(frozen=True)
@@ -169,14 +175,18 @@ def kitchen_protocol(
                          "use find, slice, clear")
     tg = kitchen_targets(scene, types)
     todo: list[tuple[str, str, bool | None, dict[str, Any]]] = []
+    # The embedded kitchen nests objects and adds a twin in every shuffle (AI2THOR's own
+    # scenes nest objects already; its reset takes no options).
+    world = dict(KITCHEN_SHUFFLE) if env == "kitchen" else {}
     if "find" in fams:
-        todo += [("find", f"find a/an {task_words(t)}", True, {}) for t in tg.find_present]
-        todo += [("find", f"find a/an {task_words(t)}", False, {}) for t in tg.find_absent]
+        todo += [("find", f"find a/an {task_words(t)}", True, world) for t in tg.find_present]
+        todo += [("find", f"find a/an {task_words(t)}", False, world) for t in tg.find_absent]
     if "slice" in fams:
-        todo += [("slice", f"slice a/an {task_words(t)}", True, {}) for t in tg.slice]
+        todo += [("slice", f"slice a/an {task_words(t)}", True, world) for t in tg.slice]
     if "clear" in fams:
         todo.append(("clear", "clear the countertops", None,
-                     {} if clear_objects is None else {"countertop_objects": clear_objects}))
+                     world if clear_objects is None else
+                     {**world, "countertop_objects": clear_objects}))
     out = []
     for agent in agents:
         for fam, task, present, reset in todo:

@@ -46,6 +46,10 @@ def _obj(s: Situation, x: str):
 
 
 def _is_a(s: Situation, a: tuple[str, ...]) -> bool:
+    """Of the type, or the very thing: a subtask may name one thing by its id (put away
+    this cup, not any cup), so that twins are not confused."""
+    if a[0] == a[1]:
+        return True
     t = s.env.type_of(a[0])
     return t is not None and normalize_type(t) == normalize_type(a[1])
 

@@ -25,8 +25,10 @@ class GoalResult:
     """False where the world state cannot tell (exploring): then success means nothing."""
 
 
-def _is(state: WorldState, ident: str, type_name: str) -> bool:
-    return normalize_type(state.type_of(ident)) == normalize_type(type_name)
+def _is(state: WorldState, ident: str, name: str) -> bool:
+    """Of the type `name`, or the very thing a task names by its id."""
+    return normalize_type(name) in (normalize_type(state.type_of(ident)),
+                                    normalize_type(ident))
 
 
 def _movable(state: WorldState, oid: str) -> bool:

@@ -72,9 +72,12 @@ class KitchenSim(Environment):
         """Load a kitchen. With a seed, the small objects start in shuffled places
         (the paper shuffles initial locations per trial); same seed, same world.
         `options={"countertop_objects": N}` makes exactly N movable objects start on
-        countertops."""
-        countertop_objects = check_options(options, ("countertop_objects",)).get(
-            "countertop_objects")
+        countertops; `"twins": N` adds N objects of a type the kitchen already has (a
+        second cup: clearing must not confuse them); `"nesting": True` puts some small
+        objects inside a bowl, on a plate, in a mug... where that container lies, as
+        AI2THOR does. The seed decides which."""
+        opts = check_options(options, ("countertop_objects", "twins", "nesting"))
+        countertop_objects = opts.get("countertop_objects")
         sc = load_scene(scene) if isinstance(scene, str) else scene
         self.scene = sc
         self._rec_type = {r.id: r.type for r in sc.receptacles}
@@ -88,15 +91,19 @@ class KitchenSim(Environment):
         self.position = sc.robot_start
         self.location = None
         self.gripper = None
-        if seed is not None or countertop_objects is not None:
+        if seed is not None or opts:
             # No seed still means a fixed world: seed 0.
-            self._shuffle(random.Random(0 if seed is None else seed), countertop_objects)
+            self._shuffle(random.Random(0 if seed is None else seed), countertop_objects,
+                          int(opts.get("twins", 0)), bool(opts.get("nesting", False)))
         self.start_state = self.world_state()
         return self.observe()
 
-    def _shuffle(self, rng: random.Random, countertop_objects: int | None) -> None:
+    def _shuffle(self, rng: random.Random, countertop_objects: int | None, twins: int = 0,
+                 nesting: bool = False) -> None:
         """Every pickupable object goes straight into a large receptacle that may hold it
-        (objects nested in a bowl come out too, so countertop counts are exact)."""
+        (objects nested in a bowl come out too, so countertop counts are exact); then,
+        if asked, twins are added and objects nested. Without them the stream of random
+        numbers is the one older runs used, so their seeds give the same worlds."""
         movable = sorted(o.id for o in self._objs.values() if o.props.pickupable)
         recs = sorted(self._rec_type)
         counters = [r for r in recs if self._rec_type[r] == "CounterTop"]
@@ -111,6 +118,16 @@ class KitchenSim(Environment):
                     f"asked for {countertop_objects}"
                 )
             on_counter = set(rng.sample(fits, countertop_objects))
+        for _ in range(twins):
+            twin = self._add_twin(rng, sorted(on_counter) or movable)
+            movable = sorted([*movable, twin])
+            if on_counter and rng.random() < 0.5:
+                # Both twins on the counters (one other object leaves them, so the count
+                # stays exact); otherwise the twin starts where the shuffle puts it.
+                others = sorted(o for o in on_counter if self._objs[o].type
+                                != self._objs[twin].type)
+                if others:
+                    on_counter = (on_counter - {rng.choice(others)}) | {twin}
         for oid in movable:
             o = self._objs[oid]
             if oid in on_counter:
@@ -123,6 +140,37 @@ class KitchenSim(Environment):
                 raise ValueError(f"scene {self.scene and self.scene.name}: no receptacle "
                                  f"where {oid} may start")
             o.parent = rng.choice(choices)
+        if nesting:
+            self._nest(rng, movable, set(counters) if countertop_objects is not None
+                       else None)
+
+    def _add_twin(self, rng: random.Random, candidates: list[str]) -> str:
+        """A second object of the type of one of `candidates`, with an id of its own."""
+        o = self._objs[rng.choice(candidates)]
+        tid = o.id
+        while tid in self._objs:
+            tid = f"{o.type}_{rng.getrandbits(32):08x}"
+        self._objs[tid] = _Obj(tid, o.type, o.parent, False, o.is_toggled, o.is_open)
+        return tid
+
+    NEST_P = 1 / 3
+    """How often a small object that fits a container starts inside one."""
+
+    def _nest(self, rng: random.Random, movable: list[str], counters: set[str] | None
+              ) -> None:
+        """Put some objects into a container object (bowl, plate, mug, ...) that accepts
+        them. With `counters` (exact countertop counts) an object stays on the same side:
+        on a countertop, or off them."""
+        containers = [c for c in movable if self._objs[c].props.receptacle]
+        for oid in movable:
+            o = self._objs[oid]
+            if o.props.receptacle or rng.random() >= self.NEST_P:
+                continue
+            fits = [c for c in containers if catalog.accepts(self._objs[c].type, o.type)
+                    and (counters is None or
+                         (self._objs[c].parent in counters) == (o.parent in counters))]
+            if fits:
+                o.parent = rng.choice(fits)
 
     # ------------------------------------------------------------- perception
     def _top(self, oid: str) -> str:
