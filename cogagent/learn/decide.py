@@ -328,19 +328,30 @@ class Scorer:
         return max(range(len(v)), key=lambda i: (v[i], -i))
 
 
-def score_option(scorer: Scorer, request: DecisionRequest, legal: list[str],
-                 messages: list[Message], purpose: str) -> str:
-    """The kind first (its template as the reply), then each slot's value in turn."""
-    task = request.situation.task
+def grouped(request: DecisionRequest, legal: list[str]
+            ) -> tuple[dict[str, list[tuple[str, list[str]]]], list[str], list[str]]:
+    """Legal options by kind (template -> (option, slot values)), the kinds in order, and
+    what stands for each kind as a reply (the option itself for a kind of one)."""
     kinds: dict[str, list[tuple[str, list[str]]]] = {}
     for o in legal:
         t, values = option_kind(o, request)
         kinds.setdefault(t, []).append((o, values))
     names = list(kinds)
-    shown = [kinds[n][0][0] if len(kinds[n]) == 1 else n for n in names]
-    firsts = [(split_template(n)[0], [v[0] for _, v in kinds[n]]) for n in names
-              if len(kinds[n]) > 1 and kinds[n][0][1]]
-    scorer.prefetch(purpose, task, messages, [("", shown), *firsts])
+    return kinds, names, [kinds[n][0][0] if len(kinds[n]) == 1 else n for n in names]
+
+
+def first_asks(kinds, names, shown) -> list[tuple[str, list[str]]]:
+    """The kind choice and each kind's first slot: the PMI priors known in advance."""
+    return [("", shown), *[(split_template(n)[0], [v[0] for _, v in kinds[n]])
+                          for n in names if len(kinds[n]) > 1 and kinds[n][0][1]]]
+
+
+def score_option(scorer: Scorer, request: DecisionRequest, legal: list[str],
+                 messages: list[Message], purpose: str) -> str:
+    """The kind first (its template as the reply), then each slot's value in turn."""
+    task = request.situation.task
+    kinds, names, shown = grouped(request, legal)
+    scorer.prefetch(purpose, task, messages, first_asks(kinds, names, shown))
     members = kinds[names[scorer.choose(purpose, task, messages, "", shown)]]
     if len(members) == 1:
         return members[0][0]

@@ -1,0 +1,249 @@
+"""Decision quality per model x way of asking, on the labelled decision set.
+
+Each item of benchmarks/data/decisions.jsonl (made by make_decisions.py) is asked once
+through cogagent.learn.decide, exactly as the learner asks (same prompts, same legal
+options, same ledger); a decision is right when the chosen option is one of the item's
+acceptable ones. The table gives accuracy overall, per family, on done/quit items and on
+the others, and per decision the model seconds (the ledger's), prompt and completion
+tokens.
+
+    python benchmarks/bench_decisions.py --quick                 # SmolLM2, a few minutes
+    python benchmarks/bench_decisions.py --models qwen2.5-coder-1.5b --ways option:compact
+    python benchmarks/bench_decisions.py --quick --record rec.jsonl --json out.json
+    python benchmarks/bench_decisions.py --quick --replay rec.jsonl --model-id smollm2-135m
+
+A way is `sections`, `option[:PROMPT]` or `score:NORMALISE[:PROMPT]` (PROMPT: paper or
+compact; NORMALISE: sum, mean or pmi). `--replay` serves a recording made with
+`--record` instead of running the model (a miss is an error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from cogagent.backends import TokenLedger, get_config, load_backend
+from cogagent.backends.replay import ReplayBackend
+
+from cogagent.learn.caller import ModelCaller
+from cogagent.learn.curriculum import load_descriptions
+from cogagent.learn.decide import (
+    DecideConfig,
+    Scorer,
+    choose_action,
+    first_asks,
+    grouped,
+    messages_for,
+)
+from cogagent.learn.decision_set import DEFAULT_SET, handwritten, item_request, load_items
+from cogagent.learn.selection import build_options
+
+FAMILIES = ("explore", "find", "place", "slice", "clear")
+MEMORY = handwritten()
+"""The reference rules an item's agent holds (its options come from their families)."""
+QUICK_WAYS = "option:compact,score:sum:compact,score:mean:compact,score:pmi:compact"
+
+
+def parse_way(text: str) -> DecideConfig:
+    """`option:compact` -> way option, prompt compact; `score:pmi:compact` likewise."""
+    parts = text.split(":")
+    if parts[0] == "option":
+        return DecideConfig("option", parts[1] if len(parts) > 1 else "paper")
+    if parts[0] == "score":
+        return DecideConfig.parse({}, text)
+    return DecideConfig.parse({}, parts[0])
+
+
+def open_backend(model: str, record: str | None, replay: str | None,
+                 threads: int = 0) -> Any:
+    """The model (`threads`: override the config's; on shared cores one thread is
+    several times faster than two, whose spin-waits stall), or its recording."""
+    if replay:
+        from cogagent.backends.config import parse_config
+
+        cfg = parse_config({"id": f"replay:{model}", "backend": "replay",
+                            "options": {"path": replay, "model": model}}, f"replay({replay})")
+        return ReplayBackend(cfg)
+    cfg = get_config(model)
+    if threads:
+        cfg = dataclasses.replace(cfg, options={**cfg.options, "threads": threads,
+                                                "threads_batch": threads})
+    return load_backend(cfg, record_to=record)
+
+
+def run_way(backend: Any, way: DecideConfig, items: list[dict]) -> dict[str, Any]:
+    """Ask every item once; per-item outcomes and the totals."""
+    ledger = TokenLedger()
+    call = ModelCaller(backend, ledger)
+    scorer = Scorer(call, way.normalise)
+    descriptions = load_descriptions()
+    rows = []
+    t0 = time.perf_counter()
+    for it in items:
+        req = item_request(it, MEMORY)
+        history = [(r.action, r.purpose) for r in req.agent.history]
+        n0 = len(ledger.entries)
+        choice = choose_action(call, req, history, {}, descriptions, way, scorer=scorer,
+                               fixed_sections=True)
+        call.take_usage()
+        spent = ledger.entries[n0:]
+        option = choice.option if choice is not None else None
+        rows.append({"id": it["id"], "family": it["family"], "kind": it["kind"],
+                     "option": option, "right": option in it["acceptable"],
+                     "legal": option is None or option in req_legal(req),
+                     "seconds": sum(e.seconds for e in spent),
+                     "prompt_tokens": sum(e.prompt_tokens for e in spent),
+                     "completion_tokens": sum(e.completion_tokens for e in spent),
+                     "calls": len(spent)})
+    return {"way": way.label(), "rows": rows, "wall_seconds": time.perf_counter() - t0}
+
+
+def run_shared(backend: Any, ways: list[DecideConfig], items: list[dict]
+               ) -> list[dict[str, Any]]:
+    """Every way on each item in turn, the item's prompt evaluated once for all of them
+    (all ways must use one prompt form; the model is slow and the prompt dominates).
+    Each decision is charged what it costs asked alone: the seconds of a timed warm-up
+    that evaluates the prompt (on the cached system prompt), plus its own calls. PMI
+    priors are asked before the warm-up, charged to their way."""
+    prompts = {w.prompt for w in ways if w.way != "sections"}
+    if len(prompts) != 1 or any(w.way == "sections" for w in ways):
+        raise SystemExit("--shared-prompt needs option/score ways on one prompt form")
+    prompt = prompts.pop()
+    descriptions = load_descriptions()
+    runs = []
+    for w in ways:
+        ledger = TokenLedger()
+        call = ModelCaller(backend, ledger)
+        runs.append({"way": w, "ledger": ledger, "call": call,
+                     "scorer": Scorer(call, w.normalise), "rows": []})
+    t0 = time.perf_counter()
+    for it in items:
+        req = item_request(it, MEMORY)
+        history = [(r.action, r.purpose) for r in req.agent.history]
+        legal = req_legal(req)
+        messages = messages_for(req, history, build_options(req, {}), descriptions, prompt)
+        before = {id(r): len(r["ledger"].entries) for r in runs}
+        for r in runs:
+            if r["way"].way == "score" and r["way"].normalise == "pmi":
+                kinds, names, shown = grouped(req, legal)
+                r["scorer"].prefetch("action_selection", req.situation.task, messages,
+                                     first_asks(kinds, names, shown))
+        t = time.perf_counter()
+        backend.score(messages, "", ["x"])
+        warm = time.perf_counter() - t
+        for r in runs:
+            n0 = before[id(r)]
+            choice = choose_action(r["call"], req, history, {}, descriptions, r["way"],
+                                   scorer=r["scorer"])
+            r["call"].take_usage()
+            spent = r["ledger"].entries[n0:]
+            option = choice.option if choice is not None else None
+            r["rows"].append({
+                "id": it["id"], "family": it["family"], "kind": it["kind"], "option": option,
+                "right": option in it["acceptable"], "legal": option is None or option in legal,
+                "seconds": warm + sum(e.seconds for e in spent),
+                "prompt_tokens": sum(e.prompt_tokens for e in spent),
+                "completion_tokens": sum(e.completion_tokens for e in spent),
+                "calls": len(spent)})
+    wall = time.perf_counter() - t0
+    return [{"way": r["way"].label(), "rows": r["rows"], "wall_seconds": wall} for r in runs]
+
+
+def req_legal(req) -> list[str]:
+    return build_options(req, {}).legal
+
+
+def summarise(model: str, result: dict[str, Any]) -> dict[str, Any]:
+    rows = result["rows"]
+
+    def acc(sel: list[dict]) -> float | None:
+        return round(sum(r["right"] for r in sel) / len(sel), 3) if sel else None
+
+    n = len(rows)
+    by_family = defaultdict(list)
+    for r in rows:
+        by_family[r["family"]].append(r)
+    return {"model": model, "way": result["way"], "items": n, "accuracy": acc(rows),
+            "done_quit": acc([r for r in rows if r["kind"] != "other"]),
+            "other": acc([r for r in rows if r["kind"] == "other"]),
+            **{f: acc(by_family[f]) for f in FAMILIES},
+            "illegal": sum(not r["legal"] for r in rows),
+            "seconds": round(sum(r["seconds"] for r in rows) / max(1, n), 2),
+            "prompt_tokens": round(sum(r["prompt_tokens"] for r in rows) / max(1, n)),
+            "completion_tokens": round(sum(r["completion_tokens"] for r in rows) / max(1, n),
+                                       1)}
+
+
+COLUMNS = ("model", "way", "items", "accuracy", "other", "done_quit", *FAMILIES, "illegal",
+           "seconds", "prompt_tokens", "completion_tokens")
+
+
+def table(summaries: list[dict[str, Any]]) -> str:
+    def cell(v: Any) -> str:
+        if isinstance(v, float) and v <= 1 and v >= 0:
+            return f"{100 * v:.0f}%"
+        return "-" if v is None else str(v)
+
+    head = ("| model | way | items | accuracy | not done/quit | done/quit | "
+            + " | ".join(FAMILIES) + " | illegal | s/decision | prompt tok | completion tok |")
+    lines = [head, "|" + "---|" * len(COLUMNS)]
+    for s in summaries:
+        vals = [cell(s[c]) if c not in ("seconds", "prompt_tokens", "completion_tokens")
+                else str(s[c]) for c in COLUMNS]
+        lines.append("| " + " | ".join(vals) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--models", default="smollm2-135m", help="model ids, comma-separated")
+    p.add_argument("--ways", default=None,
+                   help=f"ways, comma-separated (default with --quick: {QUICK_WAYS})")
+    p.add_argument("--set", default=str(DEFAULT_SET), help="the decision set (JSONL)")
+    p.add_argument("--quick", action="store_true", help="only the items marked quick")
+    p.add_argument("--families", default="", help="only these families (comma-separated)")
+    p.add_argument("--limit", type=int, default=0, help="at most N items (every k-th)")
+    p.add_argument("--record", help="record every model call to this JSONL file")
+    p.add_argument("--replay", help="serve a recording instead of running the model")
+    p.add_argument("--json", help="write the summaries and per-item rows here")
+    p.add_argument("--shared-prompt", action="store_true",
+                   help="ask every way on an item in turn, its prompt evaluated once (see "
+                   "run_shared; the seconds are still each decision's own)")
+    p.add_argument("--threads", type=int, default=0, help="llama.cpp threads (default: "
+                   "the model config's)")
+    args = p.parse_args(argv)
+    items = load_items(args.set, quick=args.quick)
+    if args.families:
+        items = [i for i in items if i["family"] in args.families.split(",")]
+    if args.limit and len(items) > args.limit:
+        step = len(items) / args.limit
+        items = [items[int(k * step)] for k in range(args.limit)]
+    ways = [parse_way(w) for w in (args.ways or QUICK_WAYS).split(",")]
+    summaries, results = [], []
+    for model in args.models.split(","):
+        backend = open_backend(model, args.record, args.replay, args.threads)
+        done = run_shared(backend, ways, items) if args.shared_prompt else None
+        for k, way in enumerate(ways):
+            res = done[k] if done is not None else run_way(backend, way, items)
+            s = summarise(model, res)
+            summaries.append(s)
+            results.append({"model": model, **res})
+            print(f"{model} {s['way']}: {s['accuracy']} on {s['items']} items, "
+                  f"{s['seconds']} s/decision (wall {res['wall_seconds']:.0f} s)",
+                  file=sys.stderr, flush=True)
+        del backend
+    print(table(summaries))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"summaries": summaries, "results": results},
+                                              indent=1) + "\n", encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,27 @@
+"""The decision benchmark end to end, from a recording of a real SmolLM2 run
+(tests/data/decisions/): the replayed run prints the table the real run printed."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data" / "decisions"
+
+
+def test_the_benchmark_replays_a_recording_to_the_same_table(tmp_path):
+    expected = json.loads((DATA / "smollm2_quick.json").read_text(encoding="utf-8"))
+    ways = ",".join(s["way"] for s in expected["summaries"])
+    out = tmp_path / "out.json"
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_decisions.py"),
+                        "--quick", "--models", "smollm2-135m", "--ways", ways,
+                        "--replay", str(DATA / "smollm2_quick.jsonl"), "--json", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    got = json.loads(out.read_text(encoding="utf-8"))
+    assert got["summaries"] == expected["summaries"]
+    for g, e in zip(got["results"], expected["results"], strict=True):
+        assert [r["option"] for r in g["rows"]] == [r["option"] for r in e["rows"]]
+    assert "| smollm2-135m | " in p.stdout and "accuracy" in p.stdout
+    assert all(s["illegal"] == 0 for s in got["summaries"])
