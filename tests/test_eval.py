@@ -303,3 +303,34 @@ def test_bench_tokens_runs_without_a_model(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "| none | bootstrapped | `slice a/an <object>` | 5 / 5 | 5 / 5 |" in out
     assert (tmp_path / "bench_tokens.md").exists() and (tmp_path / "none/results.json").exists()
+
+
+# --------------------------------------------------------------------------- plots
+def test_plots_start_at_zero_say_zero_tokens_and_wrap_long_task_names():
+    plt = pytest.importorskip("matplotlib.pyplot")
+    from cogagent.evaluation import plots
+
+    rows = [{"task": "pick and place a/an <object> in/on a/an <receptacle>",
+             "agent": "bootstrapped", "mean_tokens": 0.0},
+            {"task": "find a/an <object>", "agent": "bootstrapped", "mean_tokens": 0.0}]
+    fig = plots.bar_figure(plt, rows, "mean_tokens", "t", "y", all_zero="0 tokens")
+    ax = fig.axes[0]
+    assert ax.get_ylim() == (0.0, 1.0)
+    assert "0 tokens" in [t.get_text() for t in ax.texts]
+    labels = [t.get_text() for t in ax.get_xticklabels()]
+    assert "\n" in labels[0] and max(len(x) for x in labels[0].split("\n")) <= 22
+    rows[0]["mean_tokens"] = 40.0
+    ax = plots.bar_figure(plt, rows, "mean_tokens", "t", "y", all_zero="0 tokens").axes[0]
+    assert ax.get_ylim()[0] == 0.0 and ax.get_ylim()[1] >= 40
+    assert "0 tokens" not in [t.get_text() for t in ax.texts]
+    plt.close("all")
+
+
+def test_a_rule_set_is_named_by_its_folder_and_provenance(tmp_path):
+    from cogagent.evaluation.report import ruleset_label
+    from cogagent.productions.memory import ruleset_path
+
+    assert ruleset_label(ruleset_path("handwritten")) == "handwritten (hand-written)"
+    assert ruleset_label(ruleset_path("bootstrapped")) == \
+        "bootstrapped (learned from qwen2.5-coder-1.5b)"
+    assert ruleset_label(None) == "no rules"

@@ -2,6 +2,7 @@
 protocol (zero tokens, every task solved), the same results with 2 workers, resuming,
 the action-only agent recorded and replayed, TextWorld games, and the HTML report."""
 
+import html
 import json
 import shutil
 from pathlib import Path
@@ -105,7 +106,9 @@ def test_eval_writes_traces_ledgers_table_and_plots(full):
         assert (out / rec["ledger"]).read_text() == ""  # no LLM call was made
     md = (out / "results.md").read_text()
     assert "| Task | Agent | Success | of which impossible | Success w/o LLM |" in md
-    assert "| `slice a/an <object>` | bootstrapped (rules only) | 15 / 15 | - | 15 / 15 |" in md
+    assert ("| `slice a/an <object>` | bootstrapped: handwritten (hand-written) | 15 / 15 | - "
+            "| 15 / 15 |") in md
+    assert "rules only" not in md and "The paper's figures" in md
     for png in ("success.png", "tokens.png"):
         assert (out / png).read_bytes().startswith(b"\x89PNG")
     lines = [x for x in r.stderr.splitlines() if x.startswith("[")]
@@ -217,6 +220,12 @@ def test_eval_on_textworld_games(tmp_path):
                                                    "slice a/an <object>"]
     for row in res["results"]:
         assert row["success"] == row["trials"] > 0 and row["mean_tokens"] == 0
+    # TextWorld is not the paper's protocol: its AI2THOR figures are not shown beside
+    md = (tmp_path / "out" / "results.md").read_text()
+    assert "The paper's figures" not in md
+    r = runner().invoke(report, [str(tmp_path / "out")])
+    page = Path(r.stdout.strip()).read_text()
+    assert "The paper's figures" not in page and "1 TextWorld games: tw-cooking-" in page
 
 
 def test_eval_on_ai2thor_with_a_fake_controller(tmp_path, monkeypatch):
@@ -252,6 +261,15 @@ def test_report_of_an_eval_dir(full):
     assert page.count('src=\'data:image/png;base64,') == 2
     assert "Rules as decision trees" in page and "find_done" in page
     assert "src='http" not in page and "<script" not in page  # self-contained
+    # the run's settings come first: which kitchen, which rules (by name and provenance)
+    settings = page[page.index("<h2>Settings</h2>"):page.index("<h2>Results</h2>")]
+    assert "kitchen scene test_kitchen" in settings
+    assert "handwritten (hand-written)" in settings and "none (rules only)" in settings
+    assert "The paper's figures" in page  # the paper's protocol in a kitchen
+    # every episode's trace, expandable, and the rules' utilities
+    assert page.count("<details><summary>bootstrapped · ") == 33
+    assert html.escape("[find a/an egg] find_done: special action: 'done' -> ok") in page
+    assert "<h3>Utilities</h3>" in page and "<td>clear_put_away_twin</td>" in page
 
 
 @pytest.mark.parametrize("layout", ["rules", "rules/rules"])

@@ -5,6 +5,7 @@ or None when matplotlib is not installed (pip install 'cogagent[eval]')."""
 from __future__ import annotations
 
 import io
+import textwrap
 from collections.abc import Sequence
 from typing import Any
 
@@ -35,50 +36,77 @@ def _grouped(rows: Sequence[dict[str, Any]], value: str) -> tuple[list[str], lis
     agents: list[str] = []
     vals: dict[tuple[str, str], float] = {}
     for r in rows:
+        agent = r.get("agent_label") or r["agent"]
         if r["task"] not in tasks:
             tasks.append(r["task"])
-        if r["agent"] not in agents:
-            agents.append(r["agent"])
+        if agent not in agents:
+            agents.append(agent)
         v = r.get(value)
-        vals[(r["task"], r["agent"])] = float(v) if v is not None else 0.0
+        vals[(r["task"], agent)] = float(v) if v is not None else 0.0
     return tasks, agents, vals
 
 
+def wrap_label(text: str, width: int = 22) -> str:
+    """Long task names on several lines, so that neighbouring labels never overlap."""
+    return "\n".join(textwrap.wrap(text, width)) or text
+
+
 def bar_chart(rows: Sequence[dict[str, Any]], value: str, title: str, ylabel: str,
-              labels: dict[tuple[str, str], str] | None = None) -> bytes | None:
+              labels: dict[tuple[str, str], str] | None = None,
+              all_zero: str = "") -> bytes | None:
     """Bars of `value` per task (groups) and agent (colours)."""
     plt = _plt()
     if plt is None or not rows:
         return None
+    fig = bar_figure(plt, rows, value, title, ylabel, labels, all_zero)
+    return _png(fig, plt)
+
+
+def bar_figure(plt: Any, rows: Sequence[dict[str, Any]], value: str, title: str,
+               ylabel: str, labels: dict[tuple[str, str], str] | None = None,
+               all_zero: str = "") -> Any:
+    """The figure of `bar_chart`. The value axis starts at 0; where every bar is 0 it
+    runs to 1 and `all_zero` is written across it (no axis from -0.06 to 0.06)."""
     tasks, agents, vals = _grouped(rows, value)
     fig, ax = plt.subplots(figsize=(max(5.0, 2.2 * len(tasks)), 3.6))
     width = 0.8 / max(1, len(agents))
     for j, agent in enumerate(agents):
         xs = [i + (j - (len(agents) - 1) / 2) * width for i in range(len(tasks))]
         ys = [vals.get((t, agent), 0.0) for t in tasks]
-        bars = ax.bar(xs, ys, width, label=agent, color=AGENT_COLORS.get(agent))
+        bars = ax.bar(xs, ys, width, label=agent,
+                      color=AGENT_COLORS.get(agent.split(":")[0].split(" (")[0]))
         for b, t in zip(bars, tasks, strict=True):
             text = (labels or {}).get((t, agent), f"{vals.get((t, agent), 0.0):.4g}")
             ax.annotate(text, (b.get_x() + b.get_width() / 2, b.get_height()),
                         ha="center", va="bottom", fontsize=8)
     ax.set_xticks(range(len(tasks)))
-    ax.set_xticklabels(tasks, fontsize=8)
+    ax.set_xticklabels([wrap_label(t) for t in tasks], fontsize=8)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(fontsize=8)
     ax.margins(y=0.15)
+    top = max(vals.values(), default=0.0)
+    if top <= 0:
+        ax.set_ylim(0, 1)
+        if all_zero:
+            ax.text(0.5, 0.5, all_zero, transform=ax.transAxes, ha="center", va="center",
+                    fontsize=11, color="#555")
+    else:
+        ax.set_ylim(0, top * 1.15)
     fig.tight_layout()
-    return _png(fig, plt)
+    return fig
 
 
 def success_png(rows: Sequence[dict[str, Any]]) -> bytes | None:
-    labels = {(r["task"], r["agent"]): f"{r['success']}/{r['trials']}" for r in rows}
+    labels = {(r["task"], r.get("agent_label") or r["agent"]): f"{r['success']}/{r['trials']}"
+              for r in rows}
     return bar_chart(rows, "success_rate", "Success per task and agent", "success rate",
                      labels)
 
 
 def tokens_png(rows: Sequence[dict[str, Any]]) -> bytes | None:
-    return bar_chart(rows, "mean_tokens", "Tokens per task instance", "mean tokens")
+    return bar_chart(rows, "mean_tokens", "Tokens per task instance", "mean tokens",
+                     all_zero="0 tokens: no model call in any episode")
 
 
 def bootstrap_tokens_png(per_task: Sequence[dict[str, Any]]) -> bytes | None:
@@ -102,11 +130,12 @@ def bootstrap_tokens_png(per_task: Sequence[dict[str, Any]]) -> bytes | None:
     for i, total in enumerate(bottom):
         ax.annotate(f"{int(total)}", (i, total), ha="center", va="bottom", fontsize=8)
     ax.set_xticks(range(len(names)))
-    ax.set_xticklabels(names, fontsize=8, rotation=15, ha="right")
+    ax.set_xticklabels([wrap_label(n) for n in names], fontsize=8)
     ax.set_ylabel("tokens (prompt + completion)")
     ax.set_title("Tokens per curriculum task during bootstrapping")
     if purposes:
         ax.legend(fontsize=7)
     ax.margins(y=0.15)
+    ax.set_ylim(bottom=0)
     fig.tight_layout()
     return _png(fig, plt)

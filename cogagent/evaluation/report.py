@@ -35,11 +35,58 @@ CURRICULUM = {"explore": "explore a/an <receptacle>", **FAMILIES}
 
 
 # ----------------------------------------------------------------- results files
+SOURCES = {"rule": "hand-written", "llm": "learned from a model", "induce": "induced",
+           "python": "Python"}
+"""A rule's provenance `source` as the reports say it."""
+
+
+def ruleset_label(rules: str | Path | None) -> str:
+    """A rule set named by its folder and where its rules came from (hand-written,
+    learned from which model, induced): tables and plots name the agent by it, so that
+    hand-written rules are never shown as bootstrapped ones."""
+    if not rules:
+        return "no rules"
+    from ..productions.memory import ProceduralMemory
+
+    try:
+        memory = ProceduralMemory.load(Path(rules), python="skip")
+    except Exception:  # a folder gone or broken since: its name is still worth showing
+        return Path(rules).name
+    kinds: list[str] = []
+    for prod in memory:
+        src = str(prod.provenance.get("source", "rule"))
+        kind = SOURCES.get(src, src)
+        if src == "llm" and prod.provenance.get("model"):
+            kind = f"learned from {prod.provenance['model']}"
+        if kind not in kinds:
+            kinds.append(kind)
+    return f"{Path(rules).name} ({', '.join(kinds) or 'empty'})"
+
+
+def paper_protocol(results: dict[str, Any]) -> bool:
+    """Whether the paper's AI2THOR figures compare: its protocol in a kitchen, not
+    TextWorld's every valid task of every game."""
+    return (results.get("settings") or {}).get("env", "kitchen") != "textworld"
+
+
 def build_results(records: Sequence[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any]:
     """results.json's content: the table rows, the t-tests, and how they were made."""
     agg = aggregate(records)
+    label = ruleset_label((meta.get("settings") or {}).get("rules"))
+    for row in agg["results"]:
+        row["agent_label"] = _agent_label(row, label)
     return {"results": agg["results"], "ttest": agg["ttest"],
-            "ttest_detail": agg["ttest_detail"], "episodes": len(records), **meta}
+            "ttest_detail": agg["ttest_detail"], "episodes": len(records),
+            "rules_label": label, **meta}
+
+
+def _agent_label(row: dict[str, Any], rules_label: str | None) -> str:
+    """`bootstrapped: handwritten (hand-written)`, `action-only (smollm2-135m)`; with no
+    rule set known (an older results file), the agent and its model."""
+    model = row.get("model") if row.get("model") not in (None, "none") else None
+    if row["agent"] == "bootstrapped" and rules_label:
+        return f"bootstrapped: {rules_label}" + (f" + {model}" if model else "")
+    return row["agent"] + (f" ({model})" if model else "")
 
 
 def _fmt(x: Any, digits: int = 2) -> str:
@@ -56,8 +103,7 @@ def table_rows(results: dict[str, Any]) -> list[list[str]]:
     for r in results["results"]:
         wo = "-" if r.get("success_without_llm") is None else \
             f"{r['success_without_llm']} / {r['trials']}"
-        agent = r["agent"] + (f" ({r['model']})" if r.get("model") not in (None, "none")
-                              else " (rules only)" if r["agent"] == "bootstrapped" else "")
+        agent = r.get("agent_label") or _agent_label(r, None)
         imp = r.get("impossible") or {}
         imp_text = f"{imp['success']} / {imp['trials']}" if imp.get("trials") else "-"
         out.append([r["task"], agent, f"{r['success']} / {r['trials']}", imp_text, wo,
@@ -103,12 +149,12 @@ def results_markdown(results: dict[str, Any]) -> str:
         for task, d in results["ttest_detail"].items():
             parts.append(f"- `{task}`: {_ttest_text(d)}")
         parts.append("")
-    parts += ["## The paper's figures (GPT-4-0613, AI2THOR), for comparison", "",
-              _md_table(PAPER_HEADER, [[f"`{r[0]}`", r[1], r[2], r[3], f"{r[4]:.2f}",
-                                        f"{r[5]:.2f}"]
-                                 for r in PAPER_TABLE]), "",
-              "Paired t-test p-values in the paper: " + ", ".join(
-                  f"`{k}` {v}" for k, v in PAPER_TTEST.items()) + ".", ""]
+    if paper_protocol(results):
+        parts += ["## The paper's figures (GPT-4-0613, AI2THOR), for comparison", "",
+                  _md_table(PAPER_HEADER, [[f"`{r[0]}`", r[1], r[2], r[3], f"{r[4]:.2f}",
+                                            f"{r[5]:.2f}"] for r in PAPER_TABLE]), "",
+                  "Paired t-test p-values in the paper: " + ", ".join(
+                      f"`{k}` {v}" for k, v in PAPER_TTEST.items()) + ".", ""]
     s = results.get("settings", {})
     if s:
         parts += ["## Settings", "", "```", json.dumps(s, indent=2, sort_keys=True), "```", ""]
@@ -220,6 +266,12 @@ def rules_section(rules_dir: Path) -> str:
         lines = tree_lines(family_tree(prods))
         parts.append(f"<h3><code>{_e(fam)}</code> ({len(prods)} rules)</h3>"
                      f"<pre class='tree'>{_e(chr(10).join(lines))}</pre>")
+    rows = [[p.family, p.name, f"{p.utility:.3f}", p.count,
+             SOURCES.get(str(p.provenance.get("source")), p.provenance.get("source"))]
+            for p in sorted(memory, key=lambda p: (p.family, -p.utility, p.name))]
+    parts.append("<h3>Utilities</h3><p>Each rule's utility U (learned, or as written) and "
+                 "count N (how often it was rewarded).</p>"
+                 + _html_table(["Family", "Rule", "U", "N", "Source"], rows))
     hier = hierarchy(memory)
     parts.append("<h3>Task hierarchy</h3><pre class='tree'>" + _e("\n".join(
         f"{fam} → {', '.join(called) or '(nothing)'}" for fam, called in hier.items()))
@@ -255,6 +307,42 @@ overflow-x:auto;font-size:.85rem}img{max-width:100%;display:block;margin:1rem 0}
 code{background:#f2f2f2;padding:0 .2rem}"""
 
 
+def settings_section(results: dict[str, Any]) -> str:
+    """What the run was: where, with which rules and model, and how (first on the page)."""
+    s = results.get("settings") or {}
+    games = (results.get("protocol") or {}).get("games") or []
+    world = (f"{len(games)} TextWorld games: " + ", ".join(Path(g).name for g in games)
+             if games else f"{s.get('env', 'kitchen')} scene {s.get('scene')}")
+    rows = [["World", world],
+            ["Rules", f"{results.get('rules_label') or ruleset_label(s.get('rules'))} — "
+                      f"{s.get('rules')}"],
+            ["Model", (s.get("model") or "none (rules only)")
+             + (" (replayed)" if s.get("replay") else "")],
+            ["Agents", ", ".join(s.get("agents") or [])],
+            ["Tasks", ", ".join(s.get("tasks") or []) or "the whole protocol"],
+            ["Trials, seed, max steps", f"{s.get('trials')}, {s.get('seed')}, "
+                                        f"{s.get('max_steps')}"]]
+    targets = {k: v for k, v in (results.get("protocol") or {}).items() if k != "games"}
+    if targets:
+        rows.append(["Targets", "; ".join(f"{k}: {', '.join(map(str, v))}"
+                                          for k, v in targets.items())])
+    return "<h2>Settings</h2>" + _html_table(["Setting", "Value"], rows)
+
+
+def _trace_text(path: Path) -> str:
+    """An episode's trace as the terminal shows it, one step a line."""
+    lines = []
+    for rec in read_jsonl(path) if path.is_file() else []:
+        st = rec.get("step", rec) if isinstance(rec, dict) else None
+        if not isinstance(st, dict) or "action" not in st:
+            continue
+        by = st.get("production") or ("LLM" if st.get("llm") else "-")
+        ok = "ok" if st.get("success") else f"failed: {st.get('error')}"
+        lines.append(f"{st.get('step', ''):>3} [{st.get('stack', '')}] {by}: "
+                     f"{st['action']} -> {ok}")
+    return "\n".join(lines) or "(no trace)"
+
+
 def results_section(d: Path, results: dict[str, Any]) -> str:
     parts = ["<h2>Results</h2>", _html_table(HEADER, table_rows(results))]
     if results.get("ttest_detail"):
@@ -264,22 +352,29 @@ def results_section(d: Path, results: dict[str, Any]) -> str:
     rows = results["results"]
     parts.append(_img(plots.success_png(rows), "success per task and agent"))
     parts.append(_img(plots.tokens_png(rows), "tokens per task and agent"))
-    parts.append("<h3>The paper's figures (GPT-4-0613, AI2THOR)</h3>" + _html_table(
-        PAPER_HEADER, [[r[0], r[1], r[2], r[3], f"{r[4]:.2f}", f"{r[5]:.2f}"]
-                       for r in PAPER_TABLE]))
-    eps = []
+    if paper_protocol(results):
+        parts.append("<h3>The paper's figures (GPT-4-0613, AI2THOR)</h3>" + _html_table(
+            PAPER_HEADER, [[r[0], r[1], r[2], r[3], f"{r[4]:.2f}", f"{r[5]:.2f}"]
+                           for r in PAPER_TABLE]))
+    eps, traces = [], []
     for f in sorted((d / "episodes").rglob("*.json")) if (d / "episodes").is_dir() else []:
         try:
             r = json.loads(f.read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError):
             continue
-        eps.append([r.get("agent"), r.get("task"), r.get("trial"), r.get("seed"),
-                    f"{r.get('achieved')}/{r.get('units')}", r.get("ended_by"), r.get("steps"),
-                    Usage.from_record(r).tokens])
+        row = [r.get("agent"), r.get("task"), Path(str(r.get("scene"))).name, r.get("trial"),
+               r.get("seed"), f"{r.get('achieved')}/{r.get('units')}", r.get("ended_by"),
+               r.get("steps"), Usage.from_record(r).tokens]
+        eps.append(row)
+        trace = _trace_text(d / str(r["trace"])) if r.get("trace") else "(no trace)"
+        traces.append(f"<details><summary>{_e(' · '.join(map(str, row[:8])))}</summary>"
+                      f"<pre>{_e(trace)}</pre></details>")
     if eps:
         parts.append(f"<details><summary>All {len(eps)} episodes</summary>" + _html_table(
-            ["Agent", "Task", "Trial", "Seed", "Achieved", "Ended by", "Steps", "Tokens"], eps)
-            + "</details>")
+            ["Agent", "Task", "Scene", "Trial", "Seed", "Achieved", "Ended by", "Steps",
+             "Tokens"], eps) + "</details>")
+        parts.append(f"<details><summary>Every episode's trace ({len(eps)})</summary>"
+                     + "".join(traces) + "</details>")
     return "\n".join(parts)
 
 
@@ -328,6 +423,7 @@ def render_report(d: str | Path) -> str:
                                 "not an evaluation or bootstrap directory")
     body = [f"<h1>cogagent report: {_e(d.name or d)}</h1>"]
     if results is not None:
+        body.append(_section(settings_section, d / "results.json", results))
         body.append(_section(results_section, d / "results.json", d, results))
     if ledger is not None:
         body.append(_section(bootstrap_section, ledger, ledger))
