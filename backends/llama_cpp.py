@@ -24,7 +24,7 @@ from __future__ import annotations
 import contextlib
 import os
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import llama_cpp
@@ -93,6 +93,8 @@ class LlamaCppBackend:
     """A loaded GGUF model. One instance holds one llama.cpp context (not thread-safe)."""
 
     name = "llama_cpp"
+    on_token: Callable[[int], None] | None = None
+    """Told the number of tokens generated so far, after each (a bootstrap's live line)."""
 
     def __init__(self, config: ModelConfig):
         self.config = config
@@ -217,6 +219,8 @@ class LlamaCppBackend:
                 finish = "stop"
                 break
             out.append(token)
+            if self.on_token is not None:
+                self.on_token(len(out))
             if matcher is not None and matcher.is_stopped():
                 finish = "stop"
                 break
@@ -243,6 +247,8 @@ class LlamaCppBackend:
                 finish = "stop"
                 break
             out.append(token)
+            if self.on_token is not None:
+                self.on_token(len(out))
             if len(out) >= params.max_tokens:
                 break
         gen.close()

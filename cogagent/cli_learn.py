@@ -9,7 +9,7 @@ import click
 
 from .backends import BOOTSTRAP_MODEL, BackendError
 from .cli_common import DECIDE_HELP, open_backend
-from .learn.rulegen import DEFAULT_MAX_REVISIONS
+from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
 
 
 @click.command()
@@ -28,25 +28,36 @@ from .learn.rulegen import DEFAULT_MAX_REVISIONS
               "induction from the decisions [default: induce with --teacher, else llm].")
 @click.option("--out", required=True, help="Output folder; an existing one is resumed.")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--max-attempts", type=int, default=6, show_default=True,
-              help="Attempts per task family before moving on (reported).")
-@click.option("--max-steps", type=int, default=60, show_default=True)
+@click.option("--budget", type=click.Choice(list(BUDGETS)), default=DEFAULT_BUDGET,
+              show_default=True, help="Named budgets (wall time of the whole curriculum on "
+              f"the default model, 2 CPU cores): {budget_help()}.")
+@click.option("--max-attempts", type=int, default=None,
+              help="Attempts per task family before moving on (reported) [default: the "
+              "budget's].")
+@click.option("--max-steps", type=int, default=None,
+              help="Steps per attempt [default: the budget's].")
 @click.option("--section-scale", type=float, default=None,
               help="Scale the length bound of every free-text reply section "
               "(default 0.5: small models write less).")
-@click.option("--max-revisions", type=int, default=DEFAULT_MAX_REVISIONS, show_default=True,
-              help="Revisions of a rule that fails its replay check before it is discarded.")
+@click.option("--max-revisions", type=int, default=None,
+              help="Revisions of a rule that fails its replay check before it is discarded "
+              "[default: the budget's].")
 @click.option("--no-critic", is_flag=True, help="Skip the critic after each family.")
 @click.option("--record", default=None,
               help="Also record every model call to this JSONL file (for the replay backend).")
 @click.option("--decide", default=None, help=DECIDE_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def bootstrap(curriculum_file, scene, model, teacher, rule_writer, out, seed, max_attempts,
-              max_steps, section_scale, max_revisions, no_critic, record, decide,
-              as_json) -> None:
-    """Learn rules, utilities and world knowledge from a model over a curriculum."""
+def bootstrap(curriculum_file, scene, model, teacher, rule_writer, out, seed, budget,
+              max_attempts, max_steps, section_scale, max_revisions, no_critic, record,
+              decide, as_json) -> None:
+    """Learn rules, utilities and world knowledge from a model over a curriculum.
+
+    Progress goes to standard error: a line per attempt, model call, rule learned or
+    discarded (with why), and the time left at most; on a terminal also a progress bar
+    and a live line for the model call in progress (tokens so far, tokens/s)."""
     from .learn.bootstrap import Bootstrap, BootstrapError, Settings
     from .learn.curriculum import load_curriculum, load_descriptions
+    from .learn.progress import watch_for
     from .learn.selection import DEFAULT_SCALE
     from .sim.scene_file import SceneError
 
@@ -70,20 +81,26 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, out, seed, ma
                if model is not None or not teacher else None)
     settings = Settings(scene=scene, model=backend.config.id if backend else "",
                         curriculum=families, seed=seed,
-                        max_attempts=max_attempts, max_steps=max_steps,
-                        max_revisions=max_revisions,
+                        max_attempts=BUDGETS[budget].max_attempts if max_attempts is None
+                        else max_attempts,
+                        max_steps=BUDGETS[budget].max_steps if max_steps is None else max_steps,
+                        max_revisions=BUDGETS[budget].max_revisions if max_revisions is None
+                        else max_revisions,
                         scale=DEFAULT_SCALE if section_scale is None else section_scale,
                         critic=not no_critic, descriptions=descriptions,
                         rule_writer=rule_writer, teacher=teacher or "")
+    watch = watch_for(sys.stderr, lambda s: click.echo(s, err=True))
     try:
-        run = Bootstrap(out, backend, settings,
-                        progress=lambda s: click.echo(s, err=True))
+        run = Bootstrap(out, backend, settings, progress=watch.line, watch=watch)
         summary = run.run()
     except (BootstrapError, SceneError, BackendError) as e:
         raise click.ClickException(str(e)) from None
     except KeyboardInterrupt:
+        watch.close()
         click.echo(f"interrupted; rerun the same command to resume {out}", err=True)
         sys.exit(130)
+    finally:
+        watch.close()
     if as_json:
         click.echo(json.dumps(summary))
     else:

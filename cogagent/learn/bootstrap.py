@@ -47,6 +47,7 @@ from .history import DecisionHistory
 from .induce import Inducer
 from .log import RunLog
 from .oracle import llm_oracle
+from .progress import Watch
 from .rulegen import DEFAULT_MAX_REVISIONS
 from .selection import DEFAULT_SCALE
 from .sources import LearningSource
@@ -155,11 +156,14 @@ def episode_seed(seed: int, family_index: int, attempt: int) -> int:
 class Bootstrap:
     def __init__(self, out: str | Path, backend: Backend | None, settings: Settings, *,
                  env: Environment | None = None,
-                 progress: Callable[[str], None] = lambda s: None):
+                 progress: Callable[[str], None] = lambda s: None,
+                 watch: Watch | None = None):
         settings.check()
         self.out = Path(out)
         self.settings = settings
         self.progress = progress
+        self.watch = watch or Watch()
+        """Told of each attempt, step, model call and learning event (learn.progress)."""
         self.env = env or KitchenSim()
         self.out.mkdir(parents=True, exist_ok=True)
         remove_stale_temps(self.out)
@@ -173,6 +177,9 @@ class Bootstrap:
             (self.out / f).touch()
         self.call = ModelCaller(backend, self.ledger, self.log) if backend is not None \
             else None
+        self.log.listeners.append(self.watch.event)
+        if self.call is not None:
+            self.call.watch = self.watch
         if self.call is None and not settings.teacher:
             raise BootstrapError("a bootstrap needs a model or a rules teacher (--teacher)")
         if self.call is None and settings.rule_writer == "llm":
@@ -269,6 +276,7 @@ class Bootstrap:
         if self.state["episodes"]:
             self.progress(f"resuming {self.out}: {len(self.state['episodes'])} episodes "
                           f"done, {len(self.memory)} rules")
+        self.watch.begin(self._attempts_left(), s.max_steps)
         for fi, family in enumerate(families):
             status = self.state["families"].get(family, {})
             if status.get("critic_done") or (status.get("result") and not s.critic):
@@ -278,6 +286,13 @@ class Bootstrap:
             if s.critic and self.call is not None:
                 self._critic(family, families)
         return self.summary()
+
+    def _attempts_left(self) -> dict[str, int]:
+        """The attempts each family may still run (the estimate of the time left)."""
+        s, state = self.settings, self.state
+        return {f: 0 if state["families"].get(f, {}).get("result") else
+                max(s.max_attempts - sum(e["family"] == f for e in state["episodes"]), 0)
+                for f in s.curriculum}
 
     def _train_family(self, fi: int, family: str, source: LearningSource) -> None:
         s = self.settings
@@ -301,6 +316,7 @@ class Bootstrap:
             before = len(self.memory)
             self.progress(f"[{fi + 1}/{len(s.curriculum)} {family}] attempt {attempt}/"
                           f"{s.max_attempts}: {task}")
+            self.watch.episode(family, attempt, task)
             ep = run_episode(self.env, s.scene, task, self.memory, world=self.world,
                              source=source, seed=seed, agent_seed=seed,
                              supervisor=source.supervise if s.teacher else None,
@@ -320,6 +336,7 @@ class Bootstrap:
                           f"{rec.rules_learned} rules learned ({rec.rules_total} in all), "
                           + ("no goal checker" if ep.success is None else
                              f"goal {'reached' if ep.success else 'not reached'}"))
+            self.watch.episode_done(family, attempt)
             if ep.decisions == 0 and ep.ended_by == ("quit" if absent else "done"):
                 result = "learned"
                 if not s.teacher:  # a teacher costs nothing: every attempt is run
@@ -331,12 +348,14 @@ class Bootstrap:
                 f"format each time it was asked; nothing can be learned from this model "
                 f"(try it with `cogagent models check {s.model}`)")
         self.state["families"][family] = {"result": result}
+        self.watch.family_done(family)
         self._save_state()
         if result == "budget":
             self.progress(f"    {family}: no attempt finished on the rules alone within "
                           f"{s.max_attempts} attempts")
 
     def _on_step(self, family: str, attempt: int, task: str, r) -> None:
+        self.watch.step(r.llm)
         self.log.step({"family": family, "attempt": attempt, "task": task, **r.to_dict()})
         if r.llm:
             self.progress(f"    step {r.step} (LLM): {r.action}"

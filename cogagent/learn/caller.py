@@ -9,6 +9,7 @@ the backend's message.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from ..backends import (
     Backend,
@@ -31,6 +32,8 @@ class ModelCaller:
         self.log = log if log is not None else RunLog()
         self.params = params or backend.config.generation
         self.usage = Usage()
+        self.watch: Any = None
+        """A bootstrap's progress (learn.progress.Watch): told of each call as it runs."""
 
     def take_usage(self) -> Usage:
         """The usage since the last call of this method (one agent decision's cost)."""
@@ -40,13 +43,23 @@ class ModelCaller:
     def __call__(self, purpose: str, task: str, messages: Sequence[Message],
                  constraint: Constraint | None, max_tokens: int) -> Completion | None:
         params = self.params.with_(max_tokens=max_tokens)
+        if self.watch is not None:
+            self.watch.call_start(purpose)
+            # llama.cpp's backend (also under a recording wrapper) counts tokens as they come
+            inner = getattr(self.backend, "inner", self.backend)
+            if hasattr(inner, "on_token"):
+                inner.on_token = self.watch.call_tokens
         try:
             c = self.ledger.call(self.backend, messages, constraint, params,
                                  purpose=purpose, task=task)
         except ConstraintViolation as e:
             self.usage += Usage.of(e.completion)
             self.log.exchange(purpose, task, messages, e.completion, ok=False, error=e.error)
+            if self.watch is not None:
+                self.watch.call_end(purpose, None)
             return None
+        if self.watch is not None:
+            self.watch.call_end(purpose, c)
         self.usage += Usage.of(c)
         self.log.exchange(purpose, task, messages, c)
         return c

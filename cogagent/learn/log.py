@@ -3,7 +3,7 @@ purpose) and every step. Appended line by line, so a killed run keeps what it di
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +17,8 @@ class RunLog:
     def __init__(self, root: str | Path | None = None):
         self.root = Path(root) if root is not None else None
         self.exchanges: list[dict[str, Any]] = []
+        self.listeners: list[Callable[[str, dict[str, Any]], None]] = []
+        """Called with each event (a bootstrap's progress shows rules learned, discarded)."""
 
     def exchange(self, purpose: str, task: str, messages: Sequence[Message],
                  completion: Completion | None, *, ok: bool = True, error: str = "",
@@ -36,6 +38,8 @@ class RunLog:
 
     def event(self, kind: str, **fields: Any) -> None:
         """A learning event (rule learned, revised, discarded, removed, ...)."""
+        for listen in self.listeners:
+            listen(kind, fields)
         if self.root is not None:
             append_jsonl(self.root / "events.jsonl", {"event": kind, **fields})
 

@@ -1,0 +1,39 @@
+"""Named bootstrap budgets (`cogagent bootstrap --budget NAME`), with the wall time each
+was measured to take on the default model, so a user knows before starting whether a run
+takes an hour or days. Explicit --max-attempts/--max-steps/--max-revisions override."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .rulegen import DEFAULT_MAX_REVISIONS
+
+
+@dataclass(frozen=True)
+class Budget:
+    max_attempts: int
+    max_steps: int
+    max_revisions: int
+    measured: str
+    """Wall time of the whole default curriculum on qwen2.5-coder-1.5b, 2 CPU cores, as
+    measured (benchmarks/RESULTS.md), or what is known of it."""
+
+
+BUDGETS = {
+    "quick": Budget(1, 4, 1, "51 min, measured (81 model calls; the shipped bootstrapped "
+                    "rule set, examples/rules/bootstrapped/README.md)"),
+    "default": Budget(6, 60, DEFAULT_MAX_REVISIONS,
+                      "not measured to its end: its first 60-step episode reached step "
+                      "24 in 55 min (about 2.3 h an episode, up to 30 episodes: days)"),
+}
+"""There is no `paper` budget: the paper names no attempt or step limit to copy."""
+DEFAULT_BUDGET = "default"
+
+
+def budget_help() -> str:
+    def n(k: int, what: str) -> str:
+        return f"{k} {what}{'s' * (k != 1)}"
+
+    return "; ".join(f"{name}: {n(b.max_attempts, 'attempt')} of {n(b.max_steps, 'step')}, "
+                     f"{n(b.max_revisions, 'revision')}, {b.measured}"
+                     for name, b in BUDGETS.items())
