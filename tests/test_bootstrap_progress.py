@@ -141,7 +141,7 @@ def test_the_live_line_shows_tokens_so_far_and_tokens_per_second():
         with console.capture() as cap:
             console.print(seen[-1])
         text = cap.get()
-        assert "attempt 1/4" in text
+        assert "attempt 1/4" in text and "at most" not in text  # no step has run yet
         assert "model call action_selection: 6s, 3 tokens so far, 0.5 tokens/s" in text
         assert live.calls == 1 and not live.in_call
     finally:

@@ -129,6 +129,12 @@ class LineWatch(Watch):
                 f"({self.steps_left()} steps of budget at {per_step:.1f} s per step"
                 f"{per_call})")
 
+    def short_estimate(self) -> str:
+        """The estimate in a few words, for the progress bar."""
+        if not self.steps_done:
+            return "time left not known yet"
+        return f"at most {duration(self.step_seconds / self.steps_done * self.steps_left())} left"
+
     # -- events
     def line(self, text: str) -> None:
         self.write(text)
@@ -209,7 +215,7 @@ class LiveWatch(LineWatch):
         bar = Table.grid(padding=(0, 1))
         bar.add_row(Text(f"attempt {min(done + 1, total)}/{total}"),
                     ProgressBar(total=total, completed=done, width=30),
-                    Text(self.estimate().removeprefix("time left: ")))
+                    Text(self.short_estimate()))
         parts: list[Any] = [bar]
         if self.in_call:
             seconds = self.clock() - self.call_started
