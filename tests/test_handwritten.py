@@ -20,7 +20,7 @@ TASKS = ["find a/an apple", "find a/an egg", "find a/an knife", "slice a/an toma
          "pick and place a/an apple in/on a/an sinkbasin"]
 
 
-@pytest.mark.parametrize("scene", ["train_kitchen", "test_kitchen"])
+@pytest.mark.parametrize("scene", ["train_kitchen", "test_kitchen", "home_kitchen"])
 @pytest.mark.parametrize("seed", [None, 1, 2, 3])
 @pytest.mark.parametrize("task", TASKS)
 def test_handwritten_rules_solve_the_task(scene, seed, task):
@@ -187,3 +187,16 @@ def test_handwritten_rules_with_nesting_and_twins(seed, task):
     res = run_episode(env, "test_kitchen", task, ProceduralMemory.load(MEM_DIR), seed=seed,
                       max_steps=150, options=opts)
     assert res.ended_by == "done" and res.success is True, res.detail
+
+
+def test_handwritten_rules_solve_the_protocol_in_the_third_kitchen(tmp_path):
+    """The protocol in home_kitchen (its own targets, nesting and twins on top of the
+    file's): every task instance, rules alone."""
+    from cogagent.evaluation.api import EvalRequest, evaluate
+
+    res = evaluate(EvalRequest(out=tmp_path / "ev", rules="handwritten",
+                               scene="home_kitchen"), progress=lambda *a: None,
+                   log=lambda m: None)
+    assert res["protocol"]["find_absent"] == ["Lettuce"]
+    assert [(r["family"], r["success"], r["trials"]) for r in res["results"]] == [
+        ("find", 15, 15), ("slice", 15, 15), ("clear", 15, 15)]

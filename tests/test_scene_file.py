@@ -211,7 +211,7 @@ def test_shipped_kitchens_differ_in_layout_receptacles_and_objects() -> None:
     assert fridge["train_kitchen"] != fridge["test_kitchen"]
 
 
-@pytest.mark.parametrize("name", ["train_kitchen", "test_kitchen"])
+@pytest.mark.parametrize("name", ["train_kitchen", "test_kitchen", "home_kitchen"])
 def test_shipped_kitchen_is_solvable(name: str) -> None:
     """Every object can be brought into view by moving to and opening receptacles, a
     knife is there, and nothing is in view at the start (finding takes exploring)."""
@@ -228,6 +228,26 @@ def test_shipped_kitchen_is_solvable(name: str) -> None:
             assert env.step(f"open {r.id}").success
         seen |= {o.id for o in env.observe().objects}
     assert seen == {o.id for o in sc.objects}
+
+
+def test_the_third_kitchen_has_what_the_others_lack() -> None:
+    """A toaster, a coffee machine, a shelf, things nested in containers, two knives (and
+    two mugs); the protocol's targets differ from the testing kitchen's."""
+    from cogagent.evaluation.protocol import kitchen_targets
+
+    sc = load_scene("home_kitchen")
+    recs = Counter(r.type for r in sc.receptacles)
+    assert recs["Toaster"] and recs["CoffeeMachine"] and recs["Shelf"]
+    types = Counter(o.type for o in sc.objects)
+    assert types["Knife"] >= 2 and types["Mug"] >= 2
+    ids = {o.id: o for o in sc.objects}
+    nested = {ids[o.parent].type for o in sc.objects if o.parent in ids}
+    assert {"Bowl", "Plate", "Mug", "Cup"} <= nested
+    tg = kitchen_targets("home_kitchen")
+    assert tg.slice == ("Bread", "Egg", "Tomato", "Apple", "Potato")
+    assert tg.find_present == ("Mug", "Bowl", "Plate", "SaltShaker")
+    assert tg.find_absent == ("Lettuce",)
+    assert tg != kitchen_targets("test_kitchen")
 
 
 def test_testing_kitchen_has_the_six_sliceable_foods() -> None:
