@@ -102,8 +102,8 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
     Exit code 0 when the episode succeeded, 3 when it did not (the goal not reached, or,
     for a task with no goal checker such as explore, an ending other than done); 1 for a
     bad file or value, 2 for a bad option."""
+    from . import api
     from .backends import BackendError
-    from .learn.runner import run_task
 
     if agent == "action-only" and model is None:
         raise click.UsageError("--agent action-only needs --model")
@@ -124,9 +124,9 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
     on_step = None if as_json else (lambda r: click.echo(format_step(r)))
     with _open_env(env_kind) as env:
         try:
-            result = run_task(env, scene, task, agent=agent, rules_dir=rules,
-                              backend=backend, seed=seed, max_steps=max_steps,
-                              on_step=on_step, python="run" if allow_python else "refuse")
+            result = api.run_episode(task, scene=scene, rules=rules, model=backend,
+                                     agent=agent, env=env, seed=seed, max_steps=max_steps,
+                                     on_step=on_step, allow_python=allow_python)
         except (FileNotFoundError, RuleError, SceneError, BackendError, ValueError) as e:
             raise click.ClickException(str(e)) from None
     if as_json:

@@ -86,18 +86,19 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
     shuffles, slice 5 sliceable objects x TRIALS shuffles, clear the countertops TRIALS
     times with 5 objects on them (success per object relocated). Writes OUT/results.json,
     OUT/results.md, OUT/success.png, OUT/tokens.png and OUT/episodes/."""
+    from . import api
     from .backends import BackendError
-    from .evaluation.api import EvalError, EvalRequest, EvalUsageError, evaluate
+    from .evaluation.api import EvalError, EvalUsageError
     from .evaluation.report import HEADER, table_rows
 
     out = Path(out_dir)
-    req = EvalRequest(out=out, rules=rules, model=model, replay=replay, record=record,
-                      scene=scene, agents=_split(agents) if agents else None,
-                      workers=workers, seed=seed, env=env_kind, games=games,
-                      tasks=_split(tasks) if tasks else None, trials=trials,
-                      max_steps=max_steps, allow_python=allow_python)
     try:
-        results = evaluate(req, progress=_progress, log=lambda m: click.echo(m, err=True))
+        results = api.evaluate(
+            out, rules=rules, model=model, replay=replay, record=record, scene=scene,
+            agents=_split(agents) if agents else None, workers=workers, seed=seed,
+            env=env_kind, games=games, tasks=_split(tasks) if tasks else None,
+            trials=trials, max_steps=max_steps, allow_python=allow_python,
+            progress=_progress, log=lambda m: click.echo(m, err=True)).to_dict()
     except EvalUsageError as e:
         raise click.UsageError(str(e)) from None
     except EvalError as e:

@@ -55,15 +55,14 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, out, seed, bu
     Progress goes to standard error: a line per attempt, model call, rule learned or
     discarded (with why), and the time left at most; on a terminal also a progress bar
     and a live line for the model call in progress (tokens so far, tokens/s)."""
-    from .learn.bootstrap import Bootstrap, BootstrapError, Settings
-    from .learn.curriculum import load_curriculum, load_descriptions
+    from . import api
+    from .learn.bootstrap import BootstrapError
+    from .learn.curriculum import load_curriculum
     from .learn.progress import watch_for
-    from .learn.selection import DEFAULT_SCALE
     from .sim.scene_file import SceneError
 
     try:
-        families = load_curriculum(curriculum_file)
-        descriptions = load_descriptions(curriculum_file)
+        load_curriculum(curriculum_file)  # a bad file is said before any model loads
     except (OSError, ValueError) as e:
         raise click.ClickException(str(e)) from None
     if rule_writer is None:
@@ -79,20 +78,13 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, out, seed, bu
         raise click.UsageError("--rule-writer llm needs a model (--model)")
     backend = (open_backend(model or BOOTSTRAP_MODEL, record, decide)
                if model is not None or not teacher else None)
-    settings = Settings(scene=scene, model=backend.config.id if backend else "",
-                        curriculum=families, seed=seed,
-                        max_attempts=BUDGETS[budget].max_attempts if max_attempts is None
-                        else max_attempts,
-                        max_steps=BUDGETS[budget].max_steps if max_steps is None else max_steps,
-                        max_revisions=BUDGETS[budget].max_revisions if max_revisions is None
-                        else max_revisions,
-                        scale=DEFAULT_SCALE if section_scale is None else section_scale,
-                        critic=not no_critic, descriptions=descriptions,
-                        rule_writer=rule_writer, teacher=teacher or "")
     watch = watch_for(sys.stderr, lambda s: click.echo(s, err=True))
     try:
-        run = Bootstrap(out, backend, settings, progress=watch.line, watch=watch)
-        summary = run.run()
+        summary = api.bootstrap(
+            out, model=backend, teacher=teacher, rule_writer=rule_writer, budget=budget,
+            scene=scene, curriculum=curriculum_file, seed=seed, max_attempts=max_attempts,
+            max_steps=max_steps, max_revisions=max_revisions, section_scale=section_scale,
+            critic=not no_critic, progress=watch.line, watch=watch).to_dict()
     except (BootstrapError, SceneError, BackendError) as e:
         raise click.ClickException(str(e)) from None
     except KeyboardInterrupt:

@@ -97,6 +97,11 @@ class EpisodeResult:
                 "steps": self.steps, **self.usage.to_record(),
                 "seconds": round(self.seconds, 3), "detail": self.detail}
 
+    def to_dict(self) -> dict[str, Any]:
+        """The summary with every step (the Python API's result)."""
+        return {**self.summary(), "decisions": self.decisions,
+                "trace": [r.to_dict() for r in self.trace]}
+
 
 class Agent:
     def __init__(

@@ -1,0 +1,196 @@
+"""The Python API: what the `cogagent` commands do, as functions with typed results (each
+with `to_dict`). The CLI calls these, so a script and the command line behave alike.
+
+    from cogagent import api
+
+    rules = api.load_rules("handwritten")
+    episode = api.run_episode("slice a/an apple", scene="test_kitchen", rules=rules)
+    print(episode.success, episode.to_dict())
+    taught = api.bootstrap("runs/taught", teacher="handwritten", budget="quick",
+                           max_steps=40)
+    results = api.evaluate("runs/eval", rules=taught.out, tasks=["find"], trials=1)
+    print(results.rows[0]["success"], "of", results.rows[0]["trials"])
+
+Errors are the package's own: RuleError, SceneError, BackendError, BootstrapError,
+EvalError, UserFileError, each with a message for a person.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .envs import open_env
+
+__all__ = ["BootstrapSummary", "EvalResults", "RuleSet", "bootstrap", "evaluate",
+           "load_model", "load_rules", "open_env", "run_episode"]
+
+
+@dataclass
+class RuleSet:
+    """A rules folder opened read-only: its rules, facts and end conditions."""
+
+    path: Path
+    memory: Any
+    """productions.memory.ProceduralMemory: iterate for the rules."""
+    world: Any
+    end_conditions: dict[str, str]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"path": str(self.path),
+                "rules": [{"name": p.name, "family": p.family, "description": p.description,
+                           "utility": p.utility, "count": p.count,
+                           "source": p.source_text()} for p in self.memory],
+                "facts": dict(self.world.facts), "end_conditions": dict(self.end_conditions)}
+
+
+def load_rules(rules: str | Path | None = None, *, allow_python: bool = False) -> RuleSet:
+    """A shipped rule set by name (`handwritten`, `bootstrapped`) or a rules folder; None:
+    the default set. Python rules (code) load only with `allow_python`."""
+    from .productions.memory import load_ruleset, ruleset_path
+
+    path = ruleset_path(rules)
+    memory, world, ends = load_ruleset(path, python="run" if allow_python else "refuse")
+    return RuleSet(path, memory, world, ends)
+
+
+def load_model(model: str | Path, record_to: str | Path | None = None):
+    """A backend by model id (`cogagent models`) or TOML path; every call recorded to
+    `record_to` (JSONL) if given."""
+    from .backends import load_backend
+
+    return load_backend(model, record_to=record_to)
+
+
+def _rules_path(rules: RuleSet | str | Path | None) -> str | Path | None:
+    return rules.path if isinstance(rules, RuleSet) else rules
+
+
+def run_episode(task: str, *, scene: str = "test_kitchen",
+                rules: RuleSet | str | Path | None = None, model: Any = None,
+                agent: str = "bootstrapped", env: Any = None, seed: int | None = None,
+                max_steps: int = 100, on_step: Callable[[Any], None] | None = None,
+                allow_python: bool = False):
+    """One episode of `task` (`cogagent run`): the bootstrapped agent on `rules` (asking
+    `model`, an id or a loaded backend, where no rule applies; learning nothing), or the
+    action-only baseline (`agent="action-only"`, needs a model). `env`: an open
+    environment, or a kind (`kitchen`, `textworld`, `ai2thor`; for TextWorld `scene` is
+    the game file). Returns engine.agent.EpisodeResult (`success`, `ended_by`, `steps`,
+    `usage`, `trace`, `to_dict()`)."""
+    from .learn.runner import run_task
+
+    backend = load_model(model) if isinstance(model, (str, Path)) else model
+    own = env is None or isinstance(env, str)
+    environment = open_env(env or "kitchen") if own else env
+    try:
+        return run_task(environment, scene, task, agent=agent, rules_dir=_rules_path(rules),
+                        backend=backend, seed=seed, max_steps=max_steps, on_step=on_step,
+                        python="run" if allow_python else "refuse")
+    finally:
+        if own:
+            environment.close()
+
+
+@dataclass
+class BootstrapSummary:
+    """What a bootstrap left in `out` (a rules folder: `load_rules(out)`)."""
+
+    out: Path
+    rules: int
+    families: dict[str, dict[str, Any]]
+    """Family -> {"result": "learned" | "budget", ...}."""
+    episodes: int
+    llm_calls: int
+    prompt_tokens: int
+    completion_tokens: int
+    seconds: float
+    """Model time, not wall time."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "out": str(self.out)}
+
+
+def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
+              rule_writer: str | None = None, budget: str = "default",
+              scene: str = "train_kitchen", curriculum: str | Path | None = None,
+              seed: int = 0, max_attempts: int | None = None, max_steps: int | None = None,
+              max_revisions: int | None = None, section_scale: float | None = None,
+              critic: bool = True, record: str | Path | None = None,
+              progress: Callable[[str], None] = lambda line: None,
+              watch: Any = None) -> BootstrapSummary:
+    """Learn rules into `out` (`cogagent bootstrap`; an existing folder resumes). `model`:
+    an id or a loaded backend (default: the bootstrap model; none with a `teacher`, a
+    rules folder that decides instead). `budget` names the limits (learn.budgets.BUDGETS);
+    `max_*` override one. `progress` gets the run's lines; `watch` (learn.progress) its
+    events."""
+    from .backends import BOOTSTRAP_MODEL
+    from .learn.bootstrap import Bootstrap, BootstrapError, Settings
+    from .learn.budgets import BUDGETS
+    from .learn.curriculum import load_curriculum, load_descriptions
+    from .learn.selection import DEFAULT_SCALE
+
+    if budget not in BUDGETS:
+        raise BootstrapError(f"unknown budget {budget!r}; choose one of {', '.join(BUDGETS)}")
+    limits = BUDGETS[budget]
+    families = load_curriculum(curriculum)
+    descriptions = load_descriptions(curriculum)
+    rule_writer = rule_writer or ("induce" if teacher else "llm")
+    if teacher:
+        from .learn.teacher import RulesTeacher
+
+        RulesTeacher(teacher)  # a bad folder is said now, before any model loads
+    if teacher and model is None and rule_writer == "llm":
+        raise BootstrapError("the llm rule writer needs a model")
+    if model is None and not teacher:
+        model = BOOTSTRAP_MODEL
+    backend = load_model(model, record) if isinstance(model, (str, Path)) else model
+    settings = Settings(
+        scene=scene, model=backend.config.id if backend is not None else "",
+        curriculum=families, seed=seed,
+        max_attempts=limits.max_attempts if max_attempts is None else max_attempts,
+        max_steps=limits.max_steps if max_steps is None else max_steps,
+        max_revisions=limits.max_revisions if max_revisions is None else max_revisions,
+        scale=DEFAULT_SCALE if section_scale is None else section_scale, critic=critic,
+        descriptions=descriptions, rule_writer=rule_writer, teacher=teacher or "")
+    s = Bootstrap(out, backend, settings, progress=progress, watch=watch).run()
+    return BootstrapSummary(out=Path(s["out"]), rules=s["rules"], families=s["families"],
+                            episodes=s["episodes"], llm_calls=s["llm_calls"],
+                            prompt_tokens=s["prompt_tokens"],
+                            completion_tokens=s["completion_tokens"], seconds=s["seconds"])
+
+
+@dataclass
+class EvalResults:
+    """An evaluation's results.json: a row per task and agent, t-tests, settings."""
+
+    rows: list[dict[str, Any]]
+    """`task`, `agent`, `model`, `trials`, `success`, `success_without_llm`, `mean_steps`,
+    `mean_tokens`, `impossible`, ... (README, Evaluation)."""
+    ttest: dict[str, Any]
+    episodes: int
+    settings: dict[str, Any]
+    raw: dict[str, Any] = field(repr=False, default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.raw)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EvalResults:
+        return cls(rows=list(d.get("results", [])), ttest=dict(d.get("ttest") or {}),
+                   episodes=int(d.get("episodes", 0)), settings=dict(d.get("settings") or {}),
+                   raw=d)
+
+
+def evaluate(out: str | Path, *, rules: RuleSet | str | Path | None = None,
+             progress: Callable[..., None] | None = None,
+             log: Callable[[str], None] | None = None, **options: Any) -> EvalResults:
+    """Run (or resume) the paper's protocol into `out` (`cogagent eval`). `options` are
+    evaluation.api.EvalRequest's fields: model, replay, record, scene, agents, workers,
+    seed, env, games, tasks, trials, max_steps, allow_python."""
+    from .evaluation import api as eval_api
+
+    req = eval_api.EvalRequest(out=out, rules=_rules_path(rules), **options)
+    kwargs = {"log": log} if log is not None else {}
+    return EvalResults.from_dict(eval_api.evaluate(req, progress=progress, **kwargs))
