@@ -10,6 +10,7 @@ from .cli_engine import rules, run
 from .cli_eval import eval_cmd, report
 from .cli_learn import bootstrap
 from .cli_models import models
+from .cli_practice import practice
 from .cli_sim import play, scenes
 from .terminal import safe
 
@@ -67,6 +68,7 @@ main.add_command(models)
 main.add_command(run)
 main.add_command(rules)
 main.add_command(bootstrap)
+main.add_command(practice)
 main.add_command(eval_cmd)
 main.add_command(report)
 
