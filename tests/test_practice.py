@@ -32,6 +32,9 @@ def test_practice_learns_utilities_only_and_shortens_clearing(tmp_path):
     assert len(rewarded) >= 10 and any(p.utility < 1.0 for p in rewarded)
     stored = json.loads((tmp_path / "p" / "utilities.json").read_text())
     assert stored["clear_put_away"]["count"] == after.productions["clear_put_away"].count
+    from cogagent.evaluation.report import ruleset_label
+
+    assert ruleset_label(tmp_path / "p") == "p (hand-written, utilities learned)"
     assert clear_steps(tmp_path / "p", tmp_path / "e2") < \
         clear_steps(ruleset_path("handwritten"), tmp_path / "e1")
 

@@ -60,6 +60,8 @@ def ruleset_label(rules: str | Path | None) -> str:
             kind = f"learned from {prod.provenance['model']}"
         if kind not in kinds:
             kinds.append(kind)
+    if any(p.count for p in memory):  # rewarded: the utilities were learned, not as written
+        kinds.append("utilities learned")
     return f"{Path(rules).name} ({', '.join(kinds) or 'empty'})"
 
 
