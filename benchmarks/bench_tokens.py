@@ -3,7 +3,8 @@ protocol, for each model config, measured in the same run.
 
     python benchmarks/bench_tokens.py [--models ID[,ID...] | --models available]
         [--rules DIR] [--scene test_kitchen] [--tasks find,slice,clear] [--trials N]
-        [--quick] [--max-steps N] [--workers N] [--seed N] [--out DIR]
+        [--quick] [--max-steps N] [--workers N] [--executor process|ray [--address A]]
+        [--seed N] [--out DIR]
 
 --models       model ids or config files (see `cogagent models`), comma-separated;
                `available`: every shipped config that can run on this machine now.
@@ -149,6 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="one shuffle per target (--trials 1)")
     p.add_argument("--max-steps", type=int, default=150)
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--executor", choices=["process", "ray"], default="process",
+                   help="worker processes, or Ray tasks (extra ray; as cogagent eval)")
+    p.add_argument("--address", default=None, help="a Ray cluster's address (--executor ray)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/bench_tokens", help="output folder (git-ignored "
                    "runs/ by default)")
@@ -171,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
                           model=None if model == RULES_ONLY else model, scene=args.scene,
                           agents=["bootstrapped"] if model == RULES_ONLY else
                           ["bootstrapped", "action-only"],
-                          workers=args.workers, seed=args.seed,
+                          workers=args.workers, executor=args.executor,
+                          address=args.address, seed=args.seed,
                           tasks=args.tasks.split(",") if args.tasks else None,
                           trials=1 if args.quick else args.trials, max_steps=args.max_steps)
         print(f"== {model}", file=sys.stderr)

@@ -61,6 +61,13 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
                    "else bootstrapped].")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
               help="Episodes run in this many processes (results do not depend on it).")
+@click.option("--executor", type=click.Choice(["process", "ray"]), default="process",
+              show_default=True, help="Where episodes run: worker processes on this machine, "
+              "or Ray tasks (extra ray): a local Ray of --workers CPUs, or the cluster at "
+              "--address (then --out must be on a filesystem every node sees).")
+@click.option("--address", default=None,
+              help="A Ray cluster's address (ray://HOST:10001 or HOST:6379), with --executor "
+              "ray [default: start a local Ray].")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Base seed: trial t of every target uses shuffle seed SEED+t.")
 @click.option("--env", "env_kind", type=click.Choice(ENV_KINDS),
@@ -77,7 +84,8 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
               "(python/*.py): code, so only for a folder you trust.")
 @click.option("--json", "as_json", is_flag=True, help="Print results.json to standard output.")
 def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: bool,
-             scene: str, out_dir: str, agents: str | None, workers: int, seed: int,
+             scene: str, out_dir: str, agents: str | None, workers: int, executor: str,
+             address: str | None, seed: int,
              env_kind: str, games: str | None, tasks: str | None, trials: int, max_steps: int,
              allow_python: bool, as_json: bool) -> None:
     """Run the paper's evaluation protocol and write results, traces, ledgers and plots.
@@ -95,7 +103,8 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
     try:
         results = api.evaluate(
             out, rules=rules, model=model, replay=replay, record=record, scene=scene,
-            agents=_split(agents) if agents else None, workers=workers, seed=seed,
+            agents=_split(agents) if agents else None, workers=workers,
+            executor=executor, address=address, seed=seed,
             env=env_kind, games=games, tasks=_split(tasks) if tasks else None,
             trials=trials, max_steps=max_steps, allow_python=allow_python,
             progress=_progress, log=lambda m: click.echo(m, err=True)).to_dict()

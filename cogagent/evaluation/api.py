@@ -48,6 +48,10 @@ class EvalRequest:
     agents: list[str] | None = None
     """None: both agents with a model, the bootstrapped agent alone without."""
     workers: int = 1
+    executor: str = "process"
+    """Where episodes run: `process` (a pool of `workers`) or `ray` (Ray tasks: a local
+    Ray of `workers` CPUs, or the cluster at `address`). Results do not depend on it."""
+    address: str | None = None
     seed: int = 0
     env: str = "kitchen"
     games: str | None = None
@@ -164,6 +168,10 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
         raise EvalUsageError("--replay needs --model: the id the recording was made with")
     if req.workers < 1:
         raise EvalUsageError("--workers must be at least 1")
+    if req.executor not in ("process", "ray"):
+        raise EvalUsageError(f"unknown executor {req.executor!r}; choose process or ray")
+    if req.address and req.executor != "ray":
+        raise EvalUsageError("--address is for --executor ray")
     if req.model and not req.replay:  # a replayed model is only its recording's id
         _check_model(req.model, req.replay)
     rules_path = None
@@ -244,7 +252,8 @@ def evaluate(req: EvalRequest, progress: ProgressFn | None = None,
                                    "replay": _replay_file(req.replay, out)})
     _check_resume(out, settings, meta)
     log(f"{len(specs)} episodes ({', '.join(meta['settings']['agents'])}) -> {out}")
-    records = run_episodes(specs, settings, workers=req.workers, progress=progress)
+    records = run_episodes(specs, settings, workers=req.workers, progress=progress,
+                           executor=req.executor, address=req.address)
     results = write_results(out, records, meta)
     errors = sum(1 for r in records if r.get("ended_by") == "error")
     if errors:

@@ -18,7 +18,7 @@ import os
 import threading
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -240,10 +240,17 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
         "spawn"), initializer=_die_with_parent, initargs=(os.getpid(),))
 
 
+EXECUTORS = ("process", "ray")
+
+
 def run_episodes(specs: Sequence[EpisodeSpec], settings: EvalSettings, *, workers: int = 1,
-                 progress: ProgressFn | None = None) -> list[dict]:
+                 progress: ProgressFn | None = None, executor: str = "process",
+                 address: str | None = None) -> list[dict]:
     """Every spec's record, in the order of `specs`; finished ones are read back, the
-    rest run (in `workers` spawned processes when more than one)."""
+    rest run (in `workers` spawned processes when more than one, or as Ray tasks with
+    `executor="ray"`: a local Ray of `workers` CPUs, or the cluster at `address`)."""
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
     keys = [s.key for s in specs]
     if len(set(keys)) != len(keys):
         raise ValueError("the protocol names one episode twice")
@@ -262,6 +269,13 @@ def run_episodes(specs: Sequence[EpisodeSpec], settings: EvalSettings, *, worker
             if progress:
                 progress(i, n, done[s.key], True)
     if not todo:
+        return [done[k] for k in keys]
+    if executor == "ray":
+        for rec in _ray_records(todo, settings, workers, address):
+            done[rec["key"]] = rec
+            i += 1
+            if progress:
+                progress(i, n, rec, False)
         return [done[k] for k in keys]
     if workers <= 1 or len(todo) == 1:
         state = _worker_state(settings, "main")
@@ -293,3 +307,35 @@ def run_episodes(specs: Sequence[EpisodeSpec], settings: EvalSettings, *, worker
             pool.shutdown(wait=True, cancel_futures=True)
             raise
     return [done[k] for k in keys]
+
+
+def _ray_records(todo: Sequence[EpisodeSpec], settings: EvalSettings, workers: int,
+                 address: str | None) -> Iterator[dict]:
+    """Each episode as a Ray task (one CPU each), its record as it finishes. The tasks
+    write their files under settings.out, so on a cluster that folder must be one every
+    node sees (a shared filesystem); every node needs cogagent installed."""
+    try:
+        import ray
+    except ImportError:
+        raise ImportError("--executor ray needs Ray: pip install \".[ray]\"") from None
+    started = not ray.is_initialized()
+    if started:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_work)
+        sd = asdict(settings)
+        pending = [task.remote(s.to_dict(), sd) for s in todo]
+        try:
+            while pending:
+                finished, pending = ray.wait(pending, num_returns=1)
+                yield ray.get(finished[0])
+        except BaseException:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise
+    finally:
+        if started:
+            ray.shutdown()
