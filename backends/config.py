@@ -47,12 +47,13 @@ _PRICE_KEYS = {"input_per_million", "output_per_million"}
 
 _STR, _BOOL, _NUM, _POSITIVE = "a string", "true or false", "a number", "a number > 0"
 _INT, _COUNT, _POS_INT = "a whole number", "a whole number >= 0", "a whole number >= 1"
+_STRS = "a non-empty list of strings"
 _WEIGHT_TYPES = dict.fromkeys(_WEIGHT_KEYS - {"chunks"}, _STR)
 _GEN_TYPES = {"temperature": _NUM, "seed": _INT, "max_tokens": _POS_INT, "top_p": _NUM,
               "max_retries": _COUNT}
 _PRICE_TYPES = dict.fromkeys(_PRICE_KEYS, _NUM)
 _OPTION_TYPES = {
-    "model": _STR, "base_url": _STR, "structured": _STR, "api_key": _STR,
+    "model": _STR, "base_url": _STR, "base_urls": _STRS, "structured": _STR, "api_key": _STR,
     "api_key_env": _STR, "timeout": _POSITIVE, "max_retries": _COUNT, "check_model": _BOOL,
     "local": _BOOL, "path": _STR, "constraint_engine": _STR, "threads": _POS_INT,
     "threads_batch": _POS_INT, "n_batch": _POS_INT, "extra_buffers": _BOOL,
@@ -65,6 +66,9 @@ would otherwise fail deep inside the first request."""
 def _is(value: Any, kind: str) -> bool:
     if kind == _STR:
         return isinstance(value, str)
+    if kind == _STRS:
+        return isinstance(value, list) and bool(value) and all(isinstance(v, str)
+                                                               for v in value)
     if kind == _BOOL:
         return isinstance(value, bool)
     if isinstance(value, bool) or not isinstance(value, int | float):
@@ -474,6 +478,15 @@ def resolve_weights(cfg: ModelConfig, assemble: bool = True) -> Path:
     raise ConfigError(f"model {cfg.id!r}: [weights] names nothing")
 
 
+def _listening(base: str) -> bool:
+    u = urlparse(base)
+    try:
+        with socket.create_connection((u.hostname or "127.0.0.1", u.port or 80), 0.3):
+            return True
+    except OSError:
+        return False
+
+
 def availability(cfg: ModelConfig) -> tuple[bool, str]:
     """Whether the model can run here now, and why not; cheap, loads nothing."""
     modules = list(BACKEND_MODULES[cfg.backend])
@@ -496,13 +509,14 @@ def availability(cfg: ModelConfig) -> tuple[bool, str]:
         key_env = cfg.options.get("api_key_env")
         if key_env and not os.environ.get(key_env):
             return False, f"environment variable {key_env} is not set"
-        base = cfg.options.get("base_url")
-        if base and cfg.options.get("local", False):
-            u = urlparse(base)
-            try:
-                with socket.create_connection((u.hostname or "127.0.0.1", u.port or 80), 0.3):
-                    pass
-            except OSError:
-                return False, f"no server listening at {base}"
-        return True, f"endpoint {base or 'https://api.openai.com/v1'}"
+        bases = cfg.options.get("base_urls") or [cfg.options.get("base_url")]
+        if bases[0] and cfg.options.get("local", False):
+            down = [b for b in bases if not _listening(b)]
+            if len(down) == len(bases):
+                return False, f"no server listening at {' or '.join(bases)}"
+            if down:
+                return True, (f"endpoints {', '.join(b for b in bases if b not in down)} "
+                              f"(not listening: {', '.join(down)})")
+        return True, (f"endpoint{'s' * (len(bases) > 1)} "
+                      f"{', '.join(b or 'https://api.openai.com/v1' for b in bases)}")
     return True, ""

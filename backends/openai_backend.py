@@ -54,7 +54,11 @@ class OpenAIBackend:
         self.config = config
         o = config.options
         self.model = str(o.get("model", config.id))
-        self.base_url = o.get("base_url")
+        self.base_urls: list[str | None] = list(o.get("base_urls") or [o.get("base_url")])
+        """One or more servers of the same model; requests take turns, and a server that
+        cannot be reached hands its request to the next (options.base_urls)."""
+        self._turn = os.getpid() % len(self.base_urls)  # parallel workers start apart
+        self.base_url = self.base_urls[self._turn]
         self.mode = str(o.get("structured", "json_schema"))
         if self.mode not in MODES:
             raise ConfigError(f"model {config.id!r}: options.structured {self.mode!r} is not "
@@ -80,6 +84,13 @@ class OpenAIBackend:
         """The SDK client; it retries nothing itself (see _request)."""
         return openai.OpenAI(base_url=self.base_url, api_key=self._key, timeout=self.timeout,
                              max_retries=0)
+
+    def _next_server(self) -> None:
+        """Point the client at the next server of base_urls (no-op with one)."""
+        if len(self.base_urls) > 1:
+            self._turn = (self._turn + 1) % len(self.base_urls)
+            self.base_url = self.base_urls[self._turn]
+            self.client = self._client()
 
     def _where(self) -> str:
         """The endpoint requests go to (OPENAI_BASE_URL too, which the SDK reads)."""
@@ -115,7 +126,10 @@ class OpenAIBackend:
                 time.sleep(min(0.5 * 2 ** (attempt - 1), 8.0))
             try:
                 return self._bounded(call)
-            except (_Retryable, openai.APIConnectionError) as e:
+            except openai.APIConnectionError as e:
+                last = e
+                self._next_server()  # another server may be up
+            except _Retryable as e:
                 last = e
             except openai.APIStatusError as e:
                 if e.status_code < 500 and e.status_code not in RETRY_STATUS:
@@ -197,6 +211,7 @@ class OpenAIBackend:
         if self._check_model:
             self.ensure_model()
         kw = self.request_kwargs(constraint, params)
+        self._next_server()  # the servers take turns, request by request
         t0 = time.perf_counter()
 
         def create() -> Any:
