@@ -110,3 +110,17 @@ def test_a_bootstrap_writes_every_file_the_readme_lists(tmp_path):
     missing = [f for f in README_FILES if not (tmp_path / "b" / f).exists()]
     assert missing == []
     assert json.loads((tmp_path / "b" / "world_knowledge.json").read_text()) == {}
+
+
+def test_the_report_counts_the_critics_calls_apart_as_the_terminal_does(tmp_path):
+    from cogagent.evaluation.report import render_report
+
+    entries = [{"task": "explore a/an Cabinet_1", "purpose": "action_selection",
+                "prompt_tokens": 10, "completion_tokens": 2}] * 3 + [
+        {"task": "explore a/an <receptacle>", "purpose": "critic", "prompt_tokens": 5,
+         "completion_tokens": 1}]
+    (tmp_path / "ledger.jsonl").write_text("".join(json.dumps(e) + "\n" for e in entries))
+    rows = bootstrap_tokens(entries)
+    assert len(rows) == 1 and rows[0]["calls"] == 4 and rows[0]["critic_calls"] == 1
+    assert "<td>explore a/an &lt;receptacle&gt;</td><td>3 (+1 critic)</td>" in \
+        render_report(tmp_path)

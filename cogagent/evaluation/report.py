@@ -202,9 +202,10 @@ def bootstrap_tokens(entries: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             name = CURRICULUM.get(fam, raw or "(no task)")
         t = out.setdefault(name, {"task": name, "calls": 0, "prompt_tokens": 0,
                                   "completion_tokens": 0, "tokens": 0, "cost": 0.0,
-                                  "seconds": 0.0, "by_purpose": {}})
+                                  "seconds": 0.0, "by_purpose": {}, "critic_calls": 0})
         p, c = int(e.get("prompt_tokens") or 0), int(e.get("completion_tokens") or 0)
         t["calls"] += 1
+        t["critic_calls"] += e.get("purpose") == "critic"
         t["prompt_tokens"] += p
         t["completion_tokens"] += c
         t["tokens"] += p + c
@@ -380,12 +381,19 @@ def results_section(d: Path, results: dict[str, Any]) -> str:
     return "\n".join(parts)
 
 
+def _calls_text(t: dict[str, Any]) -> str:
+    """A family's calls as the bootstrap's terminal lines count them: its episodes' calls,
+    and the critic's apart (`16 (+1 critic)`)."""
+    critic = t.get("critic_calls", 0)
+    return f"{t['calls'] - critic} (+{critic} critic)" if critic else str(t["calls"])
+
+
 def bootstrap_section(ledger: Path) -> str:
     per_task = bootstrap_tokens(read_jsonl(ledger))
     if not per_task:
         return f"<h2>Bootstrapping</h2><p>The ledger {_e(ledger)} is empty.</p>"
-    rows = [[t["task"], t["calls"], t["prompt_tokens"], t["completion_tokens"], t["tokens"],
-             f"{t['cost']:.4f}", f"{t['seconds']:.1f}"] for t in per_task]
+    rows = [[t["task"], _calls_text(t), t["prompt_tokens"], t["completion_tokens"],
+             t["tokens"], f"{t['cost']:.4f}", f"{t['seconds']:.1f}"] for t in per_task]
     total = sum(t["tokens"] for t in per_task)
     return "\n".join([
         "<h2>Tokens per curriculum task during bootstrapping</h2>",
