@@ -134,10 +134,12 @@ def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str,
             if y != x:
                 add(rank, f"is_a(<q>, {x})", "located_in(<q>, <u>)", f"is_a(<u>, {y})")
                 add(rank, f"NOT (is_a(<q>, {x}) AND located_in(<q>, <u>) AND is_a(<u>, {y}))")
-    add(5, "NOT (receptacle(<q>) AND NOT explored(<q>))")
-    add(5, "receptacle(<q>)", "NOT explored(<q>)")
+    # what is left to explore: before facts about other things' places
+    add(4, "NOT (receptacle(<q>) AND NOT explored(<q>))")
+    add(4, "receptacle(<q>)", "NOT explored(<q>)")
     for t in types:
-        add(5, f"NOT (receptacle(<q>) AND is_a(<q>, {t}) AND NOT explored(<q>))")
+        add(4, f"NOT (receptacle(<q>) AND is_a(<q>, {t}) AND NOT explored(<q>))")
+    for t in types:
         add(5, f"NOT (located_in(<q>, <u>) AND is_a(<u>, {t}) AND pickupable(<q>))")
         add(5, "located_in(<q>, <u>)", f"is_a(<u>, {t})", "pickupable(<q>)")
     return fs

@@ -35,16 +35,27 @@ from typing import Any
 
 from ..atomic import write_json
 from ..knowledge.world import WorldKnowledge
-from ..productions.base import DONE, Situation, family_regex, task_match
+from ..productions.base import DONE, QUIT, Situation, family_regex, task_match
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import Rule, RuleError, RuleProduction, compile_rules
 from ..sim.catalog import normalize_type
 from ..sim.types import GRIPPER
 from ..userfile import UserFileError, read_json
+from .curriculum import named_by_id
 from .facts import Feature, candidate_features, canon_type, english, thing_kind
 from .history import DecisionRecord
 from .rulegen import same_up_to_type
-from .shapes import Shape, Term, action_shape, anti_unify, initial_terms, is_thing, render_action
+from .shapes import (
+    Shape,
+    Term,
+    action_shape,
+    anti_unify,
+    initial_terms,
+    is_thing,
+    object_of_type,
+    refines,
+    render_action,
+)
 
 MAX_CONDITIONS = 8
 """Conditions a rule may gain beyond the binders of its action's things."""
@@ -89,6 +100,21 @@ def _rename(conds: tuple[str, ...], n: int) -> tuple[str, ...]:
 
 
 
+SEEN = ("visible", "in_gripper_or_view", "holding", "near")
+
+
+def robot_centred(f: Feature) -> bool:
+    """A condition about the robot's place, gripper or view of things other than the
+    task's: never part of an ending rule (see Inducer.fit)."""
+    text = f.key
+    if "<here>" in text or "<held>" in text or "gripper_empty" in text:
+        return True
+    # whether some thing of another type is known, seen or held: what the robot has
+    # come across so far, not the state of the task
+    return f.rank >= 5 and (any(f"{p}(" in text for p in SEEN)
+                            or re.match(r"(NOT \(?)?is_a\(<q>", text) is not None)
+
+
 class Inducer:
     """Builds and keeps the induced rules of a bootstrap, from its decision history."""
 
@@ -129,6 +155,15 @@ class Inducer:
     def _slots(self, d: DecisionRecord) -> dict[str, str]:
         return task_match(d.task, family_regex(d.family)) or {}
 
+    def _term_slots(self, d: DecisionRecord) -> dict[str, str]:
+        """The slots an option's argument may be written as: a slot the curriculum fills
+        with an id (explore's receptacle), or one holding a type word. A subtask may name
+        one thing of a typed slot by its id (put away this cup); a rule still says
+        `is_a(<o>, <object>)`, which holds of that very thing, rather than `<object>`."""
+        sit = self._sit(d)
+        return {s: v for s, v in self._slots(d).items()
+                if named_by_id(d.family, s) or not is_thing(sit, v)}
+
     def _shape(self, d: DecisionRecord) -> Shape:
         return action_shape(d.action, self._sit(d), set(self.families)
                             | set(self.memory.families()))
@@ -139,14 +174,17 @@ class Inducer:
         ids = {k.lower(): k for k in [*sit.env.receptacles, *sit.env.objects]}
         out = {}
         for slot, value in self._slots(d).items():
-            if value.lower() in ids:
+            if named_by_id(d.family, slot) and value.lower() in ids:
                 out[slot] = ids[value.lower()]
         shape = self._shape(d)
         if shape.key != rule.key:
             return None
         for t, v in zip(rule.terms, shape.values, strict=True):
             if t.kind == "var":
-                out[t.value] = v
+                thing = v if is_thing(sit, v) else object_of_type(sit, v)
+                if thing is None:
+                    return None
+                out[t.value] = thing
             elif t.kind == "tvar":
                 n = normalize_type(v)
                 near = sorted((x for x in [*sit.env.receptacles, *sit.env.objects]
@@ -267,7 +305,8 @@ class Inducer:
             return True
         if d.accepts(got):
             return True
-        return any(same_up_to_type(got, a, sit) and p.can_give(sit, a)
+        return any(refines(got, a, sit) or (same_up_to_type(got, a, sit)
+                                            and p.can_give(sit, a))
                    for a in [d.action, *d.acceptable])
 
     def _wrong(self, p: RuleProduction, rule: InducedRule,
@@ -284,6 +323,12 @@ class Inducer:
         binders = self._binders(rule, history)
         if cands is None or binders is None:
             return None
+        if rule.key in (DONE, QUIT):
+            # Whether a task is over depends on its things, not on where the robot
+            # stands, what it holds or sees of other things (`IF at(<here>) AND
+            # openable(<here>) THEN done` agreed with every decision of a training run
+            # and ended clearing early).
+            cands = [f for f in cands if not robot_centred(f)]
         by_key = {f.key: f for f in cands}
         chosen = [by_key[k] for k in start if k in by_key]
         for _ in range(MAX_CONDITIONS + 1):
@@ -332,6 +377,7 @@ class Inducer:
         sit = self._sit(d)
         shape = self._shape(d)
         slots = self._slots(d)
+        term_slots = self._term_slots(d)
         voc = self.vocab.setdefault(fam, set())
         for v in shape.values:
             if not is_thing(sit, v) and v not in slots.values():
@@ -344,7 +390,7 @@ class Inducer:
         events: list[Event] = []
         placed = None
         for r in [r for r in self.rules.values() if r.family == fam and r.key == shape.key]:
-            terms = anti_unify(r.terms, shape, sit, slots)
+            terms = anti_unify(r.terms, shape, sit, term_slots)
             if terms is None:
                 continue
             cand = InducedRule(r.name, fam, r.key, terms, [*r.support, d.key], [])
@@ -358,9 +404,9 @@ class Inducer:
                 break
         if placed is None:
             base = re.sub(r"[^a-z0-9]+", "_", (fam.split()[0] + "_" + render_action(
-                shape.key, initial_terms(shape, sit, slots)).split(": ", 1)[-1]).lower())
+                shape.key, initial_terms(shape, sit, term_slots)).split(": ", 1)[-1]).lower())
             name = self.memory.unique_name(base.strip("_")[:40])
-            rule = InducedRule(name, fam, shape.key, initial_terms(shape, sit, slots),
+            rule = InducedRule(name, fam, shape.key, initial_terms(shape, sit, term_slots),
                                [d.key])
             got = self.fit(rule, [], by_key, decisions)
             if got is None:

@@ -17,6 +17,7 @@ from ..productions.base import (
     task_match,
 )
 from ..productions.rule_lang import VAR_RE
+from ..sim.catalog import normalize_type
 from ..sim.types import GRIPPER
 
 HOLE = "\x00"
@@ -77,17 +78,40 @@ def is_thing(sit: Situation, v: str) -> bool:
     return sit.env.type_of(v) is not None and v != GRIPPER
 
 
+def object_of_type(sit: Situation, word: str) -> str | None:
+    """The nearest known object whose type the word names (None: none is known)."""
+    n = normalize_type(word)
+    for x in sit.objects_by_distance:
+        if normalize_type(sit.env.objects[x].type) == n:
+            return x
+    return None
+
+
 def initial_terms(shape: Shape, sit: Situation, slots: dict[str, str]) -> list[Term]:
+    """The action terms of a rule made from one decision. A subtask's type word that
+    names a known object's type becomes that object, by id: `pick and place a/an <a1>`
+    puts away this cup, not whichever cup is nearest (twins)."""
     terms = []
     for i, v in enumerate(shape.values, 1):
         slot = next((s for s, sv in slots.items() if sv.lower() == v.lower()), None)
         if slot is not None:
             terms.append(Term("slot", slot))
-        elif is_thing(sit, v):
+        elif is_thing(sit, v) or object_of_type(sit, v):
             terms.append(Term("var", f"a{i}"))
         else:
             terms.append(Term("const", v))
     return terms
+
+
+def refines(got: str, want: str, sit: Situation) -> bool:
+    """Whether option `got` is `want` with a type word replaced by a thing of that type
+    (`pick and place a/an Cup_1 ...` for `pick and place a/an cup ...`)."""
+    a, b = got.split(), want.split()
+    return len(a) == len(b) and all(
+        x.lower() == y.lower() or (is_thing(sit, x) and not is_thing(sit, y) and
+                                   normalize_type(sit.env.type_of(x) or "")
+                                   == normalize_type(y))
+        for x, y in zip(a, b, strict=True))
 
 
 def anti_unify(terms: list[Term], shape: Shape, sit: Situation,
@@ -102,7 +126,7 @@ def anti_unify(terms: list[Term], shape: Shape, sit: Situation,
                 return None
             out.append(t)
         elif t.kind == "var":
-            if not entity:
+            if not entity and object_of_type(sit, v) is None:
                 return None
             out.append(t)
         elif t.kind == "const":
