@@ -319,6 +319,8 @@ def test_plots_start_at_zero_say_zero_tokens_and_wrap_long_task_names():
     assert "0 tokens" in [t.get_text() for t in ax.texts]
     labels = [t.get_text() for t in ax.get_xticklabels()]
     assert "\n" in labels[0] and max(len(x) for x in labels[0].split("\n")) <= 22
+    fig.canvas.draw()  # the legend lies below the axes, never over the bars' labels
+    assert ax.get_legend().get_window_extent().y1 <= ax.get_window_extent().y0
     rows[0]["mean_tokens"] = 40.0
     ax = plots.bar_figure(plt, rows, "mean_tokens", "t", "y", all_zero="0 tokens").axes[0]
     assert ax.get_ylim()[0] == 0.0 and ax.get_ylim()[1] >= 40

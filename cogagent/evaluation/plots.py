@@ -83,7 +83,9 @@ def bar_figure(plt: Any, rows: Sequence[dict[str, Any]], value: str, title: str,
     ax.set_xticklabels([wrap_label(t) for t in tasks], fontsize=8)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
-    ax.legend(fontsize=8)
+    # Below the axes: inside them the legend covered the bars' labels.
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.28),
+              ncol=max(1, len(agents)), frameon=False)
     ax.margins(y=0.15)
     top = max(vals.values(), default=0.0)
     if top <= 0:
