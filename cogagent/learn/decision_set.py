@@ -14,12 +14,11 @@ ground truth. Items are made by benchmarks/make_decisions.py and read back with
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 from ..engine.agent import Agent, DecisionRequest, StepRecord
-from ..knowledge.environment import EnvironmentKnowledge, ObjectKnowledge, ReceptacleKnowledge
+from ..knowledge.environment import knowledge_from_dict, knowledge_to_dict
 from ..knowledge.world import WorldKnowledge
 from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Situation
 from ..productions.memory import ProceduralMemory, ruleset_path
@@ -43,30 +42,6 @@ def short_family(task: str) -> str:
         if t.startswith(prefix):
             return name
     return "other"
-
-
-# ------------------------------------------------------------- knowledge as JSON
-def knowledge_to_dict(env: EnvironmentKnowledge) -> dict[str, Any]:
-    recs = []
-    for r in env.receptacles.values():
-        d = asdict(r)
-        d["contents"] = sorted(r.contents)
-        recs.append(d)
-    return {"location": env.location, "position": list(env.position), "gripper": env.gripper,
-            "receptacles": recs, "objects": [asdict(o) for o in env.objects.values()]}
-
-
-def knowledge_from_dict(d: dict[str, Any]) -> EnvironmentKnowledge:
-    env = EnvironmentKnowledge()
-    env.location, env.gripper = d["location"], d["gripper"]
-    env.position = tuple(d["position"])  # type: ignore[assignment]
-    for r in d["receptacles"]:
-        env.receptacles[r["id"]] = ReceptacleKnowledge(
-            r["id"], r["type"], tuple(r["position"]), r["openable"], r["is_open"],  # type: ignore[arg-type]
-            r["explored"], set(r["contents"]))
-    for o in d["objects"]:
-        env.objects[o["id"]] = ObjectKnowledge(**o)
-    return env
 
 
 # --------------------------------------------------------------- the reference
