@@ -6,6 +6,11 @@ default the paper's families' ones), so the baseline and the learner see one pro
 * LearningSource (bootstrapping): LLM action selection, then two-step rule generation;
   a validated rule goes into procedural memory, and the chosen action is taken either way.
 * LearningSource(learn=False) (test time with --model): one immediate action, no learning.
+* LearningSource(chooser=RulesTeacher(...).choose): a rules teacher decides instead of the
+  model (no tokens) and, as the agent's supervisor, checks each action a rule chooses.
+* rule_writer="induce": the rule is built from the decisions (learn.induce), no model
+  call; with either writer every decision goes to the decision history, and a model's
+  rule that disagrees with a recorded decision of its family is rejected.
 * ActionOnlySource (the paper's baseline): the agent has no rules, so it asks at every
   step; when the chosen action fails in the environment it asks again, at most
   `retries` more times in a row, then the episode fails.
@@ -71,8 +76,8 @@ class LearningSource:
         self.log = log if log is not None else (call.log if call is not None else RunLog())
         self.rule_writer = rule_writer
         self.chooser = chooser
-        self.chooser_name = chooser_name or ("model" if call is None else
-                                             call.backend.config.id)
+        self.chooser_name = chooser_name or (call.backend.config.id if call is not None
+                                             else "teacher")
         self.history = history if history is not None else DecisionHistory()
         self.inducer = inducer
         self.outcomes: list[str] = []
@@ -85,12 +90,14 @@ class LearningSource:
             return Decision(**kwargs)
         return _usage_decision(self.call, **kwargs)
 
-    def __call__(self, request: DecisionRequest) -> Decision | None:
+    def __call__(self, request: DecisionRequest,
+                 answer: tuple[str, str, list[str]] | None = None) -> Decision | None:
+        """Decide (`answer`: the chooser's, already asked) and learn from the decision."""
         self._mark_failures(request)
         messages = None
         acceptable: list[str] = []
         if self.chooser is not None:
-            got = self.chooser(request)
+            got = answer or self.chooser(request)
             if got is None:
                 return None
             option, purpose, acceptable = got
@@ -116,7 +123,7 @@ class LearningSource:
         got = self.chooser(request)
         if got is None or action in got[2]:
             return None
-        return self(request)
+        return self(request, got)
 
     def _mark_failures(self, request: DecisionRequest) -> None:
         """A decision whose action then failed in the environment, or that the cycle check
