@@ -7,7 +7,8 @@ problem solver, and a rule is built from its decisions symbolically:
 * The chosen option becomes the rule's action: the task's slots and the option's things
   become <variables> (an id is never written into a rule); decisions whose options have
   one shape (`move to _`, `attend to subtask: find a/an _`, `done`) are anti-unified, a
-  type word that differs between them becoming `<v:type>` of a thing of that type.
+  type word that differs between them becoming `<v:type>` of a thing of that type; a
+  subtask's type word naming a known object's type names that very object (twins).
 * The candidate conditions are the facts of the predicate vocabulary about those things
   (and the thing held, the place the robot stands at, where each thing lies, whether some
   thing of a task's type is known, seen, sliced, ...) that hold in the decision's state,
@@ -18,8 +19,11 @@ problem solver, and a rule is built from its decisions symbolically:
   chosen there (the single-state replay check, for each of them), and nowhere else with
   an action other than the one chosen there. Conditions are added one at a time, each the
   one that settles most of the decisions the rule still gets wrong (specialising on the
-  counter-examples); a decision no rule of that shape can join consistently starts a
-  rule of its own (a disjunction is several rules).
+  counter-examples), ties going to the facts about the decision's own things; then
+  every condition it agrees without is dropped again. A decision no rule of that shape
+  can join consistently starts a rule of its own (a disjunction is several rules).
+  Rules that end a task (done, quit) take no condition about where the robot is, what it
+  holds or what it has come across of other things.
 * Every new decision is also checked against the family's other induced rules; one that
   would now fire with another action is specialised, or removed when it cannot be.
 
