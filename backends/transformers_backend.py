@@ -400,3 +400,52 @@ class TransformersBackend:
                  params: GenerationParams | None = None) -> Completion:
         return complete_validated(self.generate_once, messages, constraint,
                                   params or self.config.generation)
+
+    # -- scoring --------------------------------------------------------------------
+    can_score = True
+    """score() as on the llama.cpp backend (cogagent.learn.decide)."""
+
+    def score(self, messages: Sequence[Message], prefix: str, candidates: Sequence[str], *,
+              reuse: bool = True) -> Completion:
+        """Log-probabilities of each candidate as the reply after `prefix`: the shared
+        tokens once on the cached KV prefix, then each candidate's own tokens in one
+        forward pass on it, the cache cropped back after each (`reuse=False`: every
+        candidate from scratch). Same result shape as LlamaCppBackend.score."""
+        import torch
+
+        if not candidates:
+            raise BackendError("score() needs at least one candidate")
+        t0 = time.perf_counter()
+        head = self.render(list(messages)) + prefix
+        seqs = [list(self.tokenizer(head + c, add_special_tokens=True)["input_ids"])
+                for c in candidates]
+        shortest = min(len(q) for q in seqs)
+        common = 0
+        while common < shortest - 1 and all(q[common] == seqs[0][common] for q in seqs):
+            common += 1
+        self._check_context(max(len(q) for q in seqs), GenerationParams(max_tokens=1))
+        out: list[list[float]] = []
+        cached = 0
+        with torch.inference_mode():
+            if reuse:
+                cached = self._reuse_prefix(seqs[0][:common])
+                first = torch.log_softmax(self._forward(seqs[0][cached:common]), -1)
+            for q in seqs:
+                rest = q[common:]
+                if not reuse:
+                    self._cache, self._cache_ids = None, []
+                    first = torch.log_softmax(self._forward(q[:common]), -1)
+                lps = [float(first[rest[0]])]
+                if len(rest) > 1:
+                    res = self.model(input_ids=torch.tensor([rest[:-1]], dtype=torch.long),
+                                     **{self._cache_kw: self._cache, "use_cache": True})
+                    lp = torch.log_softmax(res.logits[0].float(), -1)
+                    lps += [float(lp[i, rest[i + 1]]) for i in range(len(rest) - 1)]
+                    self._cache = getattr(res, self._cache_kw)
+                    self._cache.crop(-(len(rest) - 1))  # back to the shared part
+                out.append(lps)
+        return Completion(
+            text="", prompt_tokens=common + sum(len(q) - common for q in seqs),
+            completion_tokens=0, cached_tokens=cached, seconds=time.perf_counter() - t0,
+            finish_reason="score", model=self.config.id, backend=self.name,
+            extra={"logprobs": out, "shared_tokens": common})
