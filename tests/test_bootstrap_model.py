@@ -56,9 +56,13 @@ def short_bootstrap(tmp_path, model: str, steps: int) -> tuple[dict, list[dict],
     assert all(p.provenance.get("model") == model for p in mem)
     r = CliRunner().invoke(main, ["run", ep["task"], "--scene", "train_kitchen", "--rules",
                                   str(out), "--json"])
+    events = [json.loads(x) for x in (out / "logs/events.jsonl").read_text().splitlines()]
+    if not len(mem):  # every rule was discarded or rejected: the folder is refused, saying so
+        assert r.exit_code == 1 and "no rule" in r.output, r.output
+        assert events and all(e["event"] != "rule_learned" for e in events)
+        return ep, steps_log, events
     assert r.exit_code == (0 if json.loads(r.stdout)["ended_by"] == "done" else 3), r.output
     assert json.loads(r.stdout)["llm_calls"] == 0
-    events = [json.loads(x) for x in (out / "logs/events.jsonl").read_text().splitlines()]
     return ep, steps_log, events
 
 
