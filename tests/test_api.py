@@ -7,10 +7,10 @@ import json
 import re
 from pathlib import Path
 
+from cogagent.backends import load_backend
 from learner_scenarios import handwritten_without
 
 from cogagent import api
-from cogagent.backends import load_backend
 
 ROOT = Path(__file__).parents[1]
 

@@ -586,7 +586,7 @@ def test_twins_and_nesting_are_decided_by_the_seed() -> None:
         assert sum(t == w.objects[twin][0] for t, _, _ in w.objects.values()) == 2
         on_counter = [o for o in w.objects if w.receptacles.get(w.top(o)) == "CounterTop"]
         assert len(on_counter) == 5
-        for oid, (otype, parent, _) in w.objects.items():
+        for _oid, (otype, parent, _) in w.objects.items():
             if parent in w.objects:
                 nested += 1
                 assert catalog.accepts(w.objects[parent][0], otype)

@@ -8,10 +8,9 @@ import importlib.util
 import socket
 
 import pytest
-from test_backend_openai_faults import MSGS, FaultServer
-
 from cogagent.backends import ConfigError
 from cogagent.backends.config import availability, parse_config
+from test_backend_openai_faults import MSGS, FaultServer
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("openai") is None,
                                 reason="needs openai: pip install 'cogagent[openai]'")

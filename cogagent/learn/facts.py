@@ -103,25 +103,25 @@ def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str,
     add(3, "gripper_empty()")
     add(3, "NOT gripper_empty()")
     types = sorted({t for t in vocab if _ok_const(t)})
-    if env.gripper and env.gripper in env.objects:
-        h = "holding(<held>)"
+
+    def typed(binder: str, v: str) -> None:
+        """Of which type the thing `binder` finds is, or is not (the held thing, the
+        place the robot is at)."""
         for s in words:
-            add(3, h, f"is_a(<held>, <{s}>)")
-            add(3, h, f"NOT is_a(<held>, <{s}>)")
+            add(3, binder, f"is_a(<{v}>, <{s}>)")
+            add(3, binder, f"NOT is_a(<{v}>, <{s}>)")
         for t in types:
-            add(5, h, f"is_a(<held>, {t})")
-            add(5, h, f"NOT is_a(<held>, {t})")
+            add(5, binder, f"is_a(<{v}>, {t})")
+            add(5, binder, f"NOT is_a(<{v}>, {t})")
+
+    if env.gripper and env.gripper in env.objects:
+        typed("holding(<held>)", "held")
     if env.location and env.location in env.receptacles:
         here = "at(<here>)"
         for p in ("is_open", "openable", "explored", "fully_explored"):
             add(3, here, f"{p}(<here>)")
             add(3, here, f"NOT {p}(<here>)")
-        for s in words:
-            add(3, here, f"is_a(<here>, <{s}>)")
-            add(3, here, f"NOT is_a(<here>, <{s}>)")
-        for t in types:
-            add(5, here, f"is_a(<here>, {t})")
-            add(5, here, f"NOT is_a(<here>, {t})")
+        typed(here, "here")
     kinds = [(f"<{s}>", 1) for s in words] + [(t, 5) for t in types]
     for x, rank in kinds:
         add(rank, f"NOT is_a(<q>, {x})")

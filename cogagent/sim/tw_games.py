@@ -118,7 +118,6 @@ def game_tasks(game_path: str | Path) -> GameTasks:
     pick and place: every item type and receptacle type it does not already start in/on;
     clear the countertops: when something starts on the counter."""
     from .goals import possible
-
     from .textworld_env import TextWorldEnv
 
     env = TextWorldEnv()
