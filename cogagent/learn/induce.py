@@ -42,7 +42,6 @@ from ..knowledge.world import WorldKnowledge
 from ..productions.base import DONE, QUIT, Situation, family_regex, task_match
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import Rule, RuleError, RuleProduction, compile_rules
-from ..sim.catalog import normalize_type
 from ..sim.types import GRIPPER
 from ..userfile import UserFileError, read_json
 from .curriculum import named_by_id
@@ -56,6 +55,7 @@ from .shapes import (
     anti_unify,
     initial_terms,
     is_thing,
+    nearest_of_type,
     object_of_type,
     refines,
     render_action,
@@ -190,13 +190,10 @@ class Inducer:
                     return None
                 out[t.value] = thing
             elif t.kind == "tvar":
-                n = normalize_type(v)
-                near = sorted((x for x in [*sit.env.receptacles, *sit.env.objects]
-                               if normalize_type(sit.env.type_of(x) or "") == n),
-                              key=lambda x: (round(sit.env.distance_to(x), 3), x))
-                if not near:
+                near = nearest_of_type(sit, v)
+                if near is None:
                     return None
-                out[t.value] = near[0]
+                out[t.value] = near
         return out
 
     def _features(self, rule: InducedRule, d: DecisionRecord) -> dict[str, Feature] | None:

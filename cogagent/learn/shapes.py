@@ -78,13 +78,18 @@ def is_thing(sit: Situation, v: str) -> bool:
     return sit.env.type_of(v) is not None and v != GRIPPER
 
 
-def object_of_type(sit: Situation, word: str) -> str | None:
-    """The nearest known object whose type the word names (None: none is known)."""
+def nearest_of_type(sit: Situation, word: str, objects_only: bool = False) -> str | None:
+    """The nearest known thing (or object) whose type the word names; None: none is
+    known."""
     n = normalize_type(word)
-    for x in sit.objects_by_distance:
-        if normalize_type(sit.env.objects[x].type) == n:
-            return x
-    return None
+    things = sit.objects_by_distance if objects_only else sorted(
+        [*sit.env.receptacles, *sit.env.objects],
+        key=lambda x: (round(sit.env.distance_to(x), 3), x))
+    return next((x for x in things if normalize_type(sit.env.type_of(x) or "") == n), None)
+
+
+def object_of_type(sit: Situation, word: str) -> str | None:
+    return nearest_of_type(sit, word, objects_only=True)
 
 
 def initial_terms(shape: Shape, sit: Situation, slots: dict[str, str]) -> list[Term]:
