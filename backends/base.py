@@ -145,6 +145,16 @@ RETRY_NOTE = (
 )
 
 
+def shared_length(seqs: Sequence[Sequence[int]]) -> int:
+    """How many leading tokens all the token sequences share, leaving at least the last
+    token of the shortest to each (scoring evaluates the shared part once)."""
+    shortest = min(len(q) for q in seqs)
+    common = 0
+    while common < shortest - 1 and all(q[common] == seqs[0][common] for q in seqs):
+        common += 1
+    return common
+
+
 def _generate_fitting(generate, msgs, constraint, params: GenerationParams,
                       base: GenerationParams) -> Completion:
     """One attempt; a retry whose raised token budget no longer fits the context window

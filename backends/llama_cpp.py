@@ -39,6 +39,7 @@ from .base import (
     GenerationParams,
     Message,
     complete_validated,
+    shared_length,
 )
 from .config import ModelConfig, resolve_weights
 from .constraints import Constraint
@@ -285,10 +286,7 @@ class LlamaCppBackend:
         head = self.render(list(messages)) + prefix
         seqs = [self.llm.tokenize((head + c).encode("utf-8"), add_bos=True, special=True)
                 for c in candidates]
-        shortest = min(len(q) for q in seqs)
-        common = 0
-        while common < shortest - 1 and all(q[common] == seqs[0][common] for q in seqs):
-            common += 1
+        common = shared_length(seqs)
         self._check_context(max(len(q) for q in seqs), GenerationParams(max_tokens=1))
         cached = 0
         if reuse:

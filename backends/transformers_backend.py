@@ -61,6 +61,7 @@ from .base import (
     GenerationParams,
     Message,
     complete_validated,
+    shared_length,
 )
 from .config import ModelConfig, cache_dir, resolve_weights
 from .constraints import Constraint
@@ -419,10 +420,7 @@ class TransformersBackend:
         head = self.render(list(messages)) + prefix
         seqs = [list(self.tokenizer(head + c, add_special_tokens=True)["input_ids"])
                 for c in candidates]
-        shortest = min(len(q) for q in seqs)
-        common = 0
-        while common < shortest - 1 and all(q[common] == seqs[0][common] for q in seqs):
-            common += 1
+        common = shared_length(seqs)
         self._check_context(max(len(q) for q in seqs), GenerationParams(max_tokens=1))
         out: list[list[float]] = []
         cached = 0
