@@ -41,9 +41,11 @@ from cogagent.learn.decide import (
     grouped,
     messages_for,
 )
-from cogagent.learn.decision_set import DEFAULT_SET, handwritten, item_request, load_items
+from cogagent.learn.decision_set import handwritten, item_request, load_items
 from cogagent.learn.selection import build_options
 
+DEFAULT_SET = Path(__file__).resolve().parent / "data" / "decisions.jsonl"
+"""Where make_decisions.py writes the set."""
 FAMILIES = ("explore", "find", "place", "slice", "clear")
 MEMORY = handwritten()
 """The reference rules an item's agent holds (its options come from their families)."""

@@ -4,6 +4,7 @@ in the ledger, a backend that cannot score falls back to `option` with a note, a
 [decide] table of a model config is read and checked."""
 
 import random
+from pathlib import Path
 
 import pytest
 from cogagent.backends import Completion, ConfigError, TokenLedger
@@ -18,9 +19,11 @@ from cogagent.learn.decide import (
     choose_action,
     option_kind,
 )
-from cogagent.learn.decision_set import DEFAULT_SET, item_request, load_items
+from cogagent.learn.decision_set import item_request, load_items
 from cogagent.learn.selection import build_options
 from cogagent.productions.base import DONE, QUIT, SUBTASK_PREFIX
+
+DECISION_SET = Path(__file__).resolve().parents[1] / "benchmarks" / "data" / "decisions.jsonl"
 
 EXPLORE = SUBTASK_PREFIX + "explore a/an <receptacle>"
 
@@ -60,7 +63,7 @@ def preferences(free, prefix, cand):
 
 @pytest.fixture(scope="module")
 def items():
-    return load_items(DEFAULT_SET)
+    return load_items(DECISION_SET)
 
 
 def _explore_item(items):

@@ -4,12 +4,12 @@ from any model), it covers what the benchmark reports on, and the two option def
 exposed stay fixed."""
 
 from collections import Counter
+from pathlib import Path
 
 import pytest
 
 from cogagent.engine.agent import Agent, DecisionRequest
 from cogagent.learn.decision_set import (
-    DEFAULT_SET,
     handwritten,
     item_request,
     label,
@@ -19,10 +19,13 @@ from cogagent.learn.selection import build_options
 from cogagent.productions.base import DONE, QUIT, SUBTASK_PREFIX
 from cogagent.sim.kitchen import KitchenSim
 
+DECISION_SET = Path(__file__).resolve().parents[1] / "benchmarks" / "data" / "decisions.jsonl"
+"""The set benchmarks/make_decisions.py writes (data of the source checkout, not installed)."""
+
 
 @pytest.fixture(scope="module")
 def items():
-    return load_items(DEFAULT_SET)
+    return load_items(DECISION_SET)
 
 
 def test_every_label_is_the_reference_policys(items):

@@ -15,6 +15,7 @@ import hashlib
 import json
 import multiprocessing
 import os
+import sys
 import threading
 import time
 import traceback
@@ -309,6 +310,30 @@ def run_episodes(specs: Sequence[EpisodeSpec], settings: EvalSettings, *, worker
     return [done[k] for k in keys]
 
 
+def _ray_task() -> Callable[[dict[str, Any], dict[str, Any]], dict]:
+    """The function a Ray worker runs: `_work`, imported where this process imports it.
+
+    Ray puts the driver's working directory first on its workers' sys.path. From a source
+    checkout that directory holds `cogagent/` without `cogagent.backends` (which exists only
+    installed, through setuptools' package-dir), so the workers failed with "No module named
+    'cogagent.backends'". The closure below is pickled by value (cloudpickle pickles a
+    nested function so), drops that directory unless this process imports from it too, and
+    only then imports cogagent."""
+    ours = {os.path.abspath(p or os.curdir) for p in sys.path}
+    added = [d for d in (os.path.abspath(os.curdir),) if d not in ours]
+
+    def work(spec_d: dict[str, Any], settings_d: dict[str, Any]) -> dict:
+        import os as _os
+        import sys as _sys
+
+        _sys.path[:] = [p for p in _sys.path if _os.path.abspath(p or _os.curdir) not in added]
+        from cogagent.evaluation.execute import _work as run
+
+        return run(spec_d, settings_d)
+
+    return work
+
+
 def _ray_records(todo: Sequence[EpisodeSpec], settings: EvalSettings, workers: int,
                  address: str | None) -> Iterator[dict]:
     """Each episode as a Ray task (one CPU each), its record as it finishes. The tasks
@@ -325,7 +350,7 @@ def _ray_records(todo: Sequence[EpisodeSpec], settings: EvalSettings, workers: i
         else:
             ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False)
     try:
-        task = ray.remote(num_cpus=1, max_retries=0)(_work)
+        task = ray.remote(num_cpus=1, max_retries=0)(_ray_task())
         sd = asdict(settings)
         pending = [task.remote(s.to_dict(), sd) for s in todo]
         try:

@@ -146,9 +146,6 @@ def load_items(path: str | Path, quick: bool = False) -> list[dict[str, Any]]:
     return [i for i in items if i.get("quick")] if quick else items
 
 
-DEFAULT_SET = Path(__file__).resolve().parents[2] / "benchmarks" / "data" / "decisions.jsonl"
-"""Where benchmarks/make_decisions.py writes the set (a source checkout)."""
-
-__all__ = ["DEFAULT_SET", "DONE", "FAMILY_NAMES", "QUIT", "SUBTASK_PREFIX", "capture",
+__all__ = ["DONE", "FAMILY_NAMES", "QUIT", "SUBTASK_PREFIX", "capture",
            "item_request", "kind_of", "label", "load_items", "reference_actions",
            "same_option", "short_family"]
