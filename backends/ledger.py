@@ -19,7 +19,7 @@ from .config import ModelConfig
 from .constraints import Constraint
 
 PURPOSES = ("action_selection", "rule_description", "rule_code", "revision", "critic",
-            "oracle", "baseline_action", "check", "other")
+            "oracle", "baseline_action", "check", "goal", "other")
 
 
 @dataclass

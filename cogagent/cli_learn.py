@@ -26,6 +26,10 @@ from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
 @click.option("--rule-writer", type=click.Choice(["llm", "induce"]), default=None,
               help="Who writes a rule from a decision: the model (the paper's two steps) or "
               "induction from the decisions [default: induce with --teacher, else llm].")
+@click.option("--goal-rules/--no-goal-rules", default=None,
+              help="The model states each family's goal condition once; the done and quit "
+              "rules are built from it, and the model is no longer offered done or quit "
+              "[default: on with --rule-writer induce and a model deciding].")
 @click.option("--out", required=True, help="Output folder; an existing one is resumed.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--budget", type=click.Choice(list(BUDGETS)), default=DEFAULT_BUDGET,
@@ -47,7 +51,7 @@ from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
               help="Also record every model call to this JSONL file (for the replay backend).")
 @click.option("--decide", default=None, help=DECIDE_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def bootstrap(curriculum_file, scene, model, teacher, rule_writer, out, seed, budget,
+def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, out, seed, budget,
               max_attempts, max_steps, section_scale, max_revisions, no_critic, record,
               decide, as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum.
@@ -84,7 +88,8 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, out, seed, bu
             out, model=backend, teacher=teacher, rule_writer=rule_writer, budget=budget,
             scene=scene, curriculum=curriculum_file, seed=seed, max_attempts=max_attempts,
             max_steps=max_steps, max_revisions=max_revisions, section_scale=section_scale,
-            critic=not no_critic, progress=watch.line, watch=watch).to_dict()
+            critic=not no_critic, goal_rules=goal_rules, progress=watch.line,
+            watch=watch).to_dict()
     except (BootstrapError, SceneError, BackendError) as e:
         raise click.ClickException(str(e)) from None
     except KeyboardInterrupt:

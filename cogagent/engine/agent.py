@@ -91,6 +91,9 @@ class EpisodeResult:
     success: bool | None = None
     """The goal checker's verdict, filled in by the caller (the agent never sees it)."""
     detail: str = ""
+    knowledge: EnvironmentKnowledge | None = field(default=None, repr=False, compare=False)
+    """What the agent knew when the episode ended (the learner judges its goal rules on
+    it); not part of the summary."""
 
     def summary(self) -> dict[str, Any]:
         return {"task": self.task, "success": self.success, "ended_by": self.ended_by,
@@ -170,6 +173,7 @@ class Agent:
                 break
         result.seconds = time.monotonic() - t0
         result.trace = list(self.history)
+        result.knowledge = self.env_knowledge
         return result
 
     def _step(self, env: Environment, result: EpisodeResult) -> bool:

@@ -34,6 +34,7 @@ from typing import Any
 from ..atomic import remove_stale_temps, write_json, write_text
 from ..backends import Backend, TokenLedger
 from ..engine.episode import run_episode
+from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
 from ..productions.memory import ProceduralMemory
 from ..sim.families import family_of
@@ -43,6 +44,7 @@ from ..userfile import read_json
 from .caller import ModelCaller
 from .critic import critique_family
 from .curriculum import fill_family, load_descriptions
+from .ending import GoalLearner, load_goals
 from .history import DecisionHistory
 from .induce import Inducer
 from .log import RunLog
@@ -81,6 +83,9 @@ class Settings:
     """`llm` (the paper's two steps) or `induce` (rules built from the decisions)."""
     teacher: str = ""
     """A rules folder or shipped set that decides instead of the model ("" = the model)."""
+    goal_rules: bool = False
+    """Each family's done and quit rules from a goal condition the model states
+    (learn.ending); the model is then not offered done or quit for the family."""
 
     def check(self) -> None:
         """A BootstrapError for budgets that cannot work: zero attempts would mark every
@@ -99,6 +104,8 @@ class Settings:
                  "seed": self.seed}
         if self.teacher or self.rule_writer != "llm":  # folders made before keep resuming
             ident.update(teacher=self.teacher, rule_writer=self.rule_writer)
+        if self.goal_rules:
+            ident["goal_rules"] = True
         return ident
 
 
@@ -182,6 +189,8 @@ class Bootstrap:
             self.call.watch = self.watch
         if self.call is None and not settings.teacher:
             raise BootstrapError("a bootstrap needs a model or a rules teacher (--teacher)")
+        if self.call is None and settings.goal_rules:
+            raise BootstrapError("goal rules are stated by a model; give one (--model)")
         if self.call is None and settings.rule_writer == "llm":
             raise BootstrapError("the llm rule writer needs a model; with a teacher and no "
                                  "model use --rule-writer induce")
@@ -196,6 +205,9 @@ class Bootstrap:
         self.inducer = (Inducer(self.memory, settings.curriculum, self.out / "induced.json")
                         if settings.rule_writer == "induce" else None)
         self.end_conditions: dict[str, str] = dict(self.state.get("end_conditions", {}))
+        self.goals = (GoalLearner(self.call, self.memory, self.world, settings.descriptions,
+                                  load_goals(self.state.get("goals")))
+                      if settings.goal_rules and self.call is not None else None)
 
     # ------------------------------------------------------------ checkpoint
     def _load_state(self) -> dict[str, Any]:
@@ -254,6 +266,8 @@ class Bootstrap:
 
     def _save_state(self) -> None:
         self.state["end_conditions"] = self.end_conditions
+        if self.goals is not None:
+            self.state["goals"] = {f: g.to_dict() for f, g in self.goals.goals.items()}
         self.memory.save_utilities()
         self.world.save()  # written even when no fact was asked (the folder's layout)
         self.state["learned"] = self._learned()
@@ -306,11 +320,16 @@ class Bootstrap:
                  else len(done) + 1)
         for attempt in range(first, s.max_attempts + 1):
             seed = episode_seed(s.seed, fi, attempt)
-            self.env.reset(s.scene, seed)
+            obs = self.env.reset(s.scene, seed)
             absent = absent_attempt(family, attempt)
             task = fill_family(family, self.env.world_state(), random.Random(seed),
                                absent=absent)
             self._task = task
+            if self.goals is not None:
+                start = EnvironmentKnowledge()
+                start.update(obs)
+                self.goals.before_episode(family, task, start)
+                source.endings = self.goals.ending_families()
             if self.call is not None:
                 self.call.take_usage()  # an episode's token counts start from zero
             before = len(self.memory)
@@ -323,6 +342,11 @@ class Bootstrap:
                              max_steps=s.max_steps, learn_utilities=True,
                              end_conditions=self.end_conditions,
                              on_step=lambda r, a=attempt, t=task: self._on_step(family, a, t, r))
+            if self.goals is not None:
+                self.goals.after_episode(family, task, ep.ended_by,
+                                         ep.trace[-1].production if ep.trace else None,
+                                         ep.success, ep.knowledge)
+                source.endings = self.goals.ending_families()
             rec = EpisodeRecord(family=family, attempt=attempt, task=task,
                                 ended_by=ep.ended_by, steps=ep.steps, **ep.usage.to_record(),
                                 seconds=round(ep.seconds, 2), success=ep.success,

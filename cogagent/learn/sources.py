@@ -20,8 +20,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from copy import deepcopy
+from dataclasses import replace
 
 from ..engine.agent import Decision, DecisionRequest
+from ..productions.base import DONE, QUIT
 from .caller import ModelCaller
 from .curriculum import load_descriptions
 from .decide import choose_action, configured
@@ -80,6 +82,9 @@ class LearningSource:
                                              else "teacher")
         self.history = history if history is not None else DecisionHistory()
         self.inducer = inducer
+        self.endings: set[str] = set()
+        """Families whose done and quit come from their goal rules (learn.ending): the
+        model is not offered done or quit for their tasks."""
         self.outcomes: list[str] = []
         self._made: list[tuple[object, DecisionRecord]] = []
         """This episode's recorded decisions, with the agent that asked (its history says
@@ -103,6 +108,9 @@ class LearningSource:
             option, purpose, acceptable = got
         else:
             assert self.call is not None
+            if curriculum_family(request.situation.task, self.families) in self.endings:
+                request = replace(request, options=[o for o in request.options
+                                                    if o not in (DONE, QUIT)])
             choice = choose_action(self.call, request, _history(request), self.end_conditions,
                                    self.descriptions, configured(self.call), scale=self.scale)
             if choice is None:

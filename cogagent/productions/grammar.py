@@ -139,3 +139,12 @@ def rule_reply_grammar(sections: list[tuple[str, int]], family: str, families: l
     body += [_lit("[Rule]\n"), "rule", _lit("\n[End]")]
     start = ("start: " if upper else "root ::= ") + " ".join(body)
     return "\n".join([start, *terms]) + "\n" + rule
+
+
+def conditions_grammar(*, form: str) -> str:
+    """`IF <condition>` then `AND <condition>` lines, nothing else: a goal condition
+    (learn.ending), in the rule language's own condition syntax."""
+    text = rule_grammar("goal", [], form=form)
+    head = "start:" if form == "lark" else "root ::="
+    return "\n".join(f"{head} conditions" if ln.startswith(head) else ln
+                     for ln in text.splitlines()) + "\n"

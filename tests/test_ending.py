@@ -1,0 +1,162 @@
+"""Ending rules from a goal condition the model states (learn.ending, issue 15 part 3):
+the done rule and the quit rule it implies, the checks that reject a wrong goal, and a
+bootstrap that learns them from a scripted reply."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from cogagent.backends import TokenLedger
+from learn_helpers import kitchen_situation
+from scripted import ScriptedBackend
+
+from cogagent.knowledge.environment import EnvironmentKnowledge
+from cogagent.knowledge.world import WorldKnowledge
+from cogagent.learn.bootstrap import Bootstrap, Settings
+from cogagent.learn.caller import ModelCaller
+from cogagent.learn.curriculum import load_descriptions
+from cogagent.learn.ending import (
+    GoalLearner,
+    goal_constraint,
+    goal_rule,
+    holds,
+    load_goals,
+    quit_rules,
+)
+from cogagent.productions.base import DONE, QUIT
+from cogagent.productions.memory import ProceduralMemory
+from cogagent.productions.rule_lang import RuleError
+from cogagent.sim.kitchen import KitchenSim
+
+FIND = "find a/an <object>"
+SLICE = "slice a/an <object>"
+FIND_GOAL = "IF is_a(<o>, <object>)\nAND in_gripper_or_view(<o>)\n"
+
+
+def start_knowledge(seed: int = 0) -> EnvironmentKnowledge:
+    k = EnvironmentKnowledge()
+    k.update(KitchenSim().reset("train_kitchen", seed))
+    return k
+
+
+def learner(replies, memory=None):
+    backend = ScriptedBackend(replies)
+    call = ModelCaller(backend, TokenLedger())
+    return GoalLearner(call, memory or ProceduralMemory(), WorldKnowledge(),
+                       load_descriptions(), {}), backend
+
+
+def test_a_goal_condition_becomes_a_done_rule_and_a_quit_rule():
+    memory = ProceduralMemory()
+    goal = goal_rule(FIND_GOAL, FIND, "find_goal")
+    assert goal.rule.action == DONE and goal.family == FIND
+    (quit_,) = quit_rules(goal, FIND, memory)
+    assert quit_.rule.action == QUIT
+    assert [c.text() for c in quit_.rule.conditions] == [
+        "NOT is_a(<x>, <object>)", "NOT (receptacle(<r>) AND NOT explored(<r>))"]
+    # a slot that names the very thing (explore's receptacle) has nowhere else to be
+    explore = goal_rule("IF fully_explored(<receptacle>)", "explore a/an <receptacle>", "e")
+    assert quit_rules(explore, "explore a/an <receptacle>", memory) == []
+
+
+def test_the_done_rule_holds_where_the_target_is_in_view():
+    _env, _agent, sit, _apple, _counter = kitchen_situation("find a/an apple")
+    goal = goal_rule(FIND_GOAL, FIND, "find_goal")
+    assert holds(goal, "find a/an apple", sit.env, WorldKnowledge())
+    assert not holds(goal, "find a/an mug", sit.env, WorldKnowledge())
+
+
+@pytest.mark.parametrize("reply, problem", [
+    ("IF is_a(Apple_1a2b3c4d, <object>)", "id"),
+    ("is_a(<o>, <object>)", "IF"),
+    ("IF sliced(<o>)\nAND is_a(<o>, <kind>)", "names <object>"),
+    ("IF cut(<o>)\nAND is_a(<o>, <object>)", "cut"),
+])
+def test_a_goal_that_names_an_id_or_does_not_compile_is_refused(reply, problem):
+    with pytest.raises(RuleError) as e:
+        goal_rule(reply, SLICE, "slice_goal")
+    assert problem in str(e.value)
+    assert goal_constraint(SLICE).validate(reply) is not None
+
+
+def test_a_goal_true_at_the_start_is_asked_again_with_the_counter_example():
+    early = "IF NOT (is_a(<o>, <object>) AND sliced(<o>))\n"  # nothing is sliced yet
+    gl, backend = learner([early, FIND_GOAL])
+    gl.before_episode(FIND, "find a/an apple", start_knowledge())
+    g = gl.goals[FIND]
+    assert g.condition == FIND_GOAL.strip() and g.asks == 2
+    assert "true at the start" in g.tried[0]["why"]
+    second = backend.prompts[1][-1].content
+    assert "Not this, which was wrong (true at the start of 'find a/an apple'" in second
+    assert early in second
+    assert [gl.memory.productions[n].rule.action for n in g.rules] == [DONE, QUIT]
+    assert gl.memory.productions[g.rules[0]].provenance["source"] == "goal"
+    assert gl.ending_families() == {FIND}
+
+
+def test_the_asks_are_bounded():
+    gl, _ = learner(["IF NOT (is_a(<o>, <object>) AND sliced(<o>))\n"] * 5)
+    gl.before_episode(FIND, "find a/an apple", start_knowledge())
+    g = gl.goals[FIND]
+    assert g.asks == 3 and not g.condition and not gl.memory.productions
+    gl.before_episode(FIND, "find a/an apple", start_knowledge())  # no more asks
+    assert g.asks == 3
+
+
+def test_a_goal_that_ended_an_episode_short_of_its_goal_is_removed():
+    # slicing's goal stated as "an apple is in view" holds before anything is sliced
+    gl, _ = learner(["IF is_a(<o>, <object>)\nAND in_gripper_or_view(<o>)\n"])
+    gl.before_episode(SLICE, "slice a/an mug", start_knowledge())
+    g = gl.goals[SLICE]
+    assert g.condition
+    done_rule = g.rules[0]
+    gl.after_episode(SLICE, "slice a/an apple", "done", done_rule, False, None)
+    assert not g.condition and not gl.memory.productions
+    assert "where the goal was not reached" in g.tried[-1]["why"]
+    assert gl.ending_families() == set()
+
+
+def test_a_goal_false_where_the_episode_ended_well_is_removed():
+    _env, _agent, sit, _apple, _counter = kitchen_situation("find a/an apple")
+    gl, _ = learner(["IF is_a(<o>, <object>)\nAND holding(<o>)\n"])
+    gl.before_episode(FIND, "find a/an apple", start_knowledge())
+    assert gl.goals[FIND].condition
+    # the episode ended `done` (another rule's) with the apple in view, not held
+    gl.after_episode(FIND, "find a/an apple", "done", "find_other", True, sit.env)
+    assert not gl.goals[FIND].condition
+    assert "false where" in gl.goals[FIND].tried[-1]["why"]
+
+
+def test_the_checkpoint_form_round_trips():
+    gl, _ = learner([FIND_GOAL])
+    gl.before_episode(FIND, "find a/an apple", start_knowledge())
+    again = load_goals(json.loads(json.dumps({f: g.to_dict() for f, g in gl.goals.items()})))
+    assert again == gl.goals
+    assert load_goals(["not", "a", "dict"]) == {}
+
+
+def test_a_bootstrap_learns_the_ending_rules_from_one_reply_per_family(tmp_path):
+    """The rules teacher decides the steps; the scripted model states each goal once."""
+    explore = "explore a/an <receptacle>"
+    s = Settings(scene="train_kitchen", curriculum=[explore, FIND], seed=0, max_attempts=3,
+                 rule_writer="induce", teacher="handwritten", goal_rules=True, critic=False)
+    backend = ScriptedBackend(["IF fully_explored(<receptacle>)\n", FIND_GOAL])
+    Bootstrap(tmp_path, backend, s).run()
+    assert len(backend.prompts) == 2
+    memory = ProceduralMemory.load(tmp_path)
+    by_source = {p.name: p.provenance["source"] for p in memory}
+    assert by_source["find_goal"] == "goal" and by_source["find_quit_no_object"] == "goal"
+    assert by_source["explore_goal"] == "goal"
+    state = json.loads((tmp_path / "state.json").read_text())
+    assert state["goals"][FIND]["condition"] == FIND_GOAL.strip()
+    finds = [e for e in state["episodes"] if e["family"] == FIND]
+    assert [e["success"] for e in finds] == [True, True, True]
+    assert finds[2]["ended_by"] == "quit"  # the third attempt's target is absent
+    steps = [json.loads(x) for x in
+             (tmp_path / "logs" / "steps.jsonl").read_text().splitlines()]
+    ended = {(e["attempt"], e["production"]) for e in steps
+             if e["family"] == FIND and ">" not in e["stack"] and e["action"] in (DONE, QUIT)}
+    assert (2, "find_goal") in ended and (3, "find_quit_no_object") in ended
+    ledger = [json.loads(x) for x in (tmp_path / "ledger.jsonl").read_text().splitlines()]
+    assert [e["purpose"] for e in ledger] == ["goal", "goal"]
