@@ -27,7 +27,8 @@ def _load_memory(rules: str | None) -> ProceduralMemory:
         raise click.ClickException(str(e)) from None
     for f in memory.skipped_python:
         click.echo(f"note: {f} not loaded: Python rules are code, run only by `cogagent "
-                   "run/eval --allow-python`", err=True)
+                   "run/eval` with --allow-python or the folder in the user's allow-python "
+                   "file", err=True)
     return memory
 
 
@@ -90,7 +91,8 @@ def _unknown_ids(task: str, scene: str) -> list[str]:
               "sections, option or score[:sum|mean|pmi[:paper|compact]] [default: the model "
               "config's [decide]].")
 @click.option("--allow-python", is_flag=True, help="Run the rules folder's Python rules "
-              "(python/*.py): code, so only for a folder you trust.")
+              "(python/*.py): code, so only for a folder you trust (or list the folder in "
+              "~/.config/cogagent/allow-python, one absolute path a line).")
 @click.option("--seed", type=int, default=None, help="Shuffle where small objects start.")
 @click.option("--max-steps", type=click.IntRange(min=1), default=100, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON summary at the end.")

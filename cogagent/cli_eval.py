@@ -81,7 +81,8 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
               help="Shuffles per target (kitchen). The paper's protocol is 3.")
 @click.option("--max-steps", type=click.IntRange(min=1), default=150, show_default=True)
 @click.option("--allow-python", is_flag=True, help="Run the rules folder's Python rules "
-              "(python/*.py): code, so only for a folder you trust.")
+              "(python/*.py): code, so only for a folder you trust (or list the folder in "
+              "~/.config/cogagent/allow-python, one absolute path a line).")
 @click.option("--json", "as_json", is_flag=True, help="Print results.json to standard output.")
 def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: bool,
              scene: str, out_dir: str, agents: str | None, workers: int, executor: str,

@@ -14,19 +14,33 @@ class UserFileError(ValueError):
     """A file the user gave cannot be used; the message names it and says why."""
 
 
+def _plain_file(p: Path, what: str) -> None:
+    if not p.exists():
+        broken = " (a broken or looping symbolic link)" if p.is_symlink() else ""
+        raise UserFileError(f"{p}: no such {what}{broken}")
+    if not p.is_file():
+        raise UserFileError(f"{p}: a {what} must be a plain file")
+
+
 def read_text(path: str | Path, what: str = "file") -> str:
     """The UTF-8 text of a plain file (not a folder, FIFO or device)."""
     p = Path(path)
     try:
-        if not p.exists():
-            broken = " (a broken or looping symbolic link)" if p.is_symlink() else ""
-            raise UserFileError(f"{p}: no such {what}{broken}")
-        if not p.is_file():
-            raise UserFileError(f"{p}: a {what} must be a plain file")
+        _plain_file(p, what)
         return p.read_text(encoding="utf-8")
     except UnicodeDecodeError as e:
         raise UserFileError(f"{p}: cannot read {what}: not UTF-8 text (byte {e.start})") from None
     except OSError as e:  # unreadable, a symlink loop, ...
+        raise UserFileError(f"{p}: cannot read {what}: {e.strerror or e}") from None
+
+
+def read_bytes(path: str | Path, what: str = "file") -> bytes:
+    """The bytes of a plain file (not a folder, FIFO or device)."""
+    p = Path(path)
+    try:
+        _plain_file(p, what)
+        return p.read_bytes()
+    except OSError as e:
         raise UserFileError(f"{p}: cannot read {what}: {e.strerror or e}") from None
 
 

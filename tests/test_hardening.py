@@ -87,6 +87,56 @@ def test_running_rules_with_python_is_refused_unless_asked(tmp_path):
     assert pwned.exists() and json.loads(out)["ended_by"] == "quit"  # the Python rule ran
 
 
+def allow_python(tmp: Path, monkeypatch, *lines: str) -> Path:
+    """The user's allow-python file (under a config folder of this test's own)."""
+    f = tmp / "config" / "cogagent" / "allow-python"
+    f.parent.mkdir(parents=True)
+    f.write_text("".join(line + "\n" for line in lines))
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp / "config"))
+    return f
+
+
+def test_a_folder_the_user_lists_runs_its_python_without_the_flag(tmp_path, monkeypatch):
+    pwned = tmp_path / "PWNED"
+    d = python_folder(tmp_path, pwned)
+    link = tmp_path / "link"
+    link.symlink_to(d)
+    allow_python(tmp_path, monkeypatch, "# folders whose Python rules I trust", str(link))
+    code, out = invoke(["rules", "show", str(d)])  # showing never runs it, trusted or not
+    assert code == 0 and "py_give_up" not in out and not pwned.exists()
+    code, out = invoke(["run", "find a/an egg", "--rules", str(d), "--json"])
+    assert code == 3 and json.loads(out)["ended_by"] == "quit" and pwned.exists()
+    pwned.unlink()
+    code, out = invoke(["eval", "--rules", str(d), "--out", str(tmp_path / "ev"),
+                        "--tasks", "find", "--trials", "1", "--json"])
+    assert code == 0 and pwned.exists(), out
+    from cogagent.evaluation.api import EvalRequest, plan
+
+    # The workers are told to run it (a worker on another machine has no allow-python file)
+    settings = plan(EvalRequest(out=str(tmp_path / "ev2"), rules=str(d), tasks=["find"]),
+                    log=lambda m: None)[1]
+    assert settings.python == "run"
+
+
+def test_a_folder_cannot_opt_itself_in(tmp_path, monkeypatch):
+    """The allow-python file is read from the user's config folder only: the same file
+    inside the rules folder, or a listed folder around or beside it, opts nothing in."""
+    pwned = tmp_path / "PWNED"
+    d = python_folder(tmp_path, pwned)
+    for inside in ("allow-python", "cogagent/allow-python", ".config/cogagent/allow-python"):
+        (d / inside).parent.mkdir(parents=True, exist_ok=True)
+        (d / inside).write_text(f"{d}\n")
+    sibling = tmp_path / "downloaded2"
+    sibling.mkdir()
+    f = allow_python(tmp_path, monkeypatch, str(tmp_path), str(sibling), str(d / "python"))
+    last = assert_one_line_error(["run", "find a/an egg", "--rules", str(d)])
+    assert "--allow-python" in last and f"adding the line '{d}' to {f}" in last
+    assert not pwned.exists()
+    f.write_text("downloaded\n")  # relative: which folder it means depends on the cwd
+    last = assert_one_line_error(["run", "find a/an egg", "--rules", str(d)])
+    assert last == f"Error: {f}: line 1: 'downloaded' must be an absolute path of a rules folder"
+
+
 # --------------------------------------------------------------------- the corpus
 def rules_folder(tmp: Path, files: dict[str, str | bytes]) -> Path:
     d = tmp / "r"
@@ -216,6 +266,76 @@ def test_a_bad_kitchen_file_is_one_error_line_for_every_command(case, tmp_path):
     for args in scene_commands(p, tmp_path):
         last = assert_one_line_error(args)
         assert str(p) in last
+
+
+@pytest.fixture(scope="module")
+def tw_game(tmp_path_factory) -> Path:
+    """A real TextWorld game (its .z8 and the .json beside it), for spoiling copies of."""
+    pytest.importorskip("textworld")
+    from cogagent.sim.tw_games import make_game
+
+    return make_game("--recipe 2 --take 2 --open --cut --go 1", 1,
+                     tmp_path_factory.mktemp("tw"))
+
+
+def _game(z8: Callable[[bytes], bytes] | None = None, meta: bytes | None = b"",
+          folder: bool = False) -> Callable[[Path, Path], Path]:
+    """A copy of the game in its own folder, its story file spoilt by `z8`, its metadata
+    replaced by `meta` (None: no metadata file); `folder`: the game is a folder."""
+    def make(tmp: Path, game: Path) -> Path:
+        p = tmp / "games" / "g.z8"
+        p.parent.mkdir()
+        if folder:
+            p.mkdir()
+        else:
+            p.write_bytes(z8(game.read_bytes()) if z8 else game.read_bytes())
+        if meta is not None:
+            p.with_suffix(".json").write_bytes(
+                meta or game.with_suffix(".json").read_bytes())
+        return p
+    return make
+
+
+def _flip(data: bytes) -> bytes:
+    return data[:5000] + bytes(b ^ 0xFF for b in data[5000:5010]) + data[5010:]
+
+
+BAD_GAMES: dict[str, Callable[[Path, Path], Path]] = {
+    "a truncated story file": _game(lambda b: b[:20_000]),
+    "a story file cut in its header": _game(lambda b: b[:40]),
+    "garbage for a story file": _game(lambda b: b"garbage\n" * 100),
+    "an empty story file": _game(lambda b: b""),
+    "a story file corrupt inside": _game(_flip),
+    "no metadata beside it": _game(meta=None),
+    "truncated metadata": _game(meta=b'{"version": 1, "KB": {"logi'),
+    "metadata a JSON list": _game(meta=b"[]"),
+    "metadata of no game": _game(meta=b'{"version": 1}'),
+    "a folder named g.z8": _game(folder=True),
+}
+
+
+@pytest.mark.parametrize("case", BAD_GAMES)
+def test_a_bad_textworld_game_is_one_error_line_naming_it(case, tw_game, tmp_path):
+    p = BAD_GAMES[case](tmp_path, tw_game)
+    for args in (["run", "find a/an apple", "--env", "textworld", "--game", str(p)],
+                 ["eval", "--env", "textworld", "--games", str(p.parent), "--out",
+                  str(tmp_path / "ev")]):
+        last = assert_one_line_error(args)
+        assert str(p) in last or str(p.with_suffix(".json")) in last, last
+    assert not (tmp_path / "ev" / "episodes").exists()
+
+
+def test_a_truncated_game_never_reaches_the_interpreter(tw_game, tmp_path):
+    """Frotz (under TextWorld) ends the whole process on a story file it cannot read,
+    printing "Fatal error: Story file read error" and naming no file: as a user's shell
+    runs it, the command says which file instead."""
+    p = BAD_GAMES["a truncated story file"](tmp_path, tw_game)
+    r = cogagent("run", "find a/an apple", "--env", "textworld", "--game", str(p))
+    assert r.returncode == 1 and "Fatal error" not in r.stderr
+    assert r.stderr.strip().splitlines() == [
+        f"Error: {p}: truncated: its header says "
+        f"{int.from_bytes(tw_game.read_bytes()[0x1A:0x1C], 'big') * 8} bytes, the file has "
+        "20000"]
 
 
 def replay_config(tmp: Path, **options: object) -> Path:

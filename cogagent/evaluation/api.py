@@ -180,7 +180,7 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
             rules_path = ruleset_path(req.rules).resolve()
         except FileNotFoundError as e:
             raise EvalError(str(e)) from None
-        _check_rules(rules_path, python)
+        python = _check_rules(rules_path, python)
     fams = {"families": list(req.tasks)} if req.tasks else {}
     scene_used: str | None
     if req.env == "textworld":
@@ -225,17 +225,23 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
     return specs, settings, meta
 
 
-def _check_rules(rules_path: Path, python: str) -> None:
+def _check_rules(rules_path: Path, python: str) -> str:
     """Load the rules once before any episode: a folder that cannot be loaded stops the
-    evaluation with its error, instead of scoring every episode as a failure."""
-    from ..productions.memory import load_ruleset
+    evaluation with its error, instead of scoring every episode as a failure. Returns
+    what the episodes do with its Python rules: "run" where the user trusts the folder
+    (its allow-python file, read here, on the machine the user started), so that workers
+    elsewhere need no copy of that file."""
+    from ..productions.memory import load_ruleset, python_trusted
     from ..productions.rule_lang import RuleError
     from ..userfile import UserFileError
 
     try:
+        if python == "refuse" and python_trusted(rules_path):
+            python = "run"
         load_ruleset(rules_path, python=python)
     except (UserFileError, RuleError, FileNotFoundError) as e:
         raise EvalError(str(e)) from None
+    return python
 
 
 def evaluate(req: EvalRequest, progress: ProgressFn | None = None,

@@ -4,8 +4,9 @@ Layout of a rules folder:
     rules/<name>.rule     one rule in the rule language per file (hand-written files may
                           hold several)
     python/<file>.py      rules written by people as Python Production classes: code, run
-                          on load only when the user asks (`--allow-python`); the
-                          learner never writes these
+                          on load only when the user asks (`--allow-python`, or the
+                          folder listed in the user's own ALLOW_PYTHON_FILE, never in
+                          the folder); the learner never writes these
     utilities.json        name -> {"utility": U, "count": N, "provenance": {...}}
 Writes are atomic, so an interrupted run leaves the last complete state.
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 import importlib.util
 import inspect
 import math
+import os
 import re
 from collections.abc import Iterable
 from pathlib import Path
@@ -128,9 +130,9 @@ class ProceduralMemory:
         """The rules of a rules folder. A RulesFolderError names the file and the problem.
 
         `python` says what to do with Python rule files (`python/*.py`), which are code:
-        "refuse" them (an error saying how to opt in), "skip" them (listed in
-        `skipped_python`; for commands that only show rules), or "run" them (the user
-        asked with --allow-python)."""
+        "refuse" them (an error saying how to opt in) unless the user trusts this folder
+        (`python_trusted`), "skip" them (listed in `skipped_python`; for commands that
+        only show rules), or "run" them (the user asked with --allow-python)."""
         if python not in PYTHON_CHOICES:
             raise ValueError(f"python must be one of {PYTHON_CHOICES}, got {python!r}")
         root = Path(path)
@@ -146,10 +148,15 @@ class ProceduralMemory:
                 _add(mem, p, f)
         py_files = sorted((root / "python").glob("*.py")) if (root / "python").is_dir() else []
         if py_files and python == "refuse":
-            raise RulesFolderError(
-                f"{root / 'python'} holds Python rules ({', '.join(f.name for f in py_files)})"
-                f", code that runs when loaded; run it only if you trust this folder, by "
-                f"passing --allow-python (cogagent run, cogagent eval)")
+            if not python_trusted(root):
+                raise RulesFolderError(
+                    f"{root / 'python'} holds Python rules "
+                    f"({', '.join(f.name for f in py_files)}), code that runs when loaded; "
+                    f"run it only if you trust this folder, by passing --allow-python "
+                    f"(cogagent run, cogagent eval) or by adding the line "
+                    f"{str(root.resolve())!r} to "
+                    f"{allow_python_file() or '~/.config/' + ALLOW_PYTHON_FILE}")
+            python = "run"
         if python == "run":
             for f in py_files:
                 for p in load_python_rules(f):
@@ -164,6 +171,41 @@ class ProceduralMemory:
 
 
 PYTHON_CHOICES = ("refuse", "skip", "run")
+
+ALLOW_PYTHON_FILE = "cogagent/allow-python"
+"""Under the user's config folder ($XDG_CONFIG_HOME, else ~/.config): the rules folders
+whose Python rules the user trusts, one absolute path a line (a line starting with `#`
+is a comment). The opt-in lives with the user, never in a rules folder: a downloaded
+folder cannot opt itself in."""
+
+
+def allow_python_file() -> Path | None:
+    """The user's allow-python file; None where the user has no home folder."""
+    try:
+        base = os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config"
+    except (KeyError, RuntimeError):
+        return None
+    return Path(base) / ALLOW_PYTHON_FILE
+
+
+def python_trusted(root: Path) -> bool:
+    """Whether the user's allow-python file lists the folder `root` (the same folder
+    after symbolic links are resolved; not a folder inside or around it)."""
+    f = allow_python_file()
+    if f is None or not f.exists():
+        return False
+    target = root.resolve()
+    for n, line in enumerate(read_text(f, "allow-python file").splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        listed = Path(line).expanduser()
+        if not listed.is_absolute():
+            raise UserFileError(f"{f}: line {n}: {line!r} must be an absolute path of a "
+                                "rules folder")
+        if listed.resolve() == target:
+            return True
+    return False
 
 
 class RulesFolderError(UserFileError):

@@ -24,6 +24,7 @@ Mapping, and why:
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -33,6 +34,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from ..userfile import UserFileError, read_bytes, read_json
 from . import action_checks as checks
 from . import catalog
 from .actions import ActionParseError, MotorAction, format_action, parse_action
@@ -93,6 +95,52 @@ def kitchen_type(name: str, tw_type: str, is_receptacle: bool) -> str:
 def make_id(type_name: str, tw_name: str) -> str:
     """Paper-style id, stable across episodes: `Fridge_` + 8 hex of the TextWorld name."""
     return f"{type_name}_{hashlib.sha256(tw_name.encode()).hexdigest()[:8]}"
+
+
+class GameFileError(UserFileError):
+    """A TextWorld game file (or its metadata) cannot be played; the message names it."""
+
+
+_Z_SCALE = {1: 2, 2: 2, 3: 2, 4: 4, 5: 4, 6: 8, 7: 8, 8: 8}
+"""Z-machine version -> the factor by which its header's file length is stored."""
+
+
+def check_game(path: Path) -> Path:
+    """Check a game before TextWorld opens it, and return its metadata file.
+
+    The interpreter under TextWorld (Jericho's Frotz) ends the whole process on a story
+    file it cannot read ("Fatal error: Story file read error", exit code 1, naming no
+    file), so a truncated or corrupt game must be refused here: a Z-machine story (.z1 to
+    .z8, what tw-make writes) has its version, length and checksum in its header; a
+    Glulx story (.ulx, TextWorld < 1.7) its magic and length. The metadata is the .json
+    beside the game, from which the facts are read."""
+    data = read_bytes(path, "TextWorld game")
+    if path.suffix == ".ulx":
+        ext_start = int.from_bytes(data[12:16], "big")
+        if len(data) < 36 or data[:4] != b"Glul":
+            raise GameFileError(f"{path}: not a Glulx story file (no Glul header)")
+        if len(data) < ext_start:
+            raise GameFileError(f"{path}: truncated: its header says {ext_start} bytes, "
+                                f"the file has {len(data)}")
+    else:
+        if len(data) < 64 or data[0] not in _Z_SCALE:
+            raise GameFileError(f"{path}: not a Z-machine story file (a TextWorld game, "
+                                "as tw-make writes it)")
+        length = int.from_bytes(data[0x1A:0x1C], "big") * _Z_SCALE[data[0]]
+        if len(data) < length or 0 < length < 64:
+            raise GameFileError(f"{path}: truncated: its header says {length} bytes, the "
+                                f"file has {len(data)}")
+        checksum = int.from_bytes(data[0x1C:0x1E], "big")
+        if length and checksum and sum(data[0x40:length]) & 0xFFFF != checksum:
+            raise GameFileError(f"{path}: corrupt: its contents do not match the checksum "
+                                "in its header")
+    metadata = path.with_suffix(".json")
+    if not metadata.exists():
+        raise GameFileError(f"{path}: no {metadata.name} beside it (the game's metadata, "
+                            "written with the game by tw-make, where its world is read)")
+    if not isinstance(read_json(metadata, "TextWorld game metadata"), dict):
+        raise GameFileError(f"{metadata}: TextWorld game metadata must be a JSON object")
+    return metadata
 
 
 @dataclass
@@ -207,13 +255,22 @@ class TextWorldEnv(Environment):
         path = Path(scene)
         if not path.exists():
             raise FileNotFoundError(f"no TextWorld game at {path}")
+        metadata = check_game(path)
         # The inventory and every entity are read from the facts (`in(x, I)`), the
         # structured form; `game` gives the type hierarchy (oven is a container).
         infos = textworld.EnvInfos(
             facts=True, admissible_commands=True, lost=True, won=True, game=True
         )
-        self._env = textworld.start(str(path), request_infos=infos)
-        self._gs = self._env.reset()
+        try:
+            self._env = textworld.start(str(path), request_infos=infos)
+            self._gs = self._env.reset()
+        except Exception as e:  # TextWorld's own reading of a file the user gave
+            with contextlib.suppress(Exception):
+                self.close()
+            raise GameFileError(f"{path}: TextWorld cannot start this game ({metadata.name} "
+                                f"may not be its metadata): {type(e).__name__}: {e}") from None
+        if self._gs.facts is None:
+            raise GameFileError(f"{path}: TextWorld read no facts from {metadata.name}")
         self.game_path = path
         self.facts = read_facts(self._gs.facts)
         self._start = self.facts
