@@ -167,3 +167,27 @@ def test_budgets_set_the_limits_and_options_override_them(tmp_path):
     help_text = " ".join(CliRunner().invoke(main, ["bootstrap", "--help"]).output.split())
     assert "quick: 1 attempt of 4 steps, 1 revision, 51 min, measured" in help_text
     assert "default: 6 attempts of 60 steps, 2 revisions, not measured" in help_text
+
+
+def test_the_paper_budget_is_the_papers_loop_capped_past_its_1400_steps(tmp_path):
+    """`--budget paper`: an attempt as long as an evaluation episode, and enough attempts
+    that one family alone may take the paper's whole bootstrap (~1400 steps); never run
+    here, and --help says so."""
+    from cogagent.evaluation.api import EvalRequest
+    from cogagent.learn.budgets import PAPER_BOOTSTRAP_STEPS
+    from cogagent.learn.rulegen import DEFAULT_MAX_REVISIONS
+
+    paper = BUDGETS["paper"]
+    assert paper.max_steps == EvalRequest(out=str(tmp_path)).max_steps == 150
+    assert paper.max_attempts * paper.max_steps >= PAPER_BOOTSTRAP_STEPS
+    assert paper.max_revisions == DEFAULT_MAX_REVISIONS
+    # Named on the command line, its limits apply (here one attempt a family: a teacher
+    # runs every attempt, and the whole budget is not run in a test either)
+    r = CliRunner().invoke(main, ["bootstrap", "--teacher", "handwritten", "--budget", "paper",
+                                  "--max-attempts", "1", "--curriculum",
+                                  str(DATA / "curriculum.txt"), "--out", str(tmp_path / "p")])
+    assert r.exit_code == 0, r.output
+    assert "attempt 1/1: explore a/an " in r.output
+    assert "time left: at most " in r.output and "(150 steps of budget" in r.output
+    help_text = " ".join(CliRunner().invoke(main, ["bootstrap", "--help"]).output.split())
+    assert "paper: 10 attempts of 150 steps, 2 revisions, not run to its end here" in help_text
