@@ -141,10 +141,19 @@ def rule_reply_grammar(sections: list[tuple[str, int]], family: str, families: l
     return "\n".join([start, *terms]) + "\n" + rule
 
 
-def conditions_grammar(*, form: str) -> str:
-    """`IF <condition>` then `AND <condition>` lines, nothing else: a goal condition
-    (learn.ending), in the rule language's own condition syntax."""
+def conditions_grammar(*, form: str, most: int = 4) -> str:
+    """`IF <condition>` then at most `most` - 1 `AND <condition>` lines, nothing else: a
+    goal condition (learn.ending), in the rule language's own condition syntax. The bound
+    ends a reply that repeats itself (SmolLM2 wrote one condition until its token limit)."""
     text = rule_grammar("goal", [], form=form)
     head = "start:" if form == "lark" else "root ::="
-    return "\n".join(f"{head} conditions" if ln.startswith(head) else ln
-                     for ln in text.splitlines()) + "\n"
+    more = f"~ 0..{most - 1}" if form == "lark" else f"{{0,{most - 1}}}"
+    lines = []
+    for ln in text.splitlines():
+        if ln.startswith(head):
+            ln = f"{head} conditions"
+        elif ln.startswith(("conditions:", "conditions ::=")):
+            assert ln.endswith(")*"), ln
+            ln = ln[:-1] + more
+        lines.append(ln)
+    return "\n".join(lines) + "\n"
