@@ -272,6 +272,31 @@ def test_report_of_an_eval_dir(full):
     assert "<h3>Utilities</h3>" in page and "<td>clear_put_away_twin</td>" in page
 
 
+def test_report_reads_episode_records_as_outcomes_and_skips_other_files(full, tmp_path):
+    """The episode list is read through EpisodeOutcome: a record of an older layout (no
+    scoring keys, no trace) is listed with its defaults, and a JSON file under episodes/
+    that is no record (a list, an object without a spec) is left out instead of
+    stopping the report or showing a row of None."""
+    out = tmp_path / "out"
+    shutil.copytree(full[0], out)
+    (out / "episodes" / "notes.json").write_text('{"note": "not an episode"}')
+    (out / "episodes" / "list.json").write_text("[1, 2]")
+    old = out / "episodes" / "bootstrapped" / "find" / "old.json"
+    old.write_text(json.dumps({"agent": "bootstrapped", "family": "find",
+                               "task": "find a/an relic", "trial": 9, "seed": 9,
+                               "scene": "test_kitchen", "ended_by": "done", "steps": 4,
+                               "llm_calls": 1, "prompt_tokens": 30, "completion_tokens": 5,
+                               "success": True}))
+    r = runner().invoke(report, [str(out)])
+    assert r.exit_code == 0, r.output
+    page = (out / "report.html").read_text()
+    assert "All 34 episodes" in page and "None" not in page
+    assert ("<tr><td>bootstrapped</td><td>find a/an relic</td><td>test_kitchen</td>"
+            "<td>9</td><td>9</td><td>1/1</td><td>done</td><td>4</td><td>35</td></tr>") in page
+    assert "find a/an relic · test_kitchen · 9 · 9 · 1/1 · done · 4</summary><pre>" \
+        "(no trace)" in page
+
+
 @pytest.mark.parametrize("layout", ["rules", "rules/rules"])
 def test_report_of_a_bootstrap_dir(tmp_path, layout):
     """The bootstrap layout (DIR/ledger.jsonl, DIR/rules/*.rule), or a rules folder in

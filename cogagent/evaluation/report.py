@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import read_jsonl, write_json, write_text
-from ..usage import Usage
 from ..userfile import UserFileError, read_json
 from . import plots
+from .outcome import EpisodeOutcome
 from .protocol import FAMILIES, family_of
 from .stats import aggregate
 
@@ -362,14 +362,14 @@ def results_section(d: Path, results: dict[str, Any]) -> str:
     eps, traces = [], []
     for f in sorted((d / "episodes").rglob("*.json")) if (d / "episodes").is_dir() else []:
         try:
-            r = json.loads(f.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
-            continue
-        row = [r.get("agent"), r.get("task"), Path(str(r.get("scene"))).name, r.get("trial"),
-               r.get("seed"), f"{r.get('achieved')}/{r.get('units')}", r.get("ended_by"),
-               r.get("steps"), Usage.from_record(r).tokens]
+            o = EpisodeOutcome.from_dict(json.loads(f.read_text(encoding="utf-8")))
+        except (OSError, json.JSONDecodeError, AttributeError, TypeError):
+            continue  # not an episode record (or not one any more): nothing to list
+        sp = o.spec
+        row = [sp.agent, sp.task, Path(sp.scene).name, sp.trial, sp.seed,
+               f"{o.achieved}/{o.units}", o.ended_by, o.steps, o.usage.tokens]
         eps.append(row)
-        trace = _trace_text(d / str(r["trace"])) if r.get("trace") else "(no trace)"
+        trace = _trace_text(d / o.trace) if o.trace else "(no trace)"
         traces.append(f"<details><summary>{_e(' · '.join(map(str, row[:8])))}</summary>"
                       f"<pre>{_e(trace)}</pre></details>")
     if eps:

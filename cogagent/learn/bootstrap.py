@@ -27,7 +27,7 @@ import math
 import os
 import random
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +40,7 @@ from ..productions.memory import ProceduralMemory
 from ..sim.families import family_of
 from ..sim.kitchen import KitchenSim
 from ..sim.types import Environment
+from ..usage import Usage
 from ..userfile import read_json
 from .caller import ModelCaller
 from .critic import critique_family
@@ -111,23 +112,36 @@ class Settings:
 
 @dataclass
 class EpisodeRecord:
-    """One bootstrap episode as the checkpoint (state.json) keeps it: flat keys, so the
-    usage is spelt out as Usage.to_record writes it."""
+    """One bootstrap episode as the checkpoint (state.json) keeps it. On disk the keys
+    are flat, the usage spelt out as Usage.to_record writes it (`llm_calls`, ...), so
+    checkpoints written before stay resumable."""
 
     family: str
     attempt: int
     task: str
     ended_by: str
     steps: int
-    llm_calls: int
-    prompt_tokens: int
-    completion_tokens: int
+    usage: Usage
     seconds: float
     success: bool | None
     rules_learned: int
     rules_total: int
     decisions: int = 0
     """Steps decided by the model or the teacher (0: the rules alone finished it)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "usage"}
+        return {**d, **self.usage.to_record()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EpisodeRecord:
+        """A checkpoint's record; one written before `decisions` was kept counts its
+        model calls as its decisions."""
+        usage = Usage.from_record(d)
+        names = {f.name for f in fields(cls)} - {"usage"}
+        given = {k: v for k, v in d.items() if k in names}
+        given.setdefault("decisions", usage.calls)
+        return cls(usage=usage, **given)
 
 
 ABSENT_EVERY = 3
@@ -136,6 +150,15 @@ with `quit` is learned too (the evaluation poses one absent target in five)."""
 
 
 _NOTHING_LEARNED: dict[str, dict] = {"rules": {}, "files": {}, "appended": {}}
+
+
+def _is_record(x: Any) -> bool:
+    """Whether a checkpoint's episode reads as an EpisodeRecord."""
+    try:
+        EpisodeRecord.from_dict(x)
+    except (AttributeError, TypeError, ValueError):
+        return False
+    return True
 
 
 def _is_learned(x: Any) -> bool:
@@ -220,7 +243,8 @@ class Bootstrap:
                 or not isinstance(state.get("families"), dict):
             raise BootstrapError(f"{self.state_path}: not a checkpoint cogagent wrote; use "
                                  "another --out folder")
-        if not _is_learned(state.get("learned", _NOTHING_LEARNED)):
+        if not _is_learned(state.get("learned", _NOTHING_LEARNED)) \
+                or not all(_is_record(e) for e in state["episodes"]):
             raise BootstrapError(f"{self.state_path}: not a checkpoint cogagent wrote; use "
                                  "another --out folder")
         if state.get("settings") != self.settings.identity():
@@ -313,8 +337,8 @@ class Bootstrap:
         done = [e for e in self.state["episodes"] if e["family"] == family]
         # A run killed between an episode's checkpoint and the family's result resumes
         # here: an attempt already on record may have met the criterion.
-        result = "learned" if any(e.get("decisions", e["llm_calls"]) == 0
-                                  and e["ended_by"] in ("done", "quit") for e in done) \
+        result = "learned" if any(e.decisions == 0 and e.ended_by in ("done", "quit")
+                                  for e in map(EpisodeRecord.from_dict, done)) \
             else "budget"
         first = (s.max_attempts + 1 if result == "learned" and not s.teacher
                  else len(done) + 1)
@@ -348,11 +372,11 @@ class Bootstrap:
                                          ep.success, ep.knowledge)
                 source.endings = self.goals.ending_families()
             rec = EpisodeRecord(family=family, attempt=attempt, task=task,
-                                ended_by=ep.ended_by, steps=ep.steps, **ep.usage.to_record(),
+                                ended_by=ep.ended_by, steps=ep.steps, usage=ep.usage,
                                 seconds=round(ep.seconds, 2), success=ep.success,
                                 rules_learned=len(self.memory) - before,
                                 rules_total=len(self.memory), decisions=ep.decisions)
-            self.state["episodes"].append(asdict(rec))
+            self.state["episodes"].append(rec.to_dict())
             self._save_state()
             self.progress(f"    {ep.ended_by} in {ep.steps} steps, {ep.decisions} decided by "
                           f"{'the teacher' if s.teacher else 'the model'}, "

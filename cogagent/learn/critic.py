@@ -33,8 +33,8 @@ END_MAX = 200
 MODIFY_MAX = 300
 REASON_MAX = 200
 VERDICT_RE = re.compile(r"^([a-z][a-z0-9_]*): (keep|remove: (.+)|modify: (.+))$")
-"""A removal names its reason: asked for a bare keep or remove, Qwen 1.5B removed a
-correct rule with nothing said (the shipped run's open rule)."""
+"""A removal names its reason, logged with it: a bare keep or remove let a correct rule
+go with nothing said (what happened: benchmarks/RESULTS.md)."""
 
 
 def _lit(s: str) -> str:

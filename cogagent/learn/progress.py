@@ -1,7 +1,6 @@
 """What a bootstrap shows while it runs: a line per episode, per model call and per rule
-learned or discarded (with why), and an estimate of the time left. A default-budget
-bootstrap on a small CPU runs for hours; without this it printed three lines in six
-minutes.
+learned or discarded (with why), and an estimate of the time left: a default-budget
+bootstrap on a CPU runs for hours, long silences between lines (benchmarks/RESULTS.md).
 
 `Watch` is what Bootstrap calls (it does nothing); `LineWatch` writes plain lines (a log
 file, a pipe); `LiveWatch` adds, on a terminal, a progress bar over the attempt budget and

@@ -38,8 +38,8 @@ def system_prompt() -> str:
 
     The paper uses one system prompt for action selection and another for rule code. A
     CPU backend keeps only the last prompt's prefix in its cache, so alternating system
-    prompts would recompute ~1,000 tokens per call (a minute on a 1.5B model here); one
-    byte-identical prompt is computed once per run.
+    prompts would recompute ~1,000 tokens per call (what that costs on a CPU:
+    benchmarks/RESULTS.md); one byte-identical prompt is computed once per run.
     """
     return render("action_system") + "\n" + render("rule_system",
                                                      predicates=predicate_reference())
@@ -84,7 +84,7 @@ def section_hint(sections: list[tuple[str, int]], option_section: str | None = N
 def section_tokens(sections: list[tuple[str, int]]) -> int:
     """A max_tokens that fits free-text `sections` at their bounds, with headers: about 2
     characters a token, since ids such as Cabinet_1941c8ae cost a token per 2-3 characters
-    (at 3 characters a token Qwen's English rules were cut off)."""
+    (3 characters a token cut replies short: benchmarks/RESULTS.md)."""
     return sum(m for _, m in sections) // 2 + 10 * len(sections)
 
 

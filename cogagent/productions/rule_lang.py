@@ -384,8 +384,8 @@ class RuleProduction(Production):
                 bound = local
         for v, _ in VAR_RE.findall(r.action):
             if v not in bound:
-                # The fix is said with the error: told only what is wrong, Qwen 1.5B
-                # dropped the action's variable or renamed it, never bound it.
+                # The fix is said with the error, not only what is wrong: a model told
+                # only that renamed or dropped the variable (benchmarks/RESULTS.md).
                 raise RuleError(r.name, r.line, f"the action uses <{v}>, which no family "
                                 "pattern or positive condition binds; add a condition "
                                 f"without NOT that is true of it, such as is_a(<{v}>, "
