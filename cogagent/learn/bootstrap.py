@@ -366,6 +366,7 @@ class Bootstrap:
                              max_steps=s.max_steps, learn_utilities=True,
                              end_conditions=self.end_conditions,
                              on_step=lambda r, a=attempt, t=task: self._on_step(family, a, t, r))
+            source.episode_ended(ep.success)
             if self.goals is not None:
                 self.goals.after_episode(family, task, ep.ended_by,
                                          ep.trace[-1].production if ep.trace else None,

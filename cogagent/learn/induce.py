@@ -438,6 +438,28 @@ class Inducer:
         self.save()
         return events
 
+    def forget(self, keys: set[str]) -> list[Event]:
+        """Take decisions out of every rule's support (their episode did not reach its
+        goal); a rule no decision supports any more is removed. Its conditions stay: they
+        agree with the decisions left, which are fewer."""
+        events = []
+        for r in list(self.rules.values()):
+            if not keys & set(r.support):
+                continue
+            r.support = [k for k in r.support if k not in keys]
+            if r.support:
+                p = self.memory.productions.get(r.name)
+                if p is not None:
+                    p.provenance["decisions"] = len(r.support)
+                continue
+            if r.name in self.memory.productions:
+                self.memory.remove(r.name)
+            del self.rules[r.name]
+            events.append(Event("removed", r.name, r.family, "its decisions were made in "
+                                "episodes that did not reach their goal"))
+        self.save()
+        return events
+
     def _put(self, rule: InducedRule, p: RuleProduction, provenance: dict | None) -> None:
         old = self.memory.productions.get(rule.name)
         if old is not None:

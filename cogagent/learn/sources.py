@@ -133,6 +133,23 @@ class LearningSource:
             return None
         return self(request, got)
 
+    def episode_ended(self, reached: bool | None) -> None:
+        """After an episode: where the training kitchen's goal checker says its goal was
+        not reached, the episode's decisions are no evidence (marked as failed ones are),
+        and the induced rules only they supported are removed. Rules are chunked from
+        problem solving that worked, as Soar chunks a subgoal's result."""
+        made, self._made = self._made, []
+        if reached is not False or not made:
+            return
+        for _agent, rec in made:
+            self.history.mark_failed(rec)
+        if self.inducer is None:
+            return
+        for ev in self.inducer.forget({rec.key for _a, rec in made}):
+            self.outcomes.append(ev.kind)
+            self.log.event(f"rule_{ev.kind}", family=ev.family, rule_name=ev.rule,
+                           detail=ev.detail)
+
     def _mark_failures(self, request: DecisionRequest) -> None:
         """A decision whose action then failed in the environment, or that the cycle check
         later blacklisted in the state it was made in, is no evidence against a rule (the
