@@ -159,3 +159,18 @@ def test_the_history_persists_and_a_decision_is_recorded_once(tmp_path):
         assert f"{path}:1" in str(e)
     else:
         raise AssertionError("a corrupt decisions file was accepted")
+
+
+def test_decisions_of_an_episode_that_missed_its_goal_are_forgotten():
+    d1 = decision(EXPLORE, "explore a/an Cabinet_aaaaaaaa",
+                  f"{MOTOR_PREFIX}move to Cabinet_aaaaaaaa", knowledge(None, [CAB_A, FRIDGE]))
+    d2 = decision(EXPLORE, "explore a/an Fridge_cccccccc",
+                  f"{MOTOR_PREFIX}move to Fridge_cccccccc",
+                  knowledge("Cabinet_aaaaaaaa", [CAB_A, FRIDGE]))
+    ind, memory, _ = learn_all([d1, d2])
+    (rule,) = memory
+    assert ind.forget({d2.key}) == []  # d1 still supports it
+    assert ind.rules[rule.name].support == [d1.key] and rule.provenance["decisions"] == 1
+    (ev,) = ind.forget({d1.key})
+    assert ev.kind == "removed" and ev.rule == rule.name and "did not reach" in ev.detail
+    assert len(memory) == 0 and not ind.rules
