@@ -2,7 +2,8 @@
 OpenAI-compatible APIs and replay.
 
 Importing this package imports no heavy library: `load_backend` imports the backend
-module the model config names, and only then llama_cpp / torch / openai.
+module the model config names (its entry in `registry.BACKENDS`), and only then
+llama_cpp / torch / openai.
 
     from cogagent.backends import load_backend, SectionReply, Message
     b = load_backend("smollm2-135m")
@@ -29,6 +30,7 @@ from .base import (
 from .config import ModelConfig, availability, get_config, shipped_configs
 from .constraints import Choice, Constraint, Grammar, SectionParse, SectionReply, TriState
 from .ledger import PURPOSES, TokenLedger
+from .registry import BACKENDS, BackendEntry, backend_entry, register
 
 DEFAULT_MODEL = "smollm2-135m"
 """The default for tests and plumbing: fast, and useless for decisions."""
@@ -37,29 +39,13 @@ BOOTSTRAP_MODEL = "qwen2.5-coder-1.5b"
 validate at all (measured; see benchmarks/RESULTS.md, "Choosing the bootstrap model")."""
 
 __all__ = [
-    "Backend", "BackendError", "BackendTimeout", "BackendUnavailable", "Choice", "Completion",
-    "BOOTSTRAP_MODEL", "ConfigError", "Constraint", "ConstraintViolation", "ContextLengthError",
-    "DEFAULT_MODEL",
+    "BACKENDS", "BOOTSTRAP_MODEL", "Backend", "BackendEntry", "BackendError",
+    "BackendTimeout", "BackendUnavailable", "Choice", "Completion", "ConfigError",
+    "Constraint", "ConstraintViolation", "ContextLengthError", "DEFAULT_MODEL",
     "GenerationParams", "Grammar", "Message", "ModelConfig", "PURPOSES", "SectionParse",
     "SectionReply", "TokenLedger", "TriState", "availability", "get_config", "load_backend",
-    "replay_backend", "shipped_configs",
+    "register", "replay_backend", "shipped_configs",
 ]
-
-
-def _build(cfg: ModelConfig) -> Backend:
-    if cfg.backend == "llama_cpp":
-        from .llama_cpp import LlamaCppBackend
-        return LlamaCppBackend(cfg)
-    if cfg.backend == "transformers":
-        from .transformers_backend import TransformersBackend
-        return TransformersBackend(cfg)
-    if cfg.backend == "openai":
-        from .openai_backend import OpenAIBackend
-        return OpenAIBackend(cfg)
-    if cfg.backend == "replay":
-        from .replay import ReplayBackend
-        return ReplayBackend(cfg)
-    raise ConfigError(f"model {cfg.id!r}: unknown backend {cfg.backend!r}")
 
 
 def load_backend(model_id_or_path: str | Path | ModelConfig = DEFAULT_MODEL,
@@ -67,21 +53,21 @@ def load_backend(model_id_or_path: str | Path | ModelConfig = DEFAULT_MODEL,
     """Load a model by shipped id, TOML path or ModelConfig; record to JSONL if asked."""
     cfg = (model_id_or_path if isinstance(model_id_or_path, ModelConfig)
            else get_config(model_id_or_path))
+    entry = backend_entry(cfg.backend)
     try:
-        backend = _build(cfg)
+        backend = entry.load()(cfg)
     except BackendError:
         raise
     except (ValueError, RuntimeError, OSError) as e:  # llama.cpp on a file that is no model
         raise BackendUnavailable(f"model {cfg.id!r} ({cfg.source}) cannot be loaded: "
                                  f"{type(e).__name__}: {e}") from None
     except ImportError as e:
-        from .config import EXTRAS
-        raise BackendUnavailable(
-            f"model {cfg.id!r} needs backend {cfg.backend!r}, whose library is missing "
-            f"({e}); pip install 'cogagent[{EXTRAS[cfg.backend]}]'") from None
+        raise BackendUnavailable(entry.missing(
+            f"model {cfg.id!r} needs backend {cfg.backend!r}, whose library is missing ({e})",
+            "; ")) from None
     if record_to is not None:
         from .replay import RecordingBackend
-        return RecordingBackend(backend, record_to)  # type: ignore[return-value]
+        return RecordingBackend(backend, record_to)
     return backend
 
 

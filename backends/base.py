@@ -1,15 +1,17 @@
-"""The one request/reply protocol every backend speaks, and the errors it raises.
+"""The one request/reply protocol every backend speaks, its base class, and the errors.
 
 A request is chat messages + a Constraint + GenerationParams; a reply is a Completion
 with normalised usage, so token counts compare across llama.cpp, transformers and
-OpenAI-compatible servers. Nothing here imports a heavy library.
+OpenAI-compatible servers. `Backend` owns `complete` (validation and retries); a backend
+writes `generate_once` and, if it can, `score`. Nothing here imports a heavy library.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
     from .config import ModelConfig
@@ -91,20 +93,6 @@ class Completion:
         return cls(**{k: v for k, v in d.items() if k in keys and k != "parsed"})
 
 
-@runtime_checkable
-class Backend(Protocol):
-    """What the engine and learner call. `config` is the ModelConfig it was loaded from."""
-
-    config: ModelConfig
-
-    def complete(
-        self,
-        messages: Sequence[Message | dict[str, str]],
-        constraint: Constraint | None = None,
-        params: GenerationParams | None = None,
-    ) -> Completion: ...
-
-
 class BackendError(RuntimeError):
     """Any backend failure; the message says what is wrong and what to do."""
 
@@ -143,16 +131,6 @@ RETRY_NOTE = (
     "Your previous reply did not follow the required format: {error}\n"
     "Reply again, following the format exactly."
 )
-
-
-def shared_length(seqs: Sequence[Sequence[int]]) -> int:
-    """How many leading tokens all the token sequences share, leaving at least the last
-    token of the shortest to each (scoring evaluates the shared part once)."""
-    shortest = min(len(q) for q in seqs)
-    common = 0
-    while common < shortest - 1 and all(q[common] == seqs[0][common] for q in seqs):
-        common += 1
-    return common
 
 
 def _generate_fitting(generate, msgs, constraint, params: GenerationParams,
@@ -221,3 +199,45 @@ def complete_validated(
         error=error,
         completion=last,
     )
+
+
+class Backend(ABC):
+    """What the engine and learner call. A backend class writes `generate_once` (one raw
+    reply) and, where it has log-probabilities, `score`; `complete` is the same for all.
+    A new backend is one such class and one entry in `registry.BACKENDS`."""
+
+    name: str = "backend"
+    """The registry name the backend is known by (Completion.backend)."""
+    on_token: Callable[[int], None] | None = None
+    """Told the number of tokens generated so far, after each, by the backends that
+    decode locally (a bootstrap's live line); others never call it."""
+
+    def __init__(self, config: ModelConfig):
+        self.config = config
+        """The ModelConfig the backend was loaded from."""
+
+    def complete(self, messages: Sequence[Message | dict[str, str]],
+                 constraint: Constraint | None = None,
+                 params: GenerationParams | None = None) -> Completion:
+        """A reply that satisfies `constraint`, validated and asked again if it does not
+        (`complete_validated`); raises ConstraintViolation when every attempt fails."""
+        return complete_validated(self.generate_once, messages, constraint,
+                                  params or self.config.generation)
+
+    @abstractmethod
+    def generate_once(self, messages: list[Message], constraint: Constraint | None,
+                      params: GenerationParams) -> Completion:
+        """One reply, enforced as well as the backend can, not validated."""
+
+    def score(self, messages: Sequence[Message], prefix: str,
+              candidates: Sequence[str]) -> Completion:
+        """The token log-probabilities of each candidate as the reply after `prefix`:
+        a Completion with no text and `extra["logprobs"]`, one list per candidate.
+        A backend with no log-probabilities keeps this refusal (and `can_score` is False)."""
+        raise BackendError(f"model {self.config.id!r}: the {self.name} backend cannot score "
+                           "replies (it gives no log-probabilities)")
+
+    @property
+    def can_score(self) -> bool:
+        """Whether `score` is implemented (cogagent.learn.decide falls back otherwise)."""
+        return type(self).score is not Backend.score

@@ -13,12 +13,10 @@ import base64
 import hashlib
 import importlib.metadata as md
 import importlib.resources
-import importlib.util
 import json
 import math
 import os
 import re
-import socket
 import sys
 import tomllib
 from dataclasses import dataclass, field
@@ -27,17 +25,8 @@ from typing import Any
 from urllib.parse import urlparse
 
 from .base import ConfigError, GenerationParams
+from .registry import BACKENDS, backend_entry
 
-BACKENDS = ("llama_cpp", "transformers", "openai", "replay")
-# Python modules each backend needs; checked with find_spec, which imports nothing.
-BACKEND_MODULES = {
-    "llama_cpp": ("llama_cpp", "llguidance"),
-    "transformers": ("transformers", "torch", "llguidance"),
-    "openai": ("openai",),
-    "replay": (),
-}
-EXTRAS = {"llama_cpp": "llama", "transformers": "transformers", "openai": "openai",
-          "replay": ""}
 _TOP_KEYS = {"id", "backend", "description", "weights", "chat_format", "context_length",
              "generation", "price", "options", "decide"}
 _WEIGHT_KEYS = {"path", "package", "file", "chunks", "sha256", "filename", "hf_dir"}
@@ -167,7 +156,7 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
         if not isinstance(data.get(req), str) or not data[req]:
             raise _err(source, f"'{req}' is required and must be a non-empty string")
     if data["backend"] not in BACKENDS:
-        raise _err(source, f"backend {data['backend']!r} is not one of {BACKENDS}")
+        raise _err(source, f"backend {data['backend']!r} is not one of {tuple(BACKENDS)}")
     weights = None
     if "weights" in data:
         w = data["weights"]
@@ -238,7 +227,7 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
         raise _err(source, f"bad value: {e}") from None
     if cfg.context_length < 16:
         raise _err(source, f"context_length {cfg.context_length} is too small")
-    if cfg.backend in ("llama_cpp", "transformers") and weights is None:
+    if BACKENDS[cfg.backend].weights and weights is None:
         raise _err(source, f"backend {cfg.backend} needs a [weights] table")
     return cfg
 
@@ -478,45 +467,19 @@ def resolve_weights(cfg: ModelConfig, assemble: bool = True) -> Path:
     raise ConfigError(f"model {cfg.id!r}: [weights] names nothing")
 
 
-def _listening(base: str) -> bool:
-    u = urlparse(base)
-    try:
-        with socket.create_connection((u.hostname or "127.0.0.1", u.port or 80), 0.3):
-            return True
-    except OSError:
-        return False
-
-
 def availability(cfg: ModelConfig) -> tuple[bool, str]:
-    """Whether the model can run here now, and why not; cheap, loads nothing."""
-    modules = list(BACKEND_MODULES[cfg.backend])
-    w = cfg.weights
-    if cfg.backend == "transformers" and w is not None and not w.hf_dir and str(
-            w.file or w.path or w.filename or "").lower().endswith(".gguf"):
-        modules += ["gguf", "accelerate"]  # transformers' gguf_file loading needs both
-    missing = [m for m in modules if importlib.util.find_spec(m) is None]
-    if missing:
-        extra = EXTRAS[cfg.backend]
-        return False, f"missing Python module(s) {missing}: pip install 'cogagent[{extra}]'"
-    if cfg.backend in ("llama_cpp", "transformers"):
+    """Whether the model can run here now, and why not; cheap, loads nothing. What is
+    checked is the backend's registry entry: its modules, its own check, its weights."""
+    entry = backend_entry(cfg.backend)
+    if missing := entry.missing_modules():
+        return False, entry.missing(f"missing Python module(s) {missing}")
+    if entry.check is not None and (verdict := entry.check(cfg)) is not None:
+        return verdict
+    if entry.weights:
         try:
             p = resolve_weights(cfg, assemble=False)
         except ConfigError as e:
             return False, str(e)
         note = "" if p.exists() else " (chunks present; assembled on first load)"
         return True, f"weights {p}{note}"
-    if cfg.backend == "openai":
-        key_env = cfg.options.get("api_key_env")
-        if key_env and not os.environ.get(key_env):
-            return False, f"environment variable {key_env} is not set"
-        bases = cfg.options.get("base_urls") or [cfg.options.get("base_url")]
-        if bases[0] and cfg.options.get("local", False):
-            down = [b for b in bases if not _listening(b)]
-            if len(down) == len(bases):
-                return False, f"no server listening at {' or '.join(bases)}"
-            if down:
-                return True, (f"endpoints {', '.join(b for b in bases if b not in down)} "
-                              f"(not listening: {', '.join(down)})")
-        return True, (f"endpoint{'s' * (len(bases) > 1)} "
-                      f"{', '.join(b or 'https://api.openai.com/v1' for b in bases)}")
     return True, ""

@@ -24,27 +24,18 @@ from __future__ import annotations
 import contextlib
 import os
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import llama_cpp
 import llama_cpp.llama_cpp as llama_lib
 import numpy as np
 
-from . import chat, guidance
-from .base import (
-    BackendError,
-    Completion,
-    ContextLengthError,
-    GenerationParams,
-    Message,
-    complete_validated,
-    shared_length,
-)
+from .base import GenerationParams
 from .config import ModelConfig, resolve_weights
 from .constraints import Constraint
-
-ENGINES = ("llguidance", "gbnf", "none")
+from .guidance import Guide
+from .local import LocalBackend
 
 
 @contextlib.contextmanager
@@ -74,36 +65,15 @@ def extra_buffers_disabled(disable: bool = True) -> Iterator[None]:
         llama_lib.llama_model_default_params = orig
 
 
-def _sample(logits: np.ndarray, params: GenerationParams, rng: np.random.Generator) -> int:
-    if params.temperature <= 0:
-        return int(np.argmax(logits))
-    z = logits.astype(np.float64) / params.temperature
-    z -= z.max()
-    p = np.exp(z)
-    p /= p.sum()
-    if params.top_p < 1.0:
-        order = np.argsort(-p)
-        keep = order[: int(np.searchsorted(np.cumsum(p[order]), params.top_p)) + 1]
-        q = np.zeros_like(p)
-        q[keep] = p[keep]
-        p = q / q.sum()
-    return int(rng.choice(len(p), p=p))
-
-
-class LlamaCppBackend:
+class LlamaCppBackend(LocalBackend):
     """A loaded GGUF model. One instance holds one llama.cpp context (not thread-safe)."""
 
     name = "llama_cpp"
-    on_token: Callable[[int], None] | None = None
-    """Told the number of tokens generated so far, after each (a bootstrap's live line)."""
+    ENGINES = ("llguidance", "gbnf", "none")
 
     def __init__(self, config: ModelConfig):
-        self.config = config
+        super().__init__(config)
         opts = config.options
-        self.engine = str(opts.get("constraint_engine", "llguidance"))
-        if self.engine not in ENGINES:
-            raise BackendError(f"model {config.id!r}: constraint_engine {self.engine!r} is not "
-                               f"one of {ENGINES}")
         if self.engine == "llguidance":
             try:
                 import llguidance  # noqa: F401
@@ -123,110 +93,57 @@ class LlamaCppBackend:
         self.load_seconds = time.perf_counter() - t0
         self.vocab = llama_cpp.llama_model_get_vocab(self.llm.model)
         self.n_vocab = llama_cpp.llama_vocab_n_tokens(self.vocab)
-        self.eog = {t for t in range(self.n_vocab) if llama_cpp.llama_vocab_is_eog(self.vocab, t)}
+        self.eos = {t for t in range(self.n_vocab) if llama_cpp.llama_vocab_is_eog(self.vocab, t)}
         self.template = self.llm.metadata.get("tokenizer.chat_template")
-        self._tokenizer: Any = None
-        self._grammars: dict[str, Any] = {}
 
-    # -- prompt ---------------------------------------------------------------------
-    def render(self, messages: Sequence[Message]) -> str:
-        return chat.render(self.config.chat_format, messages, self.template, self.config.id)
+    # -- the hooks of LocalBackend -------------------------------------------------------
+    def encode(self, text: str) -> list[int]:
+        return self.llm.tokenize(text.encode("utf-8"), add_bos=True, special=True)
 
-    def tokenize(self, messages: Sequence[Message]) -> list[int]:
-        return self.llm.tokenize(self.render(messages).encode("utf-8"), add_bos=True,
-                                 special=True)
+    def decode(self, tokens: list[int]) -> str:
+        return self.llm.detokenize(tokens).decode("utf-8", errors="replace")
 
-    def _check_context(self, n_prompt: int, params: GenerationParams) -> None:
-        if n_prompt + params.max_tokens > self.config.context_length:
-            raise ContextLengthError(
-                f"model {self.config.id!r}: prompt is {n_prompt} tokens + max_tokens "
-                f"{params.max_tokens} > context_length {self.config.context_length}; shorten "
-                f"the prompt, lower max_tokens, or raise context_length in {self.config.source}")
+    def _logits(self, i: int) -> np.ndarray:
+        ptr = llama_cpp.llama_get_logits_ith(self.llm.ctx, i)
+        return np.ctypeslib.as_array(ptr, shape=(self.n_vocab,)).copy()
 
-    def _reuse_prefix(self, tokens: list[int]) -> int:
-        """Keep the KV state of the longest shared prefix (at least one token re-evaluated)."""
-        cached = self.llm._input_ids
-        n = 0
-        for a, b in zip(cached, tokens, strict=False):
-            if a != b:
-                break
-            n += 1
-        n = min(n, len(tokens) - 1)
+    def _eval(self, tokens: list[int]) -> np.ndarray:
+        self.llm.eval(tokens)
+        return self._logits(-1)
+
+    def _cached_ids(self) -> Sequence[int]:
+        return self.llm._input_ids
+
+    def _keep(self, n: int) -> int:
         self.llm.n_tokens = n  # eval() drops the KV cells beyond n_tokens
         return n
 
-    # -- constraint -----------------------------------------------------------------
-    def _matcher(self, constraint: Constraint) -> Any:
+    def _rest_logits(self, common: int, tokens: list[int]) -> np.ndarray:
+        self.llm._batch.set_batch(tokens, n_past=common, logits_all=True)
+        self.llm._ctx.decode(self.llm._batch)
+        rows = np.stack([self._logits(i) for i in range(len(tokens))])
+        self.llm._ctx.kv_cache_seq_rm(-1, common, -1)  # back to the shared part
+        return rows
+
+    def _llg_tokenizer(self) -> Any:
+        import warnings
+
         import llguidance.llamacpp
 
-        if self._tokenizer is None:
-            import warnings
+        # llguidance reads every token's attributes through a llama-cpp-python call
+        # that warns it is deprecated, once per token (49k-262k warnings).
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*llama_token_get_attr.*")
+            return llguidance.llamacpp.lltokenizer_from_vocab(self.vocab,
+                                                              eos_token=sorted(self.eos))
 
-            # llguidance reads every token's attributes through a llama-cpp-python call
-            # that warns it is deprecated, once per token (49k-262k warnings).
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", message=".*llama_token_get_attr.*")
-                self._tokenizer = llguidance.llamacpp.lltokenizer_from_vocab(
-                    self.vocab, eos_token=sorted(self.eog))
-        return guidance.matcher(self._tokenizer, constraint, self._grammars)
-
-    # -- generation -----------------------------------------------------------------
-    def generate_once(self, messages: list[Message], constraint: Constraint | None,
-                      params: GenerationParams) -> Completion:
-        """One generation, no validation (complete() adds that)."""
-        tokens = self.tokenize(messages)
-        self._check_context(len(tokens), params)
-        matcher = (self._matcher(constraint)
-                   if constraint is not None and self.engine == "llguidance" else None)
-        t0 = time.perf_counter()
+    # -- the GBNF engine -----------------------------------------------------------------
+    def _generate(self, tokens: list[int], constraint: Constraint | None,
+                  guide: Guide | None, params: GenerationParams
+                  ) -> tuple[list[int], str, int, float]:
         if constraint is not None and self.engine == "gbnf":
-            out, finish, cached, t_prompt = self._generate_gbnf(tokens, constraint, params)
-        else:
-            out, finish, cached, t_prompt = self._generate_loop(tokens, matcher, params)
-        t_end = time.perf_counter()
-        text = self.llm.detokenize(out).decode("utf-8", errors="replace")
-        return Completion(
-            text=text, prompt_tokens=len(tokens), completion_tokens=len(out),
-            cached_tokens=cached, seconds=t_end - t0, finish_reason=finish,
-            model=self.config.id, backend=self.name,
-            extra={"prompt_seconds": t_prompt - t0, "completion_seconds": t_end - t_prompt,
-                   "engine": self.engine if constraint is not None else "none"})
-
-    def _generate_loop(self, tokens: list[int], matcher: Any, params: GenerationParams
-                       ) -> tuple[list[int], str, int, float]:
-        cached = self._reuse_prefix(tokens)
-        self.llm.eval(tokens[cached:])
-        t_prompt = time.perf_counter()
-        rng = np.random.default_rng(params.seed)
-        words = (self.n_vocab + 31) // 32
-        bitmask = np.zeros(words, dtype=np.int32)
-        out: list[int] = []
-        finish = "length"
-        for _ in range(params.max_tokens):
-            ptr = llama_cpp.llama_get_logits_ith(self.llm.ctx, -1)
-            logits = np.ctypeslib.as_array(ptr, shape=(self.n_vocab,)).copy()
-            if matcher is not None:
-                matcher.unsafe_compute_mask_ptr(bitmask.ctypes.data, bitmask.nbytes)
-                allowed = np.unpackbits(bitmask.view(np.uint8), bitorder="little")
-                logits[allowed[: self.n_vocab] == 0] = -np.inf
-                if not np.isfinite(logits).any():
-                    finish = "constraint_error"
-                    break
-            token = _sample(logits, params, rng)
-            if matcher is not None and not matcher.consume_token(token):
-                finish = "constraint_error"
-                break
-            if token in self.eog:
-                finish = "stop"
-                break
-            out.append(token)
-            if self.on_token is not None:
-                self.on_token(len(out))
-            if matcher is not None and matcher.is_stopped():
-                finish = "stop"
-                break
-            self.llm.eval([token])
-        return out, finish, cached, t_prompt
+            return self._generate_gbnf(tokens, constraint, params)
+        return super()._generate(tokens, constraint, guide, params)
 
     def _generate_gbnf(self, tokens: list[int], constraint: Constraint,
                        params: GenerationParams) -> tuple[list[int], str, int, float]:
@@ -244,81 +161,10 @@ class LlamaCppBackend:
         for token in gen:
             if not t_prompt:
                 t_prompt = time.perf_counter()
-            if token in self.eog:
+            if self._ends(token, out):
                 finish = "stop"
                 break
-            out.append(token)
-            if self.on_token is not None:
-                self.on_token(len(out))
             if len(out) >= params.max_tokens:
                 break
         gen.close()
         return out, finish, cached, t_prompt or time.perf_counter()
-
-    def complete(self, messages: Sequence[Message | dict[str, str]],
-                 constraint: Constraint | None = None,
-                 params: GenerationParams | None = None) -> Completion:
-        return complete_validated(self.generate_once, messages, constraint,
-                                  params or self.config.generation)
-
-    def count_tokens(self, messages: Sequence[Message]) -> int:
-        return len(self.tokenize(messages))
-
-    # -- scoring --------------------------------------------------------------------
-    can_score = True
-    """score() gives each candidate reply's token log-probabilities (cogagent.learn.decide)."""
-
-    def score(self, messages: Sequence[Message], prefix: str, candidates: Sequence[str], *,
-              reuse: bool = True) -> Completion:
-        """Log-probabilities of each candidate as the start of the reply after `prefix`.
-
-        The tokens every candidate shares (the prompt, the prefix) are evaluated once, on
-        top of the cached KV prefix as in generation; then for each candidate the KV cells
-        past the shared part are dropped and only its own tokens are evaluated, in one
-        batch with logits at every position. `reuse=False` evaluates each candidate from
-        scratch (the check that reuse changes nothing). Returns a Completion with no
-        text: `extra["logprobs"]` holds one list per candidate (its tokens after the
-        shared part); prompt_tokens counts the shared tokens and every candidate token.
-        """
-        if not candidates:
-            raise BackendError("score() needs at least one candidate")
-        t0 = time.perf_counter()
-        head = self.render(list(messages)) + prefix
-        seqs = [self.llm.tokenize((head + c).encode("utf-8"), add_bos=True, special=True)
-                for c in candidates]
-        common = shared_length(seqs)
-        self._check_context(max(len(q) for q in seqs), GenerationParams(max_tokens=1))
-        cached = 0
-        if reuse:
-            cached = self._reuse_prefix(seqs[0][:common])
-            self.llm.eval(seqs[0][cached:common])
-            first = self._log_softmax(-1)
-        out: list[list[float]] = []
-        for q in seqs:
-            rest = q[common:]
-            if not reuse:
-                self.llm.n_tokens = 0
-                self.llm.eval(q[:common])
-                first = self._log_softmax(-1)
-            lps = [float(first[rest[0]])]
-            if len(rest) > 1:
-                self.llm._ctx.kv_cache_seq_rm(-1, common, -1)
-                self.llm._batch.set_batch(rest[:-1], n_past=common, logits_all=True)
-                self.llm._ctx.decode(self.llm._batch)
-                lps += [float(self._log_softmax(i)[rest[i + 1]]) for i in range(len(rest) - 1)]
-            out.append(lps)
-        # leave the cache holding the shared part only, as eval() would
-        self.llm._ctx.kv_cache_seq_rm(-1, common, -1)
-        self.llm.n_tokens = common
-        self.llm.input_ids[:common] = seqs[0][:common]
-        return Completion(
-            text="", prompt_tokens=common + sum(len(q) - common for q in seqs),
-            completion_tokens=0, cached_tokens=cached, seconds=time.perf_counter() - t0,
-            finish_reason="score", model=self.config.id, backend=self.name,
-            extra={"logprobs": out, "shared_tokens": common})
-
-    def _log_softmax(self, i: int) -> np.ndarray:
-        ptr = llama_cpp.llama_get_logits_ith(self.llm.ctx, i)
-        z = np.ctypeslib.as_array(ptr, shape=(self.n_vocab,)).astype(np.float64)
-        z -= z.max()
-        return z - np.log(np.exp(z).sum())

@@ -19,12 +19,12 @@ import json
 import os
 import threading
 import time
-from collections.abc import Sequence
 from typing import Any
 
 import openai
 
 from .base import (
+    Backend,
     BackendError,
     BackendTimeout,
     BackendUnavailable,
@@ -33,7 +33,6 @@ from .base import (
     ContextLengthError,
     GenerationParams,
     Message,
-    complete_validated,
 )
 from .config import ModelConfig
 from .constraints import Constraint
@@ -47,11 +46,13 @@ class _Retryable(Exception):
     """An attempt that asking again may fix: a malformed reply, or the deadline passed."""
 
 
-class OpenAIBackend:
+class OpenAIBackend(Backend):
+    """A chat completions server; no log-probabilities of the prompt, so no score()."""
+
     name = "openai"
 
     def __init__(self, config: ModelConfig):
-        self.config = config
+        super().__init__(config)
         o = config.options
         self.model = str(o.get("model", config.id))
         self.base_urls: list[str | None] = list(o.get("base_urls") or [o.get("base_url")])
@@ -244,9 +245,3 @@ class OpenAIBackend:
             seconds=seconds, finish_reason=choice.finish_reason or "",
             model=self.config.id, backend=self.name,
             extra={"served_model": r.model, "structured": self.mode})
-
-    def complete(self, messages: Sequence[Message | dict[str, str]],
-                 constraint: Constraint | None = None,
-                 params: GenerationParams | None = None) -> Completion:
-        return complete_validated(self.generate_once, messages, constraint,
-                                  params or self.config.generation)

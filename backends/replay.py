@@ -21,7 +21,6 @@ from .base import (
     GenerationParams,
     Message,
     as_messages,
-    complete_validated,
 )
 from .config import ModelConfig
 from .constraints import Constraint, constraint_key
@@ -53,17 +52,18 @@ def score_key(model: str, messages: Sequence[Message], prefix: str,
     return hashlib.sha256(blob.encode("utf-8")).hexdigest(), req
 
 
-class RecordingBackend:
+class RecordingBackend(Backend):
     """Wraps a backend and appends every validated request/reply to a JSONL file.
 
     Records the raw attempts inside the validation loop, so a replay re-runs the same
-    validation and retries and ends in the same place, errors included.
+    validation and retries and ends in the same place, errors included. Anything else
+    (load_seconds, tokenize, ...) is the inner backend's.
     """
 
     def __init__(self, inner: Backend, path: str | Path):
         self.inner = inner
-        self.config = inner.config
-        self.name = getattr(inner, "name", "backend")
+        super().__init__(inner.config)
+        self.name = inner.name
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
@@ -71,48 +71,46 @@ class RecordingBackend:
     def __getattr__(self, item: str) -> Any:
         return getattr(self.inner, item)
 
-    def _once(self, messages: list[Message], constraint: Constraint | None,
-              params: GenerationParams) -> Completion:
-        c = self.inner.generate_once(messages, constraint, params)  # type: ignore[attr-defined]
-        key, req = request_key(self.config.id, messages, constraint, params)
-        rec = {"key": key, "request": req, "completion": c.to_dict()}
-        with self._lock, open(self.path, "a", encoding="utf-8") as f:
-            f.write(json.dumps(rec, ensure_ascii=False) + "\n")
-        return c
+    @property
+    def on_token(self) -> Any:
+        return self.inner.on_token
 
-    def generate_once(self, messages: list[Message], constraint: Constraint | None,
-                      params: GenerationParams) -> Completion:
-        return self._once(messages, constraint, params)
+    @on_token.setter
+    def on_token(self, watch: Any) -> None:
+        self.inner.on_token = watch
 
     @property
     def can_score(self) -> bool:
-        return bool(getattr(self.inner, "can_score", False))
+        return self.inner.can_score
 
-    def score(self, messages: Sequence[Message], prefix: str,
-              candidates: Sequence[str]) -> Completion:
-        """The inner backend's score(), recorded like a completion."""
-        c = self.inner.score(messages, prefix, candidates)  # type: ignore[attr-defined]
-        key, req = score_key(self.config.id, as_messages(messages), prefix, candidates)
+    def _record(self, key: str, req: dict[str, Any], c: Completion) -> Completion:
         with self._lock, open(self.path, "a", encoding="utf-8") as f:
             f.write(json.dumps({"key": key, "request": req, "completion": c.to_dict()},
                                ensure_ascii=False) + "\n")
         return c
 
-    def complete(self, messages: Sequence[Message | dict[str, str]],
-                 constraint: Constraint | None = None,
-                 params: GenerationParams | None = None) -> Completion:
-        return complete_validated(self._once, messages, constraint,
-                                  params or self.config.generation)
+    def generate_once(self, messages: list[Message], constraint: Constraint | None,
+                      params: GenerationParams) -> Completion:
+        c = self.inner.generate_once(messages, constraint, params)
+        return self._record(*request_key(self.config.id, messages, constraint, params), c)
+
+    def score(self, messages: Sequence[Message], prefix: str,
+              candidates: Sequence[str]) -> Completion:
+        """The inner backend's score(), recorded like a completion."""
+        c = self.inner.score(messages, prefix, candidates)
+        return self._record(*score_key(self.config.id, as_messages(messages), prefix,
+                                       candidates), c)
 
 
-class ReplayBackend:
-    """Serves completions recorded by RecordingBackend (JSONL; later records win)."""
+class ReplayBackend(Backend):
+    """Serves completions recorded by RecordingBackend (JSONL; later records win), and
+    recorded score() calls (a miss is a ReplayMiss, as for completions)."""
 
     name = "replay"
 
     def __init__(self, config: ModelConfig, path: str | Path | None = None,
                  model: str | None = None):
-        self.config = config
+        super().__init__(config)
         p = path or config.options.get("path")
         if not p:
             raise BackendError(f"replay model {config.id!r} needs options.path (a JSONL "
@@ -157,15 +155,6 @@ class ReplayBackend:
         c = Completion.from_dict(self.records[key])
         c.extra = {**c.extra, "replayed": True}
         return c
-
-    def complete(self, messages: Sequence[Message | dict[str, str]],
-                 constraint: Constraint | None = None,
-                 params: GenerationParams | None = None) -> Completion:
-        return complete_validated(self.generate_once, as_messages(messages), constraint,
-                                  params or self.config.generation)
-
-    can_score = True
-    """Serves recorded score() calls (a miss is a ReplayMiss, as for completions)."""
 
     def score(self, messages: Sequence[Message], prefix: str,
               candidates: Sequence[str]) -> Completion:

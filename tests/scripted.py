@@ -1,4 +1,5 @@
 """The one fake backend of the tests: scripted replies, no model (like llm's MockModel).
+Like every backend it writes only `generate_once`; `Backend.complete` validates.
 
     backend = ScriptedBackend(["[Option]\\n\\"open Fridge_1\\"\\n[End]"])
     backend.complete(messages, constraint)   # validated as a real backend's reply is
@@ -10,12 +11,11 @@ options the constraint offers). What each call was asked is kept in `prompts`. T
 
 from __future__ import annotations
 
-from cogagent.backends import Completion, GenerationParams
-from cogagent.backends.base import complete_validated
+from cogagent.backends import Backend, Completion
 from cogagent.backends.config import ModelConfig
 
 
-class ScriptedBackend:
+class ScriptedBackend(Backend):
     name = "scripted"
 
     def __init__(self, replies=(), *, prompt_tokens: int = 100, completion_tokens: int = 20,
@@ -23,7 +23,7 @@ class ScriptedBackend:
         self.replies = list(replies)
         self.prompts: list[list] = []
         self.tokens = (prompt_tokens, completion_tokens)
-        self.config = config or ModelConfig(id="scripted", backend="scripted", source="test")
+        super().__init__(config or ModelConfig(id="scripted", backend="scripted", source="test"))
 
     def generate_once(self, messages, constraint, params) -> Completion:
         self.prompts.append(list(messages))
@@ -32,7 +32,3 @@ class ScriptedBackend:
         return Completion(text, *self.tokens, 0, 0.01, "stop", "scripted", self.name)
 
     __call__ = generate_once  # complete_validated takes the generating function
-
-    def complete(self, messages, constraint=None, params=None) -> Completion:
-        return complete_validated(self.generate_once, messages, constraint,
-                                  params or GenerationParams())

@@ -7,7 +7,7 @@ import random
 from pathlib import Path
 
 import pytest
-from cogagent.backends import Completion, ConfigError, TokenLedger
+from cogagent.backends import Backend, BackendError, Completion, ConfigError, TokenLedger
 from cogagent.backends.config import parse_config
 
 from cogagent.learn.caller import ModelCaller
@@ -15,7 +15,6 @@ from cogagent.learn.decide import (
     CONTENT_FREE,
     DecideConfig,
     Scorer,
-    can_score,
     choose_action,
     option_kind,
 )
@@ -145,18 +144,18 @@ def test_a_backend_that_cannot_score_is_asked_for_the_option(items, capsys):
                                     "structured": "grammar"}}, "test")
     from cogagent.backends.openai_backend import OpenAIBackend
 
-    assert not can_score(OpenAIBackend(cfg))
+    assert not OpenAIBackend(cfg).can_score
+    with pytest.raises(BackendError, match="openai backend cannot score"):
+        OpenAIBackend(cfg).score([], "", ["a"])
     _it, req, legal = _explore_item(items)
 
-    class OptionOnly:
-        config = cfg
+    class OptionOnly(Backend):
         asked = []
 
-        def complete(self, messages, constraint=None, params=None):
+        def generate_once(self, messages, constraint, params):
             self.asked.append(constraint)
-            return Completion(legal[-1], 10, 3, None, 0.1, "stop", "no-logprobs",
-                              parsed=constraint.parse(legal[-1]))
-    backend = OptionOnly()
+            return Completion(legal[-1], 10, 3, None, 0.1, "stop", "no-logprobs")
+    backend = OptionOnly(cfg)
     choice = choose_action(ModelCaller(backend), req, [], {}, {},
                            DecideConfig("score", "compact", "mean"))
     assert choice.option == legal[-1]

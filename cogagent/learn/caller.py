@@ -45,10 +45,8 @@ class ModelCaller:
         params = self.params.with_(max_tokens=max_tokens)
         if self.watch is not None:
             self.watch.call_start(purpose)
-            # llama.cpp's backend (also under a recording wrapper) counts tokens as they come
-            inner = getattr(self.backend, "inner", self.backend)
-            if hasattr(inner, "on_token"):
-                inner.on_token = self.watch.call_tokens
+            # a backend that decodes locally counts tokens as they come (Backend.on_token)
+            self.backend.on_token = self.watch.call_tokens
         try:
             c = self.ledger.call(self.backend, messages, constraint, params,
                                  purpose=purpose, task=task)

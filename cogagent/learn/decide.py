@@ -253,10 +253,6 @@ def messages_for(request: DecisionRequest, history: list[tuple[str, str]], optio
 
 
 # ----------------------------------------------------------------------- scoring
-def can_score(backend: Any) -> bool:
-    return bool(getattr(backend, "can_score", False))
-
-
 _NOTED: set[str] = set()
 
 
@@ -390,7 +386,7 @@ def choose_action(call: ModelCaller, request: DecisionRequest, history: list[tup
     if not options.legal:
         return None
     messages = messages_for(request, history, options, descriptions, decide.prompt)
-    if decide.way == "score" and can_score(call.backend):
+    if decide.way == "score" and call.backend.can_score:
         scorer = scorer if scorer is not None else Scorer(call, decide.normalise)
         option = score_option(scorer, request, options.legal, messages, purpose)
         return ActionChoice(option, "", [*messages, Message("assistant", option)])
@@ -411,5 +407,5 @@ def entropy(values: list[float]) -> float:
 
 
 __all__ = ["DONE", "QUIT", "DecideConfig", "NORMALISATIONS", "PROMPTS", "Scorer", "WAYS",
-           "can_score", "choose_action", "compact_user", "messages_for", "option_kind",
+           "choose_action", "compact_user", "messages_for", "option_kind",
            "score_option", "yes_no"]

@@ -15,12 +15,12 @@ def llm_oracle(call: ModelCaller, task: Callable[[], str] = lambda: "") -> Calla
     """An oracle for WorldKnowledge; `task` names the current task for the ledger. Where
     the model's config asks by `score` (cogagent.learn.decide), the answer is the sign of
     log P(true) - log P(false) as the reply, with no generation."""
-    from .decide import Scorer, can_score, configured
+    from .decide import Scorer, configured
 
     def ask(statement: str) -> bool | None:
         messages = [Message("system", system_prompt()),
                     Message("user", render("oracle", statement=statement))]
-        if configured(call).way == "score" and can_score(call.backend):
+        if configured(call).way == "score" and call.backend.can_score:
             true, false = Scorer(call, "sum").values("oracle", task(), messages, "",
                                                      ["true", "false"])
             return true > false
