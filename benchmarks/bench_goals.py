@@ -40,11 +40,12 @@ from cogagent.sim.kitchen import KitchenSim
 DEFAULT_SET = Path(__file__).resolve().parent / "data" / "decisions.jsonl"
 
 
-def ask_goals(backend, families: list[str]) -> tuple[GoalLearner, dict[str, dict]]:
+def ask_goals(backend, families: list[str], way: str
+              ) -> tuple[GoalLearner, dict[str, dict]]:
     """Each family's ending rules, asked as the bootstrap's first attempt asks them."""
     memory = ProceduralMemory()
     call = ModelCaller(backend, TokenLedger())
-    learner = GoalLearner(call, memory, WorldKnowledge(), load_descriptions(), {})
+    learner = GoalLearner(call, memory, WorldKnowledge(), load_descriptions(), {}, way=way)
     env = KitchenSim()
     cost = {}
     for fi, family in enumerate(families):
@@ -80,10 +81,10 @@ def judge(learner: GoalLearner, items: list[dict]) -> list[dict]:
     return rows
 
 
-def summary(model: str, learner: GoalLearner, cost: dict, rows: list[dict]) -> dict:
+def summary(model: str, way: str, learner: GoalLearner, cost: dict, rows: list[dict]) -> dict:
     def rate(rs):
         return round(sum(r["right"] for r in rs) / len(rs), 3) if rs else None
-    return {"model": model, "items": len(rows), "accuracy": rate(rows),
+    return {"model": model, "way": way, "items": len(rows), "accuracy": rate(rows),
             "ending_items": rate([r for r in rows if r["ending"]]),
             "other_items": rate([r for r in rows if not r["ending"]]),
             "families": {f: {"condition": g.condition, "asks": g.asks, "tried": g.tried,
@@ -95,6 +96,7 @@ def summary(model: str, learner: GoalLearner, cost: dict, rows: list[dict]) -> d
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--models", default="smollm2-135m", help="model ids, comma-separated")
+    p.add_argument("--ways", default="state,rank", help="ways of asking (learn.ending)")
     p.add_argument("--set", default=str(DEFAULT_SET), help="the decision set (JSONL)")
     p.add_argument("--record", help="record every model call to this JSONL file")
     p.add_argument("--replay", help="serve a recording instead of running the model")
@@ -106,17 +108,21 @@ def main(argv: list[str] | None = None) -> int:
     out = []
     for model in args.models.split(","):
         backend = open_backend(model, args.record, args.replay, args.threads)
-        learner, cost = ask_goals(backend, families)
-        rows = judge(learner, items)
-        s = summary(model, learner, cost, rows)
-        out.append({**s, "rows": rows})
-        print(f"| {model} | {s['items']} | {100 * s['accuracy']:.0f}% | "
-              f"{100 * s['ending_items']:.0f}% | {100 * s['other_items']:.0f}% |")
-        for f, d in s["families"].items():
-            acc = "-" if d["accuracy"] is None else f"{100 * d['accuracy']:.0f}%"
-            print(f"    {f}: {d['condition']!r} after {d['asks']} ask(s), {acc}, "
-                  f"{d['seconds']} s, {d['prompt_tokens']}+{d['completion_tokens']} tokens; "
-                  f"rejected: {[t['condition'] for t in d['tried']]}", file=sys.stderr)
+        for way in args.ways.split(","):
+            learner, cost = ask_goals(backend, families, way)
+            rows = judge(learner, items)
+            s = summary(model, learner.way, learner, cost, rows)
+            out.append({**s, "rows": rows})
+            secs = sum(d["seconds"] for d in s["families"].values())
+            print(f"| {model} | {learner.way} | {s['items']} | {100 * s['accuracy']:.0f}% | "
+                  f"{100 * s['ending_items']:.0f}% | {100 * s['other_items']:.0f}% | "
+                  f"{secs:.0f} s |", flush=True)
+            for f, d in s["families"].items():
+                acc = "-" if d["accuracy"] is None else f"{100 * d['accuracy']:.0f}%"
+                print(f"    {f}: {d['condition']!r} after {d['asks']} ask(s), {acc}, "
+                      f"{d['seconds']} s, {d['prompt_tokens']}+{d['completion_tokens']} "
+                      f"tokens; rejected: {[t['condition'] for t in d['tried']]}",
+                      file=sys.stderr, flush=True)
         del backend
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")

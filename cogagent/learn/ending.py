@@ -16,6 +16,15 @@ The training kitchen's goal checker is the learner's reward signal for this one 
 (the agent never sees it; evaluation kitchens are never used to learn). A rejected
 condition is asked again with the counter-example, at most MAX_ASKS times per family.
 
+Two ways of getting the condition (GOAL_WAYS): `state`, the model writes it (above), and
+`rank`, for models that can score: goal_candidates lists the conditions the predicate
+vocabulary can state about the task's things (each unary predicate of a slot's thing,
+how two slots' things relate, what holds of every thing of a type the family names),
+the model answers "is the task achieved when <that>?" for each, scored as log P(yes) -
+log P(no) with no generation, and the candidates are tried best first under the same
+checks. Qwen2.5-Coder-1.5B wrote wrong goals for four of five families when asked to
+state them (benchmarks/RESULTS.md, goal conditions).
+
 For each type <slot> the goal needs a thing of (`is_a(<o>, <slot>)`), the target cannot
 be anywhere unexplored once every receptacle is explored and none has been seen:
 `IF NOT is_a(<x>, <slot>) AND NOT (receptacle(<r>) AND NOT explored(<r>)) THEN
@@ -31,10 +40,12 @@ from dataclasses import dataclass, field
 from ..backends import Grammar, Message
 from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
-from ..productions.base import DONE, QUIT, Situation
+from ..productions.base import DONE, QUIT, Situation, family_regex, task_match
 from ..productions.grammar import conditions_grammar
 from ..productions.memory import ProceduralMemory
+from ..productions.predicates import PREDICATES
 from ..productions.rule_lang import RuleError, RuleProduction, compile_rules
+from ..sim.catalog import OBJECT_TYPES, RECEPTACLE_TYPES, normalize_type
 from ..sim.families import family_of, slot_of
 from .caller import ModelCaller
 from .facts import english
@@ -57,6 +68,103 @@ def _slots_line(family: str) -> str:
             lines.append(f"<{slot}> is a type (apple): a thing of it is written <x> with "
                          f"is_a(<x>, <{slot}>).")
     return "\n".join(lines) or "The task names no thing."
+
+
+GOAL_WAYS = ("state", "rank")
+ONE_THING = ("E", "O", "R")
+"""Predicate argument kinds a thing fills (an entity, an object, a receptacle)."""
+
+
+def _unary(kinds: tuple[str, ...]) -> list[str]:
+    return sorted(n for n, p in PREDICATES.items()
+                  if len(p.kinds) == 1 and p.kinds[0] in kinds)
+
+
+def _named_types(family: str) -> list[str]:
+    """The catalog types a family without slots names (`countertops` -> CounterTop)."""
+    known = {normalize_type(t): t for t in [*RECEPTACLE_TYPES, *OBJECT_TYPES]}
+    out = []
+    for w in re.findall(r"[a-z]+", family.lower()):
+        t = known.get(normalize_type(w)) or known.get(normalize_type(w.removesuffix("s")))
+        if t and t not in out:
+            out.append(t)
+    return out
+
+
+def goal_candidates(family: str) -> list[str]:
+    """Every goal condition of the shapes the vocabulary offers for `family`, as
+    `IF`/`AND` text: one predicate of each slot's thing; for two slots, how their things
+    relate (with and without an empty gripper); for a family with no slot, that no thing
+    of a named type is left unexplored or holds a thing that can be picked up."""
+    slots = re.findall(r"<([a-z_][a-z0-9_]*)>", family)
+    things: dict[str, tuple[str, str]] = {}
+    """slot -> (the thing's variable, its binder condition or "")"""
+    for i, slot in enumerate(slots):
+        if slot_of(family, slot).by_id:
+            things[slot] = (f"<{slot}>", "")
+        else:
+            things[slot] = (f"<t{i}>", f"is_a(<t{i}>, <{slot}>)")
+    out: list[list[str]] = []
+    if len(slots) == 1:
+        (slot,) = slots
+        var, binder = things[slot]
+        kinds = ("R", "E") if slot_of(family, slot).kind == "receptacle" else ("O", "E")
+        out += [[c for c in (binder, f"{pred}({var})") if c] for pred in _unary(kinds)]
+    elif len(slots) == 2:
+        (o, ob), (r, rb) = things[slots[0]], things[slots[1]]
+        for rel in (f"located_in({o}, {r})",):
+            core = [c for c in (ob, rb, rel) if c]
+            out += [core, [*core, "gripper_empty()"]]
+    for t in _named_types(family) if not slots else []:
+        unexplored = f"NOT (is_a(<c>, {t}) AND NOT explored(<c>))"
+        holds_thing = f"NOT (is_a(<c>, {t}) AND located_in(<o>, <c>) AND pickupable(<o>))"
+        out += [[unexplored], [holds_thing], [unexplored, holds_thing]]
+    return ["IF " + "\nAND ".join(cs) for cs in out]
+
+
+def _phrase(cond: str, names: dict[str, str]) -> str:
+    """A condition in the predicates' own words, things named as `names` says."""
+    neg = cond.startswith("NOT ")
+    body = cond[4:] if neg else cond
+    if body.startswith("("):
+        items = body[1:-1].split(" AND ")
+        kinds = [re.fullmatch(r"is_a\((<[a-z0-9_]+>), ([A-Za-z]+)\)", c) for c in items]
+        typed = {m.group(1): m.group(2) for m in kinds if m}
+        rest = [c for c, m in zip(items, kinds, strict=True) if not m]
+        if neg and len(typed) == 1 and all(c.startswith("NOT ") for c in rest):
+            ((v, t),) = typed.items()  # NOT (T(x) AND NOT P(x)): every T is P
+            return f"for every {t}, " + " and ".join(
+                _phrase(c[4:], {**names, v: f"the {t}"}) for c in rest)
+        named = {**names, **{v: f"a {t}" for v, t in typed.items()}}
+        named.update({v: "something" for c in rest for v in re.findall(r"<[a-z0-9_]+>", c)
+                      if v not in named})
+        return ("there is no case where " if neg else "") + " and ".join(
+            _phrase(c, named) for c in rest)
+    m = re.fullmatch(r"([a-z_]+)\((.*)\)", body)
+    if not m or m.group(1) not in PREDICATES:
+        return cond
+    doc = re.sub(r"\s*\(.*?\)", "", PREDICATES[m.group(1)].doc)
+    for a in [x.strip() for x in m.group(2).split(",")] if m.group(2) else []:
+        doc = re.sub(r"<(receptacle|object|thing|type)>", names.get(a, a), doc, count=1)
+    return ("not: " if neg else "") + doc
+
+
+def goal_question(family: str, meaning: str, task: str, condition: str) -> list[Message]:
+    """'Is <task> achieved when <condition>?', the task's own words filled in."""
+    values = task_match(task, family_regex(family)) or {}
+    names: dict[str, str] = {}
+    for line in condition.splitlines():
+        m = re.fullmatch(r"(?:IF |AND )is_a\((<[a-z0-9_]+>), <([a-z_][a-z0-9_]*)>\)", line)
+        if m:
+            names[m.group(1)] = f"the {values.get(m.group(2), m.group(2))}"
+    for slot, value in values.items():
+        names.setdefault(f"<{slot}>", value)
+    conds = [ln.split(" ", 1)[1] for ln in condition.splitlines()]
+    said = " and ".join(_phrase(c, names) for c in conds if not re.fullmatch(
+        r"is_a\(<[a-z0-9_]+>, <[a-z_][a-z0-9_]*>\)", c))
+    return [Message("system", system_prompt()),
+            Message("user", render("goal_question", task=task, meaning=meaning or family,
+                                   condition=said))]
 
 
 def goal_messages(family: str, meaning: str, tried: list[dict[str, str]]) -> list[Message]:
@@ -140,27 +248,37 @@ class FamilyGoal:
     asks: int = 0
     tried: list[dict[str, str]] = field(default_factory=list)
     """Rejected conditions and why (shown to the model when it is asked again)."""
+    ranked: list[list] = field(default_factory=list)
+    """The `rank` way's candidates, [condition, log P(yes) - log P(no)], best first."""
 
     def to_dict(self) -> dict:
         return {"condition": self.condition, "rules": self.rules, "asks": self.asks,
-                "tried": self.tried}
+                "tried": self.tried, "ranked": self.ranked}
 
     @classmethod
     def from_dict(cls, d: dict) -> FamilyGoal:
         return cls(str(d.get("condition", "")), [str(x) for x in d.get("rules", [])],
-                   int(d.get("asks", 0)), [dict(t) for t in d.get("tried", [])])
+                   int(d.get("asks", 0)), [dict(t) for t in d.get("tried", [])],
+                   [[str(c), float(m)] for c, m in d.get("ranked", [])])
 
 
 class GoalLearner:
-    """Asks, checks and keeps each family's ending rules (in `memory`, saved with it)."""
+    """Asks, checks and keeps each family's ending rules (in `memory`, saved with it).
+    `way`: `state` or `rank` (GOAL_WAYS); `rank` needs a backend that can score, and
+    falls back to `state` where it cannot."""
 
     def __init__(self, call: ModelCaller, memory: ProceduralMemory, world: WorldKnowledge,
-                 descriptions: dict[str, str], goals: dict[str, FamilyGoal]):
+                 descriptions: dict[str, str], goals: dict[str, FamilyGoal],
+                 way: str = "state"):
+        if way not in GOAL_WAYS:
+            raise ValueError(f"unknown way of asking for goals {way!r}; choose one of "
+                             f"{', '.join(GOAL_WAYS)}")
         self.call = call
         self.memory = memory
         self.world = world
         self.descriptions = descriptions
         self.goals = goals
+        self.way = way if way == "state" or call.backend.can_score else "state"
 
     def ending_families(self) -> set[str]:
         return {f for f, g in self.goals.items() if g.condition}
@@ -177,20 +295,48 @@ class GoalLearner:
         for name in g.rules:
             if name in self.memory.productions:
                 self.memory.remove(name)
-        self.call.log.event("goal_rejected", family=family, condition=g.condition, why=why)
-        g.tried.append({"condition": g.condition, "why": why})
+        self._refuse(family, g.condition, why)
         g.condition, g.rules = "", []
 
+    def _refuse(self, family: str, condition: str, why: str) -> None:
+        self.goals[family].tried.append({"condition": condition, "why": why})
+        self.call.log.event("goal_rejected", family=family, condition=condition, why=why)
+
     def before_episode(self, family: str, task: str, start: EnvironmentKnowledge) -> None:
-        """Ask for the family's goal until one is false at this episode's start (or the
-        asks run out)."""
+        """Find the family a goal that is false at this episode's start: asked of the
+        model (`state`, at most MAX_ASKS times) or the next ranked candidate (`rank`)."""
         g = self.goals.setdefault(family, FamilyGoal())
         rule = self._goal(family)
         if rule is not None and holds(rule, task, start, self.world):
             self._reject(family, f"true at the start of {task!r}, before anything was done")
+        if self.way == "rank":
+            if not g.ranked:
+                self._rank(family, task)
+            tried = {t["condition"] for t in g.tried}
+            for cond, _margin in g.ranked:
+                if g.condition:
+                    break
+                if cond not in tried:
+                    self._accept(family, task, start, cond, self.call.backend.config.id)
+            return
         while not g.condition and g.asks < MAX_ASKS:
             g.asks += 1
             self._ask(family, task, start)
+
+    def _rank(self, family: str, task: str) -> None:
+        """Every candidate's log P(yes) - log P(no) as the answer to 'is `task` achieved
+        when <candidate>?' (one scoring call each, no generation)."""
+        from .decide import Scorer, yes_no
+
+        g = self.goals[family]
+        scorer = Scorer(self.call, "sum")
+        meaning = self.descriptions.get(family, "")
+        scored = [[c, round(yes_no(scorer, "goal", family,
+                                   goal_question(family, meaning, task, c)), 3)]
+                  for c in goal_candidates(family)]
+        g.asks += len(scored)
+        g.ranked = sorted(scored, key=lambda cm: -cm[1])
+        self.call.log.event("goal_ranked", family=family, ranked=g.ranked)
 
     def _ask(self, family: str, task: str, start: EnvironmentKnowledge) -> None:
         g = self.goals[family]
@@ -200,30 +346,31 @@ class GoalLearner:
         if c is None:
             self.call.log.event("goal_failed", family=family)
             return
-        text = c.text.strip()
+        self._accept(family, task, start, c.text.strip(), c.model)
+
+    def _accept(self, family: str, task: str, start: EnvironmentKnowledge, text: str,
+                model: str) -> None:
+        """Make `text` the family's goal unless it does not compile or holds at `start`."""
+        g = self.goals[family]
         name = self.memory.unique_name(f"{family_of(family)}_goal")
         try:
             rule = goal_rule(text, family, name)
         except RuleError as e:
-            g.tried.append({"condition": text, "why": e.problem})
-            self.call.log.event("goal_rejected", family=family, condition=text, why=e.problem)
+            self._refuse(family, text, e.problem)
             return
         if holds(rule, task, start, self.world):
-            g.tried.append({"condition": text, "why": f"true at the start of {task!r}, "
-                            "before anything was done"})
-            self.call.log.event("goal_rejected", family=family, condition=text,
-                                why=g.tried[-1]["why"])
+            self._refuse(family, text, f"true at the start of {task!r}, before anything "
+                         "was done")
             return
-        rule.provenance = {"source": "goal", "model": c.model, "condition": text}
+        rule.provenance = {"source": "goal", "model": model, "condition": text}
         rules = [rule, *quit_rules(rule, family, self.memory)]
         for r in rules[1:]:
-            r.provenance = {"source": "goal", "model": c.model, "from": rule.name}
+            r.provenance = {"source": "goal", "model": model, "from": rule.name}
         for r in rules:
             self.memory.add(r)
             self.memory.save_rule(r)
         g.condition, g.rules = text, [r.name for r in rules]
-        self.call.log.event("goal_learned", family=family, condition=text,
-                            rules=g.rules)
+        self.call.log.event("goal_learned", family=family, condition=text, rules=g.rules)
 
     def after_episode(self, family: str, task: str, ended_by: str, last_rule: str | None,
                       success: bool | None, end: EnvironmentKnowledge | None) -> None:
