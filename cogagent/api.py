@@ -118,14 +118,15 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
               seed: int = 0, max_attempts: int | None = None, max_steps: int | None = None,
               max_revisions: int | None = None, section_scale: float | None = None,
               critic: bool = True, record: str | Path | None = None,
-              goal_rules: bool | None = None,
+              goal_rules: str | None = None,
               progress: Callable[[str], None] = lambda line: None,
               watch: Any = None) -> BootstrapSummary:
     """Learn rules into `out` (`cogagent bootstrap`; an existing folder resumes). `model`:
     an id or a loaded backend (default: the bootstrap model; none with a `teacher`, a
     rules folder that decides instead). `budget` names the limits (learn.budgets.BUDGETS);
-    `max_*` override one. `goal_rules` (learn.ending; default: with the induce writer and
-    a model deciding) has the model state each family's goal condition. `progress` gets
+    `max_*` override one. `goal_rules` ("state", "rank" or "" for none; learn.ending;
+    default: "rank" with the induce writer and a model deciding) gets each family's goal
+    condition from the model. `progress` gets
     the run's lines; `watch` (learn.progress) its events."""
     from .backends import BOOTSTRAP_MODEL
     from .learn.bootstrap import Bootstrap, BootstrapError, Settings
@@ -156,8 +157,8 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
         max_revisions=limits.max_revisions if max_revisions is None else max_revisions,
         scale=DEFAULT_SCALE if section_scale is None else section_scale, critic=critic,
         descriptions=descriptions, rule_writer=rule_writer, teacher=teacher or "",
-        goal_rules=(rule_writer == "induce" and backend is not None and not teacher)
-        if goal_rules is None else goal_rules)
+        goal_rules=("rank" if rule_writer == "induce" and backend is not None and not teacher
+                    else "") if goal_rules is None else goal_rules)
     s = Bootstrap(out, backend, settings, progress=progress, watch=watch).run()
     return BootstrapSummary(out=Path(s["out"]), rules=s["rules"], families=s["families"],
                             episodes=s["episodes"], llm_calls=s["llm_calls"],

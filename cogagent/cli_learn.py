@@ -26,10 +26,12 @@ from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
 @click.option("--rule-writer", type=click.Choice(["llm", "induce"]), default=None,
               help="Who writes a rule from a decision: the model (the paper's two steps) or "
               "induction from the decisions [default: induce with --teacher, else llm].")
-@click.option("--goal-rules/--no-goal-rules", default=None,
-              help="The model states each family's goal condition once; the done and quit "
-              "rules are built from it, and the model is no longer offered done or quit "
-              "[default: on with --rule-writer induce and a model deciding].")
+@click.option("--goal-rules", type=click.Choice(["rank", "state", "none"]), default=None,
+              help="Each family's done and quit rules from a goal condition the model gives "
+              "once: `rank` scores the candidate goals the rule vocabulary offers by "
+              "P(yes) to 'is the task achieved when ...?', `state` has the model write "
+              "it; the model is then no longer offered done or quit for the family "
+              "[default: rank with --rule-writer induce and a model deciding, else none].")
 @click.option("--out", required=True, help="Output folder; an existing one is resumed.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--budget", type=click.Choice(list(BUDGETS)), default=DEFAULT_BUDGET,
@@ -88,7 +90,9 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, o
             out, model=backend, teacher=teacher, rule_writer=rule_writer, budget=budget,
             scene=scene, curriculum=curriculum_file, seed=seed, max_attempts=max_attempts,
             max_steps=max_steps, max_revisions=max_revisions, section_scale=section_scale,
-            critic=not no_critic, goal_rules=goal_rules, progress=watch.line,
+            critic=not no_critic,
+            goal_rules=None if goal_rules is None else "" if goal_rules == "none" else goal_rules,
+            progress=watch.line,
             watch=watch).to_dict()
     except (BootstrapError, SceneError, BackendError) as e:
         raise click.ClickException(str(e)) from None

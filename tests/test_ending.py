@@ -7,7 +7,9 @@ from __future__ import annotations
 import json
 
 import pytest
-from cogagent.backends import TokenLedger
+from cogagent.backends import Completion, TokenLedger
+from cogagent.backends.base import Backend
+from cogagent.backends.config import ModelConfig
 from learn_helpers import kitchen_situation
 from scripted import ScriptedBackend
 
@@ -24,6 +26,7 @@ from cogagent.learn.ending import (
     load_goals,
     quit_rules,
 )
+from cogagent.learn.ending import goal_candidates as goal_rank_candidates
 from cogagent.productions.base import DONE, QUIT
 from cogagent.productions.memory import ProceduralMemory
 from cogagent.productions.rule_lang import RuleError
@@ -140,7 +143,7 @@ def test_a_bootstrap_learns_the_ending_rules_from_one_reply_per_family(tmp_path)
     """The rules teacher decides the steps; the scripted model states each goal once."""
     explore = "explore a/an <receptacle>"
     s = Settings(scene="train_kitchen", curriculum=[explore, FIND], seed=0, max_attempts=3,
-                 rule_writer="induce", teacher="handwritten", goal_rules=True, critic=False)
+                 rule_writer="induce", teacher="handwritten", goal_rules="state", critic=False)
     backend = ScriptedBackend(["IF fully_explored(<receptacle>)\n", FIND_GOAL])
     Bootstrap(tmp_path, backend, s).run()
     assert len(backend.prompts) == 2
@@ -160,3 +163,50 @@ def test_a_bootstrap_learns_the_ending_rules_from_one_reply_per_family(tmp_path)
     assert (2, "find_goal") in ended and (3, "find_quit_no_object") in ended
     ledger = [json.loads(x) for x in (tmp_path / "ledger.jsonl").read_text().splitlines()]
     assert [e["purpose"] for e in ledger] == ["goal", "goal"]
+
+
+class YesNoScores(Backend):
+    """Scores 'yes' above 'no' by how much of each question's phrase `prefer` says."""
+
+    def __init__(self, prefer: dict[str, float]):
+        super().__init__(ModelConfig(id="scorer", backend="scripted", source="test"))
+        self.prefer = prefer
+        self.questions: list[str] = []
+
+    def generate_once(self, messages, constraint, params):
+        raise AssertionError("the rank way generates nothing")
+
+    def score(self, messages, prefix, candidates):
+        q = messages[-1].content
+        self.questions.append(q)
+        margin = max([v for k, v in self.prefer.items() if k in q] or [-1.0])
+        lps = [[margin / 2], [-margin / 2]] if candidates == ["yes", "no"] else None
+        return Completion("", 50, 0, 40, 0.01, "score", "scorer", "scripted",
+                          extra={"logprobs": lps})
+
+
+def test_the_rank_way_tries_the_candidates_the_model_prefers_first():
+    backend = YesNoScores({"field of view or gripper": 4.0, "field of view now": 2.0})
+    call = ModelCaller(backend, TokenLedger())
+    gl = GoalLearner(call, ProceduralMemory(), WorldKnowledge(), load_descriptions(), {},
+                     way="rank")
+    gl.before_episode(FIND, "find a/an apple", start_knowledge())
+    g = gl.goals[FIND]
+    assert len(backend.questions) == len(goal_rank_candidates(FIND)) == g.asks
+    assert 'The robot\'s task is "find a/an apple"' in backend.questions[0]
+    assert g.condition == FIND_GOAL.strip()
+    assert [c for c, _m in g.ranked[:2]] == [FIND_GOAL.strip(),
+                                             "IF is_a(<o>, <object>)\nAND visible(<o>)"]
+    gl.after_episode(FIND, "find a/an apple", "done", g.rules[0], False, None)
+    gl.before_episode(FIND, "find a/an apple", start_knowledge())
+    assert g.condition == "IF is_a(<o>, <object>)\nAND visible(<o>)"
+    assert len(backend.questions) == g.asks  # ranked once, not asked again
+    assert {e.purpose for e in call.ledger.entries} == {"goal"}
+
+
+def test_a_backend_that_cannot_score_states_the_goal_instead():
+    gl = GoalLearner(ModelCaller(ScriptedBackend([FIND_GOAL]), TokenLedger()),
+                     ProceduralMemory(), WorldKnowledge(), load_descriptions(), {}, way="rank")
+    assert gl.way == "state"
+    gl.before_episode(FIND, "find a/an apple", start_knowledge())
+    assert gl.goals[FIND].condition == FIND_GOAL.strip()

@@ -45,7 +45,7 @@ from ..userfile import read_json
 from .caller import ModelCaller
 from .critic import critique_family
 from .curriculum import fill_family, load_descriptions
-from .ending import GoalLearner, load_goals
+from .ending import GOAL_WAYS, GoalLearner, load_goals
 from .history import DecisionHistory
 from .induce import Inducer
 from .log import RunLog
@@ -84,9 +84,10 @@ class Settings:
     """`llm` (the paper's two steps) or `induce` (rules built from the decisions)."""
     teacher: str = ""
     """A rules folder or shipped set that decides instead of the model ("" = the model)."""
-    goal_rules: bool = False
-    """Each family's done and quit rules from a goal condition the model states
-    (learn.ending); the model is then not offered done or quit for the family."""
+    goal_rules: str = ""
+    """"state" or "rank" (learn.ending.GOAL_WAYS): each family's done and quit rules from
+    a goal condition the model gives, after which it is not offered done or quit for the
+    family; "" for none."""
 
     def check(self) -> None:
         """A BootstrapError for budgets that cannot work: zero attempts would mark every
@@ -106,7 +107,7 @@ class Settings:
         if self.teacher or self.rule_writer != "llm":  # folders made before keep resuming
             ident.update(teacher=self.teacher, rule_writer=self.rule_writer)
         if self.goal_rules:
-            ident["goal_rules"] = True
+            ident["goal_rules"] = self.goal_rules
         return ident
 
 
@@ -212,6 +213,9 @@ class Bootstrap:
             self.call.watch = self.watch
         if self.call is None and not settings.teacher:
             raise BootstrapError("a bootstrap needs a model or a rules teacher (--teacher)")
+        if settings.goal_rules and settings.goal_rules not in GOAL_WAYS:
+            raise BootstrapError(f"unknown goal rules way {settings.goal_rules!r}; choose "
+                                 f"one of {', '.join(GOAL_WAYS)}")
         if self.call is None and settings.goal_rules:
             raise BootstrapError("goal rules are stated by a model; give one (--model)")
         if self.call is None and settings.rule_writer == "llm":
@@ -229,7 +233,8 @@ class Bootstrap:
                         if settings.rule_writer == "induce" else None)
         self.end_conditions: dict[str, str] = dict(self.state.get("end_conditions", {}))
         self.goals = (GoalLearner(self.call, self.memory, self.world, settings.descriptions,
-                                  load_goals(self.state.get("goals")))
+                                  load_goals(self.state.get("goals")),
+                                  way=settings.goal_rules)
                       if settings.goal_rules and self.call is not None else None)
 
     # ------------------------------------------------------------ checkpoint

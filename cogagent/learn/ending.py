@@ -103,7 +103,9 @@ def goal_candidates(family: str) -> list[str]:
         if slot_of(family, slot).by_id:
             things[slot] = (f"<{slot}>", "")
         else:
-            things[slot] = (f"<t{i}>", f"is_a(<t{i}>, <{slot}>)")
+            v = slot[0] if slot[0] not in {t[0][1:-1] for t in things.values()} else \
+                f"{slot[0]}{i}"
+            things[slot] = (f"<{v}>", f"is_a(<{v}>, <{slot}>)")
     out: list[list[str]] = []
     if len(slots) == 1:
         (slot,) = slots
