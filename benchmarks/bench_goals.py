@@ -88,6 +88,7 @@ def summary(model: str, way: str, learner: GoalLearner, cost: dict, rows: list[d
             "ending_items": rate([r for r in rows if r["ending"]]),
             "other_items": rate([r for r in rows if not r["ending"]]),
             "families": {f: {"condition": g.condition, "asks": g.asks, "tried": g.tried,
+                             "ranked": g.ranked[:6],
                              **cost[f],
                              "accuracy": rate([r for r in rows if r["family"] == f])}
                          for f, g in learner.goals.items()}}

@@ -75,9 +75,14 @@ ONE_THING = ("E", "O", "R")
 """Predicate argument kinds a thing fills (an entity, an object, a receptacle)."""
 
 
+WHAT_IT_IS = frozenset({"receptacle", "openable", "pickupable", "sliceable", "toggleable"})
+"""Predicates of what a thing is, which no action changes: never what a task achieves
+(Qwen 1.5B ranked `sliceable` first for slicing; benchmarks/RESULTS.md)."""
+
+
 def _unary(kinds: tuple[str, ...]) -> list[str]:
     return sorted(n for n, p in PREDICATES.items()
-                  if len(p.kinds) == 1 and p.kinds[0] in kinds)
+                  if len(p.kinds) == 1 and p.kinds[0] in kinds and n not in WHAT_IT_IS)
 
 
 def _named_types(family: str) -> list[str]:
@@ -93,7 +98,7 @@ def _named_types(family: str) -> list[str]:
 
 def goal_candidates(family: str) -> list[str]:
     """Every goal condition of the shapes the vocabulary offers for `family`, as
-    `IF`/`AND` text: one predicate of each slot's thing; for two slots, how their things
+    `IF`/`AND` text: one predicate of each slot's thing (its state, not WHAT_IT_IS); for two slots, how their things
     relate (with and without an empty gripper); for a family with no slot, that no thing
     of a named type is left unexplored or holds a thing that can be picked up."""
     slots = re.findall(r"<([a-z_][a-z0-9_]*)>", family)
