@@ -23,7 +23,6 @@ import sys
 import time
 from pathlib import Path
 
-from bench_decisions import open_backend
 from cogagent.backends import TokenLedger
 
 from cogagent.knowledge.environment import EnvironmentKnowledge
@@ -36,6 +35,9 @@ from cogagent.learn.rulegen import curriculum_family
 from cogagent.productions.base import DONE, QUIT
 from cogagent.productions.memory import ProceduralMemory
 from cogagent.sim.kitchen import KitchenSim
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # also under PYTHONSAFEPATH
+from bench_decisions import open_backend  # noqa: E402
 
 DEFAULT_SET = Path(__file__).resolve().parent / "data" / "decisions.jsonl"
 
