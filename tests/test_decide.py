@@ -172,6 +172,9 @@ def test_decide_config_from_the_model_table_and_the_command_line():
     assert (d.way, d.normalise, d.prompt) == ("score", "pmi", "compact")
     assert DecideConfig.parse(cfg.decide, "option").way == "option"
     assert DecideConfig.parse({}, "score:sum:paper") == DecideConfig("score", "paper", "sum")
+    # what label() writes and RESULTS.md names, for the ways that do not score
+    assert DecideConfig.parse({}, "option:compact") == DecideConfig("option", "compact")
+    assert DecideConfig.parse({}, "option:paper").label() == "option:paper"
     assert DecideConfig.parse({}) == DecideConfig("sections", "paper", "mean")
     with pytest.raises(ValueError, match="way 'guess'"):
         DecideConfig.parse({}, "guess")

@@ -68,11 +68,14 @@ class DecideConfig:
     @classmethod
     def parse(cls, table: dict[str, Any] | None, override: str | None = None) -> DecideConfig:
         """From a model config's [decide] table; `override` is --decide's value:
-        `way`, `way:normalise` or `way:normalise:prompt` (score:pmi:compact)."""
+        `way`, `way:normalise` or `way:normalise:prompt` (score:pmi:compact), or for the
+        ways that do not score `way:prompt` (option:paper)."""
         d = dict(table or {})
         if override:
             parts = override.split(":")
             d["way"] = parts[0]
+            if d["way"] != "score" and len(parts) == 2:
+                parts = [parts[0], "", parts[1]]  # option:paper, as label() writes it
             if len(parts) > 1 and parts[1]:
                 d["normalise"] = parts[1]
             if len(parts) > 2 and parts[2]:
