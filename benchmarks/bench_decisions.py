@@ -43,6 +43,7 @@ from cogagent.learn.decide import (
 )
 from cogagent.learn.decision_set import handwritten, item_request, load_items
 from cogagent.learn.selection import build_options
+from cogagent.productions.base import DONE, QUIT
 
 DEFAULT_SET = Path(__file__).resolve().parent / "data" / "decisions.jsonl"
 """Where make_decisions.py writes the set."""
@@ -79,8 +80,10 @@ def open_backend(model: str, record: str | None, replay: str | None,
     return load_backend(cfg, record_to=record)
 
 
-def run_way(backend: Any, way: DecideConfig, items: list[dict]) -> dict[str, Any]:
-    """Ask every item once; per-item outcomes and the totals."""
+def run_way(backend: Any, way: DecideConfig, items: list[dict], steps: bool = False
+            ) -> dict[str, Any]:
+    """Ask every item once; per-item outcomes and the totals. `steps`: without done and
+    quit among the options, as the learner asks once a family has its goal rules."""
     ledger = TokenLedger()
     call = ModelCaller(backend, ledger)
     scorer = Scorer(call, way.normalise)
@@ -89,6 +92,9 @@ def run_way(backend: Any, way: DecideConfig, items: list[dict]) -> dict[str, Any
     t0 = time.perf_counter()
     for it in items:
         req = item_request(it, MEMORY)
+        if steps:
+            req = dataclasses.replace(req, options=[o for o in req.options
+                                                    if o not in (DONE, QUIT)])
         history = [(r.action, r.purpose) for r in req.agent.history]
         n0 = len(ledger.entries)
         choice = choose_action(call, req, history, {}, descriptions, way, scorer=scorer,
@@ -210,6 +216,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", default=str(DEFAULT_SET), help="the decision set (JSONL)")
     p.add_argument("--quick", action="store_true", help="only the items marked quick")
     p.add_argument("--families", default="", help="only these families (comma-separated)")
+    p.add_argument("--steps", action="store_true",
+                   help="only items where neither done nor quit is right, asked without "
+                   "them among the options (the learner's steps once goal rules end tasks)")
     p.add_argument("--limit", type=int, default=0, help="at most N items (every k-th)")
     p.add_argument("--record", help="record every model call to this JSONL file")
     p.add_argument("--replay", help="serve a recording instead of running the model")
@@ -223,6 +232,11 @@ def main(argv: list[str] | None = None) -> int:
     items = load_items(args.set, quick=args.quick)
     if args.families:
         items = [i for i in items if i["family"] in args.families.split(",")]
+    if args.steps:
+        if args.shared_prompt:
+            raise SystemExit("--steps is asked one way at a time (no --shared-prompt)")
+        items = [i for i in items if DONE not in i["acceptable"] and QUIT not in
+                 i["acceptable"]]
     if args.limit and len(items) > args.limit:
         step = len(items) / args.limit
         items = [items[int(k * step)] for k in range(args.limit)]
@@ -232,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         backend = open_backend(model, args.record, args.replay, args.threads)
         done = run_shared(backend, ways, items) if args.shared_prompt else None
         for k, way in enumerate(ways):
-            res = done[k] if done is not None else run_way(backend, way, items)
+            res = done[k] if done is not None else run_way(backend, way, items, args.steps)
             s = summarise(model, res)
             summaries.append(s)
             results.append({"model": model, **res})
