@@ -1,10 +1,11 @@
 """llama.cpp backend (llama-cpp-python on a GGUF file).
 
 Constraint engine, in order of preference (`options.constraint_engine`):
-  * "llguidance" (default): llguidance's LLMatcher masks the logits in a decoding loop
-    written here. Measured on these 2 cores it costs ~5% of decode speed (SmolLM2 65 vs
-    68 tok/s), against 35% for llama.cpp's native GBNF on a 49k vocabulary (4x on
-    gemma-3's 262k) and far worse for bounded free-text GBNF rules.
+  * "llguidance" (default): llguidance's LLMatcher masks the logits in our own decoding
+    loop (`local.LocalBackend`, shared with transformers). Measured on these 2 cores it
+    costs ~5% of decode speed (SmolLM2 65 vs 68 tok/s), against 35% for llama.cpp's
+    native GBNF on a 49k vocabulary (4x on gemma-3's 262k) and far worse for bounded
+    free-text GBNF rules.
     The loop is ours, not a llama.cpp sampler callback, because exceptions raised inside
     that callback are swallowed (generation then runs silently unconstrained) and it
     hands processors a strided score array; here an error is an error.
@@ -15,8 +16,8 @@ outlines is not used on llama.cpp: it needs numba or silently runs unconstrained
 system prompt relies on), and its llama.cpp CFG path is llguidance underneath anyway.
 
 The prompt prefix cache: llama.cpp keeps the KV state of the last sequence; a new prompt
-that shares a prefix (the system prompt) re-evaluates only the rest. `cached_tokens`
-reports how many prompt tokens were reused.
+that shares a prefix (the system prompt) re-evaluates only the rest (`LocalBackend`'s
+prefix reuse over `n_tokens`). `cached_tokens` reports how many prompt tokens were reused.
 """
 
 from __future__ import annotations

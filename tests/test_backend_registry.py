@@ -72,10 +72,13 @@ def test_a_backend_is_one_class_and_one_entry(echo, tmp_path):
 
 
 def test_a_new_backend_records_and_replays_like_any_other(echo, tmp_path):
+    """RecordingBackend wraps it; the recording replays."""
     cfg = parse_config({"id": "my-echo", "backend": "echo"}, "test")
     rec = tmp_path / "echo.jsonl"
     recorder = load_backend(cfg, record_to=rec)
     assert recorder.complete([Message("user", "false")], TriState()).parsed == "false"
+    recorder.on_token = print  # a bootstrap's live line reaches the recorded backend
+    assert recorder.inner.on_token is print and recorder.can_score is False
     assert replay_backend(rec, "my-echo").complete([Message("user", "false")],
                                                    TriState()).parsed == "false"
 
