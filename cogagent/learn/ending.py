@@ -98,9 +98,10 @@ def _named_types(family: str) -> list[str]:
 
 def goal_candidates(family: str) -> list[str]:
     """Every goal condition of the shapes the vocabulary offers for `family`, as
-    `IF`/`AND` text: one predicate of each slot's thing (its state, not WHAT_IT_IS); for two slots, how their things
-    relate (with and without an empty gripper); for a family with no slot, that no thing
-    of a named type is left unexplored or holds a thing that can be picked up."""
+    `IF`/`AND` text: one predicate of each slot's thing (its state, not WHAT_IT_IS); for
+    two slots, how their things relate (with and without an empty gripper); for a family
+    with no slot, that no thing of a named type is left unexplored or holds a thing that
+    can be picked up."""
     slots = re.findall(r"<([a-z_][a-z0-9_]*)>", family)
     things: dict[str, tuple[str, str]] = {}
     """slot -> (the thing's variable, its binder condition or "")"""
