@@ -118,3 +118,30 @@ def test_a_folder_of_another_run_is_refused(reference):
     other.seed = 7
     with pytest.raises(BootstrapError, match="other settings"):
         Bootstrap(reference, backend(), other)
+
+
+def known(out: Path) -> dict:
+    """What the folder has learned (the ledger counts calls really made, repeats too)."""
+    return {"episodes": episodes(out), "rules": rules(out),
+            **{f: json.loads((out / f).read_text()) for f in
+               ("utilities.json", "world_knowledge.json", "end_conditions.json")}}
+
+
+@pytest.mark.parametrize("line, nth", [("step 1 (LLM)", 1), ("step 2 (LLM)", 2),
+                                       ("step 3 (LLM)", 1), ("step 1 (LLM)", 4),
+                                       ("critic:", 1)])
+def test_a_replayed_run_stopped_inside_an_episode_resumes_to_the_same_knowledge(
+        reference, tmp_path, line, nth):
+    """As a kill there would (the progress line is printed after what it reports is on
+    disk, before the episode's checkpoint): the rerun rolls the episode back and runs it
+    again from its start, so nothing it learned counts twice."""
+    out = tmp_path / "b"
+    try:
+        run(out, stop_at(line, nth))
+    except Stop:
+        pass
+    else:
+        raise AssertionError(f"the replayed run printed no {line!r} #{nth}")
+    assert known(out) != known(reference)
+    run(out)
+    assert known(out) == known(reference)
