@@ -23,7 +23,7 @@ from collections import Counter
 from pathlib import Path
 
 from cogagent.engine.agent import Agent, DecisionRequest
-from cogagent.learn.curriculum import fill_family, load_curriculum
+from cogagent.learn.curriculum import fill_family, load_curriculum, start_options
 from cogagent.learn.decision_set import capture, handwritten, kind_of, label, short_family
 from cogagent.productions.base import MOTOR_PREFIX
 
@@ -92,7 +92,7 @@ def kitchen_items(rng: random.Random, seeds: list[int]) -> list[dict]:
             tasks = [fill_family(f, world, rng) for f in families for _ in range(2)]
             tasks.append("find a/an winebottle")  # absent: quit is right at the end
             for task in dict.fromkeys(tasks):
-                kw = {"countertop_objects": 5} if task.startswith("clear") else None
+                kw = dict(start_options(task)) or None
                 for wander in (0.0, 0.25):
                     out += episode(env, scene, task, seed, wander, rng,
                                    {"env": "kitchen", "scene": scene}, kw, max_steps=150)

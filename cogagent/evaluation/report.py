@@ -11,10 +11,11 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import read_jsonl, write_json, write_text
+from ..sim.families import TASK_FAMILIES
 from ..userfile import UserFileError, read_json
 from . import plots
 from .outcome import EpisodeOutcome
-from .protocol import FAMILIES, family_of
+from .protocol import family_of
 from .stats import aggregate
 
 PAPER_TABLE = [
@@ -30,7 +31,7 @@ PAPER_TABLE = [
 PAPER_TTEST = {"find a/an <object>": 0.446, "slice a/an <object>": 0.347,
                "clear the countertops": 0.001}
 
-CURRICULUM = {"explore": "explore a/an <receptacle>", **FAMILIES}
+CURRICULUM = {f.name: f.pattern for f in TASK_FAMILIES}
 """Short name -> the family as the curriculum (prompts/curriculum.txt) names it."""
 
 

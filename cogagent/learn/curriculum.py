@@ -13,7 +13,7 @@ from pathlib import Path
 
 from ..productions.base import family_regex, task_match
 from ..sim import catalog
-from ..sim.families import slot_of
+from ..sim.families import slot_of, task_family
 from ..sim.world_state import WorldState
 from ..userfile import read_text
 
@@ -96,6 +96,13 @@ def named_by_id(family: str, slot: str) -> bool:
     """How the curriculum fills a slot: the receptacle of an explore family is one place,
     an id; every other slot is a lower-case type, as the paper's tasks name things."""
     return slot_of(family, slot).by_id
+
+
+def start_options(family: str) -> tuple[tuple[str, int], ...]:
+    """The reset options the curriculum poses a family's tasks with (TaskFamily
+    .start_options: clearing puts things on the countertops); () for other families."""
+    f = task_family(family)
+    return f.start_options if f is not None else ()
 
 
 def absent_types(world: WorldState) -> list[str]:

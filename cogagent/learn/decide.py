@@ -36,6 +36,7 @@ from ..productions.base import (
     task_variables,
 )
 from ..sim.catalog import normalize_type
+from ..sim.families import task_family
 from ..usage import Usage
 from .caller import ModelCaller
 from .curriculum import describe_task
@@ -156,10 +157,7 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], shown
                 if o.startswith(SUBTASK_PREFIX)] + [k for k in descriptions]
     wanted = {normalize_type(v) for t in stack for f in families
               for v in task_variables(t, f).values()}
-    if any(t.lower().startswith("slice") for t in stack):
-        wanted.add("knife")
-    if any(t.lower().startswith("clear") for t in stack):
-        wanted.add("countertop")
+    wanted |= {tool for t in stack if (f := task_family(t)) is not None for tool in f.tools}
 
     def named(ident: str, type_: str) -> bool:
         return normalize_type(type_) in wanted or normalize_type(ident) in wanted

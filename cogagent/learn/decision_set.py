@@ -25,23 +25,19 @@ from ..productions.memory import ProceduralMemory, ruleset_path
 from ..productions.rule_lang import MAX_BINDINGS, RuleProduction
 from ..sim.actions import ActionParseError, parse_action
 from ..sim.catalog import normalize_type
+from ..sim.families import TASK_FAMILIES, task_family
 from .prompts import HISTORY_SHOWN
 from .selection import build_options
 
-FAMILY_NAMES = {"explore": "explore a/an <receptacle>", "find": "find a/an <object>",
-                "place": "pick and place a/an <object> in/on a/an <receptacle>",
-                "slice": "slice a/an <object>", "clear": "clear the countertops"}
+FAMILY_NAMES = {f.name: f.pattern for f in TASK_FAMILIES}
+"""Short name -> task family (sim.families)."""
 
 
 def short_family(task: str) -> str:
-    """explore, find, place, slice or clear (the curriculum's five families)."""
-    t = task.strip().lower()
-    for name, prefix in (("explore", "explore "), ("find", "find "),
-                         ("place", "pick and place "), ("slice", "slice "),
-                         ("clear", "clear the countertops")):
-        if t.startswith(prefix):
-            return name
-    return "other"
+    """The short name of the task family `task` is of (explore, find, place, slice,
+    clear), or "other"."""
+    f = task_family(task)
+    return f.name if f is not None else "other"
 
 
 # --------------------------------------------------------------- the reference

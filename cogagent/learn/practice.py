@@ -18,7 +18,7 @@ from typing import Any
 
 from ..engine.episode import run_episode
 from ..productions.memory import ProceduralMemory, load_end_conditions, ruleset_path
-from .curriculum import fill_family, load_curriculum
+from .curriculum import fill_family, load_curriculum, start_options
 
 
 @dataclass(frozen=True)
@@ -50,8 +50,8 @@ def practice(rules: str | Path | None, out: str | Path, *, scene: str = "train_k
             for attempt in range(attempts):
                 s = seed + 1000 * fi + attempt
                 reset = dict(options or {})
-                if family.startswith("clear"):
-                    reset.setdefault("countertop_objects", 5)
+                for key, value in start_options(family):
+                    reset.setdefault(key, value)
                 env.reset(scene, s, options=reset)
                 task = fill_family(family, env.world_state(), random.Random(s))
                 ep = run_episode(env, scene, task, memory, seed=s, agent_seed=s,

@@ -20,7 +20,7 @@ from ..productions.base import (
     Situation,
     task_variables,
 )
-from ..sim.families import slot_kind
+from ..sim.families import slot_of
 from .caller import ModelCaller
 from .curriculum import describe_task, named_by_id
 from .prompts import (
@@ -60,14 +60,14 @@ def reply_tokens(sections: list[tuple[str, int]]) -> int:
 
 def fills(family: str, situation: Situation, extra_types: tuple[str, ...] = ()) -> list[str]:
     """A parameterised subtask with every slot filled the way the curriculum poses the
-    family's tasks (so its learned rules serve it): known receptacles for slots named like
-    receptacles, known objects otherwise; by id or by lower-case type as
+    family's tasks (so its learned rules serve it): known receptacles for the receptacle
+    slots (`sim.families.slot_of`), known objects otherwise; by id or by lower-case type as
     curriculum.named_by_id says. `extra_types` are object types offered though none has
     been seen yet (finding an apple is the first step of slicing one)."""
     env = situation.env
     out = [family]
     for slot in SLOT_RE.findall(family):
-        receptacle_slot = slot_kind(slot) == "receptacle"
+        receptacle_slot = slot_of(family, slot).kind == "receptacle"
         things = env.receptacles if receptacle_slot else env.objects
         values = (sorted(things) if named_by_id(family, slot)
                   else sorted({t.type.lower() for t in things.values()}
@@ -94,7 +94,7 @@ def unseen_types(request: DecisionRequest) -> tuple[str, ...]:
     for frame in request.agent.stack.frames:
         for family in families:
             for slot, value in task_variables(frame.task, family).items():
-                if slot_kind(slot) == "object":
+                if slot_of(family, slot).kind == "object":
                     out.add(value.lower())
     return tuple(sorted(out))
 

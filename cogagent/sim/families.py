@@ -1,11 +1,14 @@
 """The task families the agent is taught and scored on, in one table.
 
 Goal checkers (`sim.goals`), the curriculum's fills (`learn.curriculum`), the options a
-model is offered (`learn.selection`) and the evaluation protocol and its reports all read
-this table. A new family is one TaskFamily entry (and, to be scored, a goal checker):
+model is offered (`learn.selection`), the compact decision prompt (`learn.decide`) and
+the evaluation protocol and its reports all read this table. A new family is one
+TaskFamily entry, its goal checker named by `goal` (a function of `sim.goals.GOALS`):
 
-    TaskFamily("wash", "wash a/an <object>", re.compile(r"wash (?:a/an|a|an) (.+)"),
-               (Slot("object"),))
+    TaskFamily("locate", "locate a/an <object>", re.compile(r"locate (?:a/an|a|an) (.+)"),
+               (Slot("object"),), goal="found", evaluated=False)
+
+(in TASK_FAMILIES, or `register_family(...)` from outside the package).
 """
 
 from __future__ import annotations
@@ -41,25 +44,46 @@ class TaskFamily:
     claimed: bool = True
     """The agent must end with `done` for the goal to count (clearing is counted per
     object however it ends)."""
+    goal: str = ""
+    """The goal checker that scores it: a key of `sim.goals.GOALS` (named, not imported,
+    so that the checkers stay beside the simulator); "": learned but never scored."""
+    tools: tuple[str, ...] = ()
+    """Types its tasks need beside the things their slots name (a knife to slice, the
+    countertops to clear): the compact decision prompt shows them with the task's own."""
+    start_options: tuple[tuple[str, int], ...] = ()
+    """Reset options the curriculum poses it with (clearing: things on the countertops)."""
 
 
 TASK_FAMILIES = (
     TaskFamily("find", "find a/an <object>", re.compile(r"find (?:a/an|a|an) (.+)"),
-               (Slot("object"),)),
+               (Slot("object"),), goal="found"),
     TaskFamily("slice", "slice a/an <object>", re.compile(r"slice (?:a/an|a|an) (.+)"),
-               (Slot("object", want="sliceable"),)),
+               (Slot("object", want="sliceable"),), goal="sliced", tools=("knife",)),
     TaskFamily("place", "pick and place a/an <object> in/on a/an <receptacle>",
                re.compile(r"pick and place (?:a/an|a|an) (.+?) in/on (?:a/an|a|an) (.+)"),
-               (Slot("object"), Slot("receptacle", "receptacle"))),
+               (Slot("object"), Slot("receptacle", "receptacle")), goal="placed"),
     TaskFamily("clear", "clear the countertops",
                re.compile(r"(?:clear the countertops?|put things on the countertops? away)"),
-               claimed=False),
+               claimed=False, goal="cleared", tools=("countertop",),
+               start_options=(("countertop_objects", 5),)),
     TaskFamily("explore", "explore a/an <receptacle>",
                re.compile(r"explore (?:a/an |a |an )?(.+)"),
                (Slot("receptacle", "receptacle", by_id=True),), evaluated=False,
-               claimed=False),
+               claimed=False, goal="unjudged"),
 )
 FAMILY = {f.name: f for f in TASK_FAMILIES}
+
+
+def register_family(family: TaskFamily) -> TaskFamily:
+    """Add a family to the table (a family defined outside the package: a plug-in, a
+    test). Everything that reads the table at call time sees it; the protocol's
+    `FAMILIES` is read once, at import, so an evaluated family belongs in TASK_FAMILIES."""
+    global TASK_FAMILIES
+    if family.name in FAMILY:
+        raise ValueError(f"there is a task family {family.name!r} already")
+    TASK_FAMILIES = (*TASK_FAMILIES, family)
+    FAMILY[family.name] = family
+    return family
 
 
 def task_family(task: str) -> TaskFamily | None:
@@ -90,5 +114,5 @@ def slot_of(family: str, slot: str) -> Slot:
     return found or Slot(slot, slot_kind(slot))
 
 
-__all__ = ["FAMILY", "TASK_FAMILIES", "Slot", "TaskFamily", "family_of", "slot_kind",
-           "slot_of", "task_family"]
+__all__ = ["FAMILY", "TASK_FAMILIES", "Slot", "TaskFamily", "family_of", "register_family",
+           "slot_kind", "slot_of", "task_family"]

@@ -1,18 +1,20 @@
 """Goal checkers for the evaluation tasks. They read ground truth (WorldState) and are
-used only to score an episode; the agent never sees them (paper, Experiments)."""
+used only to score an episode; the agent never sees them (paper, Experiments).
+
+Each task family names its checker (`TaskFamily.goal`, a key of GOALS): a checker is
+given the things the task's slots name, in the family's slot order, and the world at
+the episode's start and end."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from .catalog import KNIFE_TYPES, OBJECT_TYPES, RECEPTACLE_TYPES, normalize_type
-from .families import FAMILY, task_family
+from .families import task_family
 from .types import GRIPPER
 from .world_state import WorldState
-
-_FIND, _SLICE, _PLACE, _CLEAR, _EXPLORE = (
-    FAMILY[n].regex for n in ("find", "slice", "place", "clear", "explore"))
 
 
 @dataclass(frozen=True)
@@ -41,60 +43,120 @@ def _movable(state: WorldState, oid: str) -> bool:
     return props is None or props.pickupable
 
 
+Things = tuple[str, ...]
+"""What a task's slots name, in its family's slot order (find a/an apple: ("apple",))."""
+
+
+def _found(things: Things, start: WorldState, end: WorldState) -> GoalResult:
+    ok = any(_is(end, oid, things[0]) and (oid in end.visible or oid == end.gripper)
+             for oid in end.objects)
+    return GoalResult(ok, int(ok))
+
+
+def _sliced(things: Things, start: WorldState, end: WorldState) -> GoalResult:
+    ok = any(_is(end, oid, things[0]) and sliced
+             for oid, (_, _, sliced) in end.objects.items())
+    return GoalResult(ok, int(ok))
+
+
+def _placed(things: Things, start: WorldState, end: WorldState) -> GoalResult:
+    def placed(oid: str, parent: str) -> bool:
+        # Directly in/on the named receptacle, or on something standing on it.
+        return any((p in end.receptacles or p in end.objects) and _is(end, p, things[1])
+                   for p in (parent, end.top(oid)))
+
+    ok = any(_is(end, oid, things[0]) and end.top(oid) != GRIPPER and placed(oid, parent)
+             for oid, (_, parent, _) in end.objects.items())
+    return GoalResult(ok, int(ok))
+
+
+def _on_counter(state: WorldState, oid: str) -> bool:
+    return state.receptacles.get(state.top(oid)) == "CounterTop"
+
+
+def _cleared(things: Things, start: WorldState, end: WorldState) -> GoalResult:
+    started = [oid for oid in start.objects if _movable(start, oid) and _on_counter(start, oid)]
+    moved = [oid for oid in started
+             if oid in end.objects and not _on_counter(end, oid) and end.top(oid) != GRIPPER]
+    return GoalResult(bool(started) and len(moved) == len(started), len(moved), len(started))
+
+
+def _unjudged(things: Things, start: WorldState, end: WorldState) -> GoalResult:
+    # Exploring has no world-state goal; it is judged by the agent's own `done`.
+    return GoalResult(False, 0, judged=False)
+
+
+def _anything(things: Things, state: WorldState) -> bool:
+    return True
+
+
+def _a_knife(things: Things, state: WorldState) -> bool:
+    return any(any(_is(state, oid, k) for k in KNIFE_TYPES) for oid in state.objects)
+
+
+def _the_receptacle(things: Things, state: WorldState) -> bool:
+    return any(_is(state, x, things[1]) for x in (*state.receptacles, *state.objects))
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A goal checker, and what besides the task's object must exist for the task to be
+    achievable at all (`possible`)."""
+
+    check: Callable[[Things, WorldState, WorldState], GoalResult]
+    possible: Callable[[Things, WorldState], bool] = _anything
+
+
+GOALS: dict[str, Goal] = {
+    "found": Goal(_found),
+    "sliced": Goal(_sliced, _a_knife),
+    "placed": Goal(_placed, _the_receptacle),
+    "cleared": Goal(_cleared),
+    "unjudged": Goal(_unjudged),
+}
+"""TaskFamily.goal -> its checker."""
+
+
+def _goal(task: str) -> tuple[Goal, Things] | None:
+    """The checker of the family `task` is of, and what the task's slots name."""
+    t = task.strip().lower()
+    f = task_family(t)
+    if f is None or not f.goal:
+        return None
+    if f.goal not in GOALS:
+        raise ValueError(f"task family {f.name!r} names the goal checker {f.goal!r}, "
+                         f"which is none of {sorted(GOALS)}")
+    m = f.regex.fullmatch(t)
+    assert m is not None
+    return GOALS[f.goal], m.groups()
+
+
 def check_goal(task: str, start: WorldState, end: WorldState) -> GoalResult:
     """Did the episode that began in `start` and ended in `end` achieve `task`?"""
-    if getattr(end, "lost", False):
+    if end.lost:
         # The environment itself ended the episode as lost (a TextWorld game): a failure.
         return GoalResult(False)
+    found = _goal(task)
+    if found is None:
+        raise ValueError(f"no goal checker for task {task!r}")
+    goal, things = found
+    return goal.check(things, start, end)
+
+
+def _object_named(task: str) -> str | None:
+    """What the task's first object slot names (None: the task has no object slot)."""
     t = task.strip().lower()
-    if m := _FIND.fullmatch(t):
-        ok = any(
-            _is(end, oid, m.group(1)) and (oid in end.visible or oid == end.gripper)
-            for oid in end.objects
-        )
-        return GoalResult(ok, int(ok))
-    if m := _SLICE.fullmatch(t):
-        ok = any(
-            _is(end, oid, m.group(1)) and sliced for oid, (_, _, sliced) in end.objects.items()
-        )
-        return GoalResult(ok, int(ok))
-    if m := _PLACE.fullmatch(t):
-        def placed(oid: str, parent: str) -> bool:
-            # Directly in/on the named receptacle, or on something standing on it.
-            return any(
-                (p in end.receptacles or p in end.objects) and _is(end, p, m.group(2))
-                for p in (parent, end.top(oid))
-            )
-
-        ok = any(
-            _is(end, oid, m.group(1)) and end.top(oid) != GRIPPER and placed(oid, parent)
-            for oid, (_, parent, _) in end.objects.items()
-        )
-        return GoalResult(ok, int(ok))
-    if _CLEAR.fullmatch(t):
-        def on_counter(state: WorldState, oid: str) -> bool:
-            top = state.top(oid)
-            return state.receptacles.get(top) == "CounterTop"
-
-        started = [oid for oid in start.objects if _movable(start, oid) and on_counter(start, oid)]
-        moved = [
-            oid for oid in started
-            if oid in end.objects and not on_counter(end, oid) and end.top(oid) != GRIPPER
-        ]
-        return GoalResult(bool(started) and len(moved) == len(started), len(moved), len(started))
-    if _EXPLORE.fullmatch(t):
-        # Exploring has no world-state goal; it is judged by the agent's own `done`.
-        return GoalResult(False, 0, judged=False)
-    raise ValueError(f"no goal checker for task {task!r}")
+    f = task_family(t)
+    m = f.regex.fullmatch(t) if f is not None else None
+    if f is None or m is None:
+        return None
+    return next((v for s, v in zip(f.slots, m.groups(), strict=True) if s.kind == "object"), None)
 
 
 def object_exists(task: str, state: WorldState) -> bool:
     """Whether the object a find/slice task names exists in the kitchen at all."""
-    t = task.strip().lower()
-    m = _FIND.fullmatch(t) or _SLICE.fullmatch(t) or _PLACE.fullmatch(t)
-    if not m:
-        return True
-    return any(_is(state, oid, m.group(1)) for oid in state.objects)
+    name = _object_named(task)
+    return name is None or any(_is(state, oid, name) for oid in state.objects)
 
 
 def possible(task: str, state: WorldState) -> bool:
@@ -103,12 +165,8 @@ def possible(task: str, state: WorldState) -> bool:
     slice: it and a knife exist; pick and place: the object and the receptacle exist."""
     if not object_exists(task, state):
         return False
-    t = task.strip().lower()
-    if _SLICE.fullmatch(t):
-        return any(any(_is(state, oid, k) for k in KNIFE_TYPES) for oid in state.objects)
-    if m := _PLACE.fullmatch(t):
-        return any(_is(state, x, m.group(2)) for x in (*state.receptacles, *state.objects))
-    return True
+    found = _goal(task)
+    return found is None or found[0].possible(found[1], state)
 
 
 def score_episode(task: str, ended_by: str, start: WorldState | None,

@@ -64,9 +64,7 @@ _NOT_THINGS = {"P", "I", "r", "d", "RECIPE", "ingredient", "slot"}
 
 @dataclass(frozen=True)
 class TextWorldState(WorldState):
-    """WorldState plus whether TextWorld ended the game as lost (scored as a failure)."""
-
-    lost: bool = False
+    """A TextWorld game's WorldState (`lost` set where the game ended so)."""
 
 
 def _load_types() -> dict[str, Any]:

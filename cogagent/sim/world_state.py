@@ -14,6 +14,9 @@ class WorldState:
     gripper: str | None
     visible: frozenset[str]
     """object ids the robot perceives now"""
+    lost: bool = False
+    """The environment itself ended the episode as lost (a TextWorld game): scored as a
+    failure whatever the goal says."""
 
     def type_of(self, ident: str) -> str:
         if ident in self.receptacles:
