@@ -217,3 +217,30 @@ def test_the_oracle_scores_true_against_false_when_the_config_says_score():
     assert [e.purpose for e in ledger.entries] == ["oracle"]
     backend.table = lambda _f, _p, cand: [-3.0] if cand == "true" else [-0.1]
     assert ask("knives are commonly stored in a sink") is False
+
+
+class YesNoByQuestion(ScriptedScores):
+    """'yes' is likely only for the question about exploring; slot values all alike."""
+
+    def score(self, messages, prefix, candidates):
+        if candidates == ["yes", "no"]:
+            q = messages[-1].content.rsplit("\n", 1)[-1]
+            self.calls.append((False, "yes/no", [q]))
+            lps = [[-0.1], [-3.0]] if "explore a receptacle" in q else [[-3.0], [-0.1]]
+            return Completion("", prompt_tokens=20, completion_tokens=0, cached_tokens=0,
+                              seconds=0.01, finish_reason="score", model="scripted",
+                              backend="scripted", extra={"logprobs": lps})
+        return super().score(messages, prefix, candidates)
+
+
+def test_the_yesno_way_asks_of_every_kind_and_takes_the_likeliest_yes(items):
+    _it, req, legal = _explore_item(items)
+    backend = YesNoByQuestion(preferences)
+    choice = choose_action(ModelCaller(backend), req, [], {}, {},
+                           DecideConfig("score", "compact", "yesno"))
+    assert option_kind(choice.option, req)[0] == EXPLORE and choice.option in legal
+    questions = [cs[0] for _free, p, cs in backend.calls if p == "yes/no"]
+    kinds = list(dict.fromkeys(option_kind(o, req)[0] for o in legal))
+    assert len(questions) == len(kinds)
+    assert "Should the robot now explore a receptacle? Answer yes or no." in questions
+    assert all(q.startswith("Should the robot now ") for q in questions)

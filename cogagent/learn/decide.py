@@ -45,7 +45,10 @@ from .selection import ActionChoice, Options, build_options, select_action
 
 WAYS = ("sections", "option", "score")
 PROMPTS = ("paper", "compact")
-NORMALISATIONS = ("sum", "mean", "pmi")
+NORMALISATIONS = ("sum", "mean", "pmi", "yesno")
+"""How `score` compares candidates: the reply's log-probability summed, per token, against
+a content-free prompt (PMI), or, for the kind of option, log P(yes) - log P(no) to
+"should the robot now <kind>?" (`yesno`; slot values then as `sum`)."""
 OPTION_REPLY_TOKENS = 60
 """Enough for the longest filled-in option (about 30 tokens) and the end of the turn."""
 CONTENT_FREE = "Choose one option for the robot."
@@ -101,7 +104,7 @@ class DecideConfig:
 
 def configured(call: ModelCaller) -> DecideConfig:
     """The way the model's config asks for ([decide]; `--decide` overrides it there)."""
-    return DecideConfig.parse(getattr(call.backend.config, "decide", None) or {})
+    return DecideConfig.parse(call.backend.config.decide or {})
 
 
 # ------------------------------------------------------------------ option kinds
@@ -292,7 +295,7 @@ class Scorer:
         if self.normalise == "mean":
             return [sum(lp) / max(1, len(lp)) for lp in lps]
         sums = [sum(lp) for lp in lps]
-        if self.normalise == "sum":
+        if self.normalise in ("sum", "yesno"):
             return sums
         missing = [c for c in candidates if (prefix, c) not in self.prior]
         if missing:
@@ -343,13 +346,35 @@ def first_asks(kinds, names, shown) -> list[tuple[str, list[str]]]:
                           for n in names if len(kinds[n]) > 1 and kinds[n][0][1]]]
 
 
+def kind_phrase(kind: str) -> str:
+    """An option kind as words ("explore a receptacle", "open Fridge_683c888d")."""
+    text = kind.split(": ", 1)[1] if ": " in kind else kind
+    text = text.replace("a/an <", "<").strip("'")
+    text = re.sub(r"<(receptacle|location)[a-z0-9_]*>", "a receptacle", text)
+    return re.sub(r"<[a-z_][a-z0-9_]*>", "an object", text)
+
+
+def ask_kind(scorer: Scorer, purpose: str, task: str, messages: list[Message],
+             shown: list[str]) -> int:
+    """The kind whose "should the robot now <kind>?" gets the largest log P(yes) -
+    log P(no); the situation's prompt is shared, so each question costs its own words."""
+    user = messages[-1].content.rsplit("\nReply with", 1)[0]
+    margins = [yes_no(scorer, purpose, task, [messages[0], Message(
+        "user", f"{user}\nShould the robot now {kind_phrase(k)}? Answer yes or no.")])
+        for k in shown]
+    return max(range(len(shown)), key=lambda i: (margins[i], -i))
+
+
 def score_option(scorer: Scorer, request: DecisionRequest, legal: list[str],
                  messages: list[Message], purpose: str) -> str:
-    """The kind first (its template as the reply), then each slot's value in turn."""
+    """The kind first (its template as the reply, or by yes/no with `yesno`), then each
+    slot's value in turn."""
     task = request.situation.task
     kinds, names, shown = grouped(request, legal)
     scorer.prefetch(purpose, task, messages, first_asks(kinds, names, shown))
-    members = kinds[names[scorer.choose(purpose, task, messages, "", shown)]]
+    pick = (ask_kind(scorer, purpose, task, messages, shown) if scorer.normalise == "yesno"
+            else scorer.choose(purpose, task, messages, "", shown))
+    members = kinds[names[pick]]
     if len(members) == 1:
         return members[0][0]
     pieces = split_template(option_kind(members[0][0], request)[0])
