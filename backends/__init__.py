@@ -13,6 +13,7 @@ llama_cpp / torch / openai.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 from .base import (
@@ -54,6 +55,7 @@ def load_backend(model_id_or_path: str | Path | ModelConfig = DEFAULT_MODEL,
     cfg = (model_id_or_path if isinstance(model_id_or_path, ModelConfig)
            else get_config(model_id_or_path))
     entry = backend_entry(cfg.backend)
+    t0 = time.perf_counter()
     try:
         backend = entry.load()(cfg)
     except BackendError:
@@ -65,6 +67,8 @@ def load_backend(model_id_or_path: str | Path | ModelConfig = DEFAULT_MODEL,
         raise BackendUnavailable(entry.missing(
             f"model {cfg.id!r} needs backend {cfg.backend!r}, whose library is missing ({e})",
             "; ")) from None
+    if not backend.load_seconds:
+        backend.load_seconds = time.perf_counter() - t0
     if record_to is not None:
         from .replay import RecordingBackend
         return RecordingBackend(backend, record_to)

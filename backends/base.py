@@ -211,6 +211,9 @@ class Backend(ABC):
     on_token: Callable[[int], None] | None = None
     """Told the number of tokens generated so far, after each, by the backends that
     decode locally (a bootstrap's live line); others never call it."""
+    load_seconds: float = 0.0
+    """How long loading took (weights, a server's first answer); `load_backend` measures
+    it where the backend does not."""
 
     def __init__(self, config: ModelConfig):
         self.config = config
@@ -241,3 +244,8 @@ class Backend(ABC):
     def can_score(self) -> bool:
         """Whether `score` is implemented (cogagent.learn.decide falls back otherwise)."""
         return type(self).score is not Backend.score
+
+    def close(self) -> None:
+        """Let go of what the backend holds (a process, a connection); it is not used
+        after. Nothing to do by default."""
+        return None

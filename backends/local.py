@@ -129,6 +129,10 @@ class LocalBackend(Backend):
         """Around every evaluation (torch turns autograd off here)."""
         return contextlib.nullcontext()
 
+    def forget_cache(self) -> None:
+        """Drop the KV state, so the next prompt is evaluated cold (benchmarks)."""
+        self._keep(0)
+
     # -- prompt --------------------------------------------------------------------------
     def render(self, messages: Sequence[Message]) -> str:
         return chat.render(self.config.chat_format, messages, self.template, self.config.id,

@@ -72,6 +72,13 @@ class RecordingBackend(Backend):
         return getattr(self.inner, item)
 
     @property
+    def load_seconds(self) -> float:  # type: ignore[override]
+        return self.inner.load_seconds
+
+    def close(self) -> None:
+        self.inner.close()
+
+    @property
     def on_token(self) -> Any:
         return self.inner.on_token
 

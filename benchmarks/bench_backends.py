@@ -41,8 +41,7 @@ import platform
 import shlex
 import statistics
 import sys
-import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cogagent.backends import (
     GenerationParams,
@@ -52,6 +51,9 @@ from cogagent.backends import (
     get_config,
     load_backend,
 )
+
+if TYPE_CHECKING:
+    from cogagent.backends.local import LocalBackend
 
 DEFAULT_MODELS = {"llama_cpp": "smollm2-135m", "transformers": "smollm2-135m-transformers"}
 OPTIONS = ["motor action: open Fridge_d90c928b", "motor action: pick up Apple_da2a7bac",
@@ -66,12 +68,9 @@ SYSTEM = (
 ) * 3
 
 
-def clear_cache(backend: Any) -> None:
+def clear_cache(backend: LocalBackend) -> None:
     """Forget the KV state of the last sequence, so the next prompt is evaluated cold."""
-    if hasattr(backend, "llm"):  # llama.cpp: generation restarts from n_tokens = 0
-        backend.llm.reset()
-    else:  # transformers
-        backend._cache, backend._cache_ids = None, []
+    backend.forget_cache()
 
 
 def rate(tokens: int, seconds: float) -> float:
@@ -96,12 +95,10 @@ def bench_backend(model_id: str, threads: int | None, repeats: int, max_tokens: 
     cfg = get_config(model_id)
     if threads is not None:
         cfg = dataclasses.replace(cfg, options={**cfg.options, "threads": threads})
-    t0 = time.perf_counter()
     b: Any = load_backend(cfg)
     out: dict[str, Any] = {"model": cfg.id, "backend": cfg.backend,
                            "threads": cfg.options.get("threads"),
-                           "load_seconds": round(getattr(b, "load_seconds",
-                                                         time.perf_counter() - t0), 2)}
+                           "load_seconds": round(b.load_seconds, 2)}
     c = constraint()
     p = GenerationParams(max_tokens=max_tokens, max_retries=0)
     # Warm-up: builds llguidance's tokenizer and compiles the grammar, first-call costs.

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 
 import click
 
@@ -52,9 +51,8 @@ def run_check(model: str) -> dict:
         load_backend,
     )
 
-    t0 = time.perf_counter()
     backend = load_backend(model)
-    load_s = getattr(backend, "load_seconds", time.perf_counter() - t0)
+    load_s = backend.load_seconds
     constraint = SectionReply([("Current Task", 80), ("Option Suggestion", 1),
                                ("Purpose", 80)], "Option Suggestion", CHECK_OPTIONS)
     msgs = [Message("system", "You control a kitchen robot. Reply in this format:\n"

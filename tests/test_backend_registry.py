@@ -69,6 +69,9 @@ def test_a_backend_is_one_class_and_one_entry(echo, tmp_path):
     with pytest.raises(BackendError, match="echo backend cannot score"):
         backend.score([Message("user", "q")], "", ["a", "b"])
     assert availability(backend.config) == (True, "")
+    # the base's defaults: load_backend measures the load, close() has nothing to do
+    assert backend.load_seconds > 0
+    backend.close()
 
 
 def test_a_new_backend_records_and_replays_like_any_other(echo, tmp_path):
@@ -79,6 +82,8 @@ def test_a_new_backend_records_and_replays_like_any_other(echo, tmp_path):
     assert recorder.complete([Message("user", "false")], TriState()).parsed == "false"
     recorder.on_token = print  # a bootstrap's live line reaches the recorded backend
     assert recorder.inner.on_token is print and recorder.can_score is False
+    assert recorder.load_seconds == recorder.inner.load_seconds > 0
+    recorder.close()
     assert replay_backend(rec, "my-echo").complete([Message("user", "false")],
                                                    TriState()).parsed == "false"
 

@@ -207,9 +207,8 @@ def release_worker() -> None:
     """Close this process's environment (a TextWorld or AI2THOR process) and backend."""
     if "env" in _WORKER:
         _WORKER["env"].close()
-    close = getattr(_WORKER.get("backend"), "close", None)
-    if callable(close):
-        close()
+    if _WORKER.get("backend") is not None:
+        _WORKER["backend"].close()
     _WORKER.clear()
 
 
