@@ -762,6 +762,53 @@ def test_matching_work_grows_linearly_with_the_objects_known(tmp_path, monkeypat
     assert tests[1000] < 2.2 * tests[500] and tests[1000] < 5 * 1000  # was 3.8x, 265,633
 
 
+
+def test_matching_work_does_not_grow_with_the_objects_known(tmp_path, monkeypatch):
+    """With 1,000 apples in view, `find_move_to_known` (is_a, located_in, receptacle,
+    NOT in_gripper_or_view) tried each apple: 230 ms a step with 5,005 known. Now a
+    binder takes the later conditions on its thing alone as filters read from one truth
+    set per step, so the predicate tests on bindings, and the truth sets built, are the
+    same whatever the number of apples (find and slice, apples on the countertops)."""
+    from cogagent.engine.episode import run_episode
+    from cogagent.productions import rule_lang
+    from cogagent.productions.memory import ProceduralMemory, ruleset_path
+    from cogagent.sim.kitchen import KitchenSim
+    from cogagent.sim.scene_file import shipped_scenes
+
+    tests, truths = [0], set()
+    test, truth = rule_lang.RuleProduction._test, rule_lang._truth
+
+    def counting(self, *args):
+        tests[0] += 1
+        return test(self, *args)
+
+    def counting_truth(s, p, k, values):
+        truths.add((id(s), p.name, k, values))
+        return truth(s, p, k, values)
+
+    monkeypatch.setattr(rule_lang.RuleProduction, "_test", counting)
+    monkeypatch.setattr(rule_lang, "_truth", counting_truth)
+    work = {}
+    for n in (300, 1200):
+        data = json.loads(shipped_scenes()["test_kitchen"].read_text())
+        counters = [r["id"] for r in data["receptacles"] if r["type"] == "CounterTop"]
+        data["objects"] += [{"id": f"Apple_{0x10000000 + i:08x}", "type": "Apple",
+                             "in": counters[i % len(counters)]} for i in range(n)]
+        (tmp_path / f"k{n}.json").write_text(json.dumps(data))
+        for task in ("find a/an apple", "slice a/an apple"):
+            memory = ProceduralMemory.load(ruleset_path("handwritten"))
+            memory.path = None
+            tests[0] = 0
+            truths.clear()
+            r = run_episode(KitchenSim(), str(tmp_path / f"k{n}.json"), task, memory,
+                            max_steps=50, learn_utilities=False)
+            assert r.ended_by == "done"
+            work[task, n] = (r.steps, tests[0], len(truths))
+    for task in ("find a/an apple", "slice a/an apple"):
+        assert work[task, 1200] == work[task, 300]
+        assert work[task, 300][1] < 300  # 42 and 189; 1,510 for find with 1,000 before
+
+
 def test_a_weights_file_that_is_no_model_is_one_error_line(tmp_path, monkeypatch):
     """llama.cpp raises ValueError("Failed to load model from file: ...") on a garbage
     .gguf; that load is stood in for here (the suite loads no GGUF outside `model` tests)."""

@@ -11,6 +11,7 @@ from typing import Any
 from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
 from ..sim.actions import MOTOR_PREFIX, ActionParseError, MotorAction, parse_action
+from ..sim.types import GRIPPER
 
 DONE = "special action: 'done'"
 QUIT = "special action: 'quit'"
@@ -55,7 +56,23 @@ class Situation:
 
     @cached_property
     def objects_by_distance(self) -> list[str]:
-        return sorted(self.env.objects, key=lambda o: (round(self.env.distance_to(o), 3), o))
+        # distance_to(o) is that of o's place: computed once per place, not per object
+        env, by_place = self.env, {}
+
+        def key(o: str) -> tuple[float, str]:
+            place = env.objects[o].location
+            if o in env.receptacles or place is None or place == GRIPPER:
+                return round(env.distance_to(o), 3), o
+            d = by_place.get(place)
+            if d is None:
+                d = by_place[place] = round(env.distance_to(place), 3)
+            return d, o
+        return sorted(env.objects, key=key)
+
+    @cached_property
+    def things_by_distance(self) -> list[str]:
+        """Receptacles, then objects, each nearest first."""
+        return self.receptacles_by_distance + self.objects_by_distance
 
 
 def family_regex(family: str) -> re.Pattern[str]:
@@ -110,6 +127,11 @@ class Production:
 
     def precondition(self, situation: Situation) -> tuple[bool, str]:
         raise NotImplementedError
+
+    def holds(self, situation: Situation) -> bool:
+        """precondition(situation)[0], binding alike, for callers that do not read the
+        reason (finding it may cost a rule-language rule a second search)."""
+        return self.precondition(situation)[0]
 
     def apply(self) -> str:
         raise NotImplementedError

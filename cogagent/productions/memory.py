@@ -78,8 +78,7 @@ class ProceduralMemory:
         """(production, action) for every production whose precondition holds."""
         out = []
         for p in sorted(self.candidates(situation.task), key=lambda p: p.name):
-            ok, _ = p.precondition(situation)
-            if ok:
+            if p.holds(situation):
                 out.append((p, p.apply()))
         return out
 

@@ -21,7 +21,7 @@ never evaluates any text.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -276,29 +276,53 @@ _UNBOUND = object()
 
 
 def _indexed(s: Situation, predicate: str, i: int, values: list[Any]) -> list[str] | None:
-    """The only things that can make argument i of the predicate true, looked up instead
-    of tried one by one (None where no lookup applies), nearest first as the full lists
-    are: `located_in(<o>, <l>)` tried every object against every thing, 10^8 tests a
-    step in a kitchen of 10,000 objects."""
+    """The things that make argument i of the predicate true, all of them true (so they
+    are not tested again), looked up instead of tried one by one (None where no lookup
+    applies), nearest first as the full lists are: `located_in(<o>, <l>)` tried every
+    object against every thing, 10^8 tests a step in a kitchen of 10,000 objects."""
     env = s.env
     if predicate == "located_in" and i == 1:
         o = env.objects.get(values[0])
         loc = o.location if o is not None else None
         return [loc] if loc in env.receptacles or loc in env.objects else []
     if predicate == "located_in" and i == 0 and values[1] is not _UNBOUND:
-        return _index(s, "_by_location", s.objects_by_distance,
-                      lambda x: env.objects[x].location).get(values[1], [])
+        return _by_location(s).get(values[1], [])
     if predicate == "is_a" and i == 0 and values[1] is not _UNBOUND:
         if values[1] in env.receptacles or values[1] in env.objects:
             return [values[1]]  # a task naming the very thing by its id (see _is_a)
-        return _index(s, "_by_type", s.receptacles_by_distance + s.objects_by_distance,
-                      lambda x: normalize_type(env.type_of(x) or "")).get(
-            normalize_type(values[1]), [])
+        return _by_type(s).get(normalize_type(values[1]), [])
     if predicate == "holding":
         return [env.gripper] if env.gripper in env.objects else []
     if predicate == "at":
         return [env.location] if env.location in env.receptacles else []
     return None
+
+
+def _truth(s: Situation, p, k: int, values: tuple[Any, ...]) -> set[str]:
+    """Every known thing x for which p holds with x as argument k (the others given):
+    one pass per step, shared by every rule, where a rule would otherwise test its
+    candidates one by one. The lookups of `_indexed`, complete here: `is_a` of a type
+    named by an id also holds for that id's twins."""
+    cache: dict = s.__dict__.setdefault("_truth", {})
+    key = (p.name, k, tuple("" if v is _UNBOUND else v for v in values))
+    got = cache.get(key)
+    if got is None:
+        env = s.env
+        known = env.receptacles.keys() | env.objects.keys()
+        if p.name == "is_a" and k == 0:
+            got = set(_by_type(s).get(normalize_type(values[1]), []))
+            got |= {values[1]} & known
+        elif p.name == "located_in" and k == 0:
+            got = set(_by_location(s).get(values[1], []))
+        elif p.name == "located_in":
+            o = env.objects.get(values[0])
+            got = {o.location} & known if o is not None else set()
+        elif p.name in ("holding", "at"):
+            got = {env.gripper if p.name == "holding" else env.location} & known
+        else:
+            got = {x for x in known if p.test(s, values[:k] + (x,) + values[k + 1:])}
+        cache[key] = got
+    return got
 
 
 class _Solutions:
@@ -325,15 +349,68 @@ class _Solutions:
             i += 1
 
 
-def _index(s: Situation, name: str, things: list[str], key) -> dict[Any, list[str]]:
-    """`things` grouped by key(thing), in their order; built once per step."""
-    cache = s.__dict__.get(name)
+def _by_location(s: Situation) -> dict[str | None, list[str]]:
+    """Known objects by where they were last seen, nearest first; built once per step."""
+    cache = s.__dict__.get("_by_location")
     if cache is None:
-        cache = {}
-        for x in things:
-            cache.setdefault(key(x), []).append(x)
-        s.__dict__[name] = cache
+        cache = s.__dict__["_by_location"] = {}
+        objects = s.env.objects
+        for x in s.objects_by_distance:
+            cache.setdefault(objects[x].location, []).append(x)
     return cache
+
+
+def _by_type(s: Situation) -> dict[str, list[str]]:
+    """Known things by normalised type, nearest first (receptacles, then objects)."""
+    cache = s.__dict__.get("_by_type")
+    if cache is None:
+        cache = s.__dict__["_by_type"] = {}
+        normal: dict[str, str] = {}
+        type_of = s.env.type_of
+        for x in s.things_by_distance:
+            t = type_of(x) or ""
+            n = normal.get(t)
+            if n is None:
+                n = normal[t] = normalize_type(t)
+            cache.setdefault(n, []).append(x)
+    return cache
+
+
+def _pure(c: Condition) -> bool:
+    """Whether c reads only the knowledge: a statement (`fact`) may ask the oracle and
+    report an unknown statement, so no condition is moved past one, nor one pruned."""
+    return all("S" not in PREDICATES[g.predicate].kinds for g in (c.group or (c,)))
+
+
+def _var_args(c: Condition) -> list[str]:
+    return [a.value for g in (c.group or (c,)) for a in g.args if a.kind == "var"]
+
+
+@dataclass(frozen=True)
+class _Binder:
+    """A positive condition that binds one new variable `var` (argument `pos`), and the
+    later conditions on that variable alone (`filters`) tested with it: a thing they
+    reject would fail them wherever it went, so it is never tried."""
+    var: str
+    pos: int
+    filters: tuple[Condition, ...]
+    at: tuple[int, ...]
+    """The filters' places in the rule."""
+    next_to: tuple[bool, ...]
+    """For each filter, whether only filters before it stand between it and the binder
+    (a thing it rejected did get as far as it)."""
+    key: tuple
+    """What the candidates depend on besides the bindings (shared by rules alike)."""
+
+
+_SKIP = "skip"
+"""A plan's step for a condition an earlier binder's filters already decided."""
+
+_SMALL = 32
+"""Candidates of a binder tested one by one before its filters' truth sets are built:
+the nearest thing that holds is found without a pass over every known thing."""
+
+
 MAX_BINDINGS = 1000
 """Bindings tried per precondition for one whose action can be taken now (the nearest
 first); a rule whose first thousand all cannot be taken does not apply."""
@@ -362,12 +439,18 @@ class RuleProduction(Production):
                          for i, c in enumerate(rule.conditions, 1)]
         self._positive: dict[int, tuple[Condition, ...]] = {}
         self._key: dict[int, str] = {}
+        self._names: dict[int, list[str]] = {}
+        self._plans: dict[tuple, tuple] = {}
+        self._pruned = 0
+        """The furthest place of a binder's filter that rejected a thing (`_furthest`)."""
+        self._orders: dict[tuple, tuple[Condition, ...]] = {}
         for c in rule.conditions:
             if c.negated and not c.group:
                 self._positive[id(c)] = (replace(c, negated=False),)
         groups = [g for cond in rule.conditions for g in cond.group]
         for c in [*rule.conditions, *groups, *(q for qs in self._positive.values() for q in qs)]:
             self._key[id(c)] = f"{c.predicate}({', '.join(_arg_text(a) for a in c.args)})"
+            self._names[id(c)] = _var_args(c)
 
     def _check(self, source: str) -> None:
         """Static checks: arity, argument kinds, every variable bound before use."""
@@ -424,6 +507,12 @@ class RuleProduction(Production):
 
     # ------------------------------------------------------------ evaluation
     def precondition(self, situation: Situation) -> tuple[bool, str]:
+        return self._match(situation, True)
+
+    def holds(self, situation: Situation) -> bool:
+        return self._match(situation, False)[0]
+
+    def _match(self, situation: Situation, reason: bool) -> tuple[bool, str]:
         self.unknown_statements = []
         matches = situation.__dict__.setdefault("_task_match", {})
         if self.family not in matches:
@@ -438,6 +527,7 @@ class RuleProduction(Production):
         furthest = [0]
         self._env = situation.env
         self.impossible = ""
+        self._pruned = 0
         for n, b in enumerate(self._solve(situation, 0, start, furthest)):
             self.bindings = b
             if situation.can_take(action := self.apply()):
@@ -449,7 +539,20 @@ class RuleProduction(Production):
             return False, f"it holds, but its action cannot be taken now: {self.impossible}"
         if self.unknown_statements:
             return False, f"got unknown statement: {self.unknown_statements[0]}"
-        return False, self._reasons[furthest[0]]
+        if not reason:
+            return False, ""
+        return False, self._reasons[self._furthest(situation, start, furthest[0])]
+
+    def _furthest(self, s: Situation, start: dict[str, str], reached: int) -> int:
+        """The first condition no binding got past, trying them in the rule's order: the
+        longest prefix of the conditions that holds. The search got to `reached`; a thing
+        a binder's filter rejected (`_Binder`) might have got as far as that filter, so
+        the prefixes up to the furthest such are tried. Called where nothing held and no
+        statement was unknown: a prefix reads only what the full search already read."""
+        for k in range(self._pruned, reached, -1):
+            if next(self._solve(s, 0, dict(start), [0], end=k), None) is not None:
+                return k
+        return reached
 
     def holds_with(self, situation: Situation, bindings: dict[str, str]) -> bool:
         """Whether the conditions hold with some of their variables bound beforehand (the
@@ -472,20 +575,158 @@ class RuleProduction(Production):
         finally:
             self.bindings = first
 
-    def _solve(self, s: Situation, i: int, b: dict[str, str],
-               furthest: list[int]) -> Iterator[dict[str, str]]:
+    def _solve(self, s: Situation, i: int, b: dict[str, str], furthest: list[int],
+               end: int | None = None) -> Iterator[dict[str, str]]:
+        """The bindings under which conditions i.. (to `end`) hold, in the order of trying
+        them one by one in the rule's order, nearest first; `furthest` gets the index of
+        the last condition reached."""
         conds = self.rule.conditions
-        if i == len(conds):
+        end = len(conds) if end is None else end
+        key = (frozenset(b), i, end)
+        got = self._plans.get(key)
+        if got is None:
+            got = self._plans[key] = self._plan(set(b), i, end)
+        plan, first = got
+        furthest[0] = max(furthest[0], i)
+        for j in first:
+            c = conds[j]
+            if (self._exists(s, c.group or self._positive[id(c)], b) if c.negated
+                    else next(iter(self._ground(s, c, b)), None) is None):
+                if all(k in first for k in range(i, j)):
+                    furthest[0] = max(furthest[0], j)
+                else:
+                    self._pruned = max(self._pruned, j)
+                return
+        yield from self._walk(s, plan, i, end, b, furthest)
+
+    def _plan(self, bound: set[str], i0: int, end: int) -> tuple[tuple, tuple[int, ...]]:
+        """How each condition is evaluated with the variables `bound` at i0: a _Binder
+        for a positive one that binds one new thing, taking with it the later conditions
+        on that thing alone (across conditions that only read the knowledge); _SKIP for
+        those and for the conditions on no variable bound after i0, which are decided
+        first, once (the second part of the plan); None to ground as written."""
+        conds = self.rule.conditions
+        plan: list = [None] * len(conds)
+        first, later = [], set()
+        for j in range(i0, end):
+            c = conds[j]
+            if not _pure(c):
+                break
+            if not later & set(_var_args(c)) and (c.negated or set(_var_args(c)) <= bound):
+                first.append(j)
+                plan[j] = _SKIP
+            elif not c.negated:
+                later.update(v for v in _var_args(c) if v not in bound)
+        for i in range(i0, end):
+            c = conds[i]
+            if plan[i] is _SKIP or c.negated:
+                continue
+            new = [a for a in _var_args(c) if a not in bound]
+            pos = [n for n, a in enumerate(c.args) if a.kind == "var" and a.value in new]
+            if len(new) == 1 and PREDICATES[c.predicate].kinds[pos[0]] in "ROE":
+                at = []
+                for j in range(i + 1, end):
+                    f = conds[j]
+                    if not _pure(f):
+                        break
+                    names = _var_args(f)
+                    if (plan[j] is None and not f.group and names.count(new[0]) == 1
+                            and all(n in bound or n == new[0] for n in names)):
+                        at.append(j)
+                        plan[j] = _SKIP
+                filters = tuple(conds[j] for j in at)
+                key = ("bind", self._key[id(c)], tuple(
+                    ("NOT " if f.negated else "") + self._key[id(f)] for f in filters))
+                next_to = tuple(at[:n] == list(range(i + 1, j)) for n, j in enumerate(at))
+                plan[i] = _Binder(new[0], pos[0], filters, tuple(at), next_to, key)
+            bound.update(new)
+        return tuple(plan), tuple(first)
+
+    def _walk(self, s: Situation, plan: tuple, i: int, end: int, b: dict[str, str],
+              furthest: list[int]) -> Iterator[dict[str, str]]:
+        if i == end:
             yield b
             return
         furthest[0] = max(furthest[0], i)
-        c = conds[i]
-        if c.negated:
-            if not any(True for _ in self._holds(s, c.group or self._positive[id(c)], b)):
-                yield from self._solve(s, i + 1, b, furthest)
-            return
-        for b2 in self._ground(s, c, b):
-            yield from self._solve(s, i + 1, b2, furthest)
+        c, step = self.rule.conditions[i], plan[i]
+        if step is _SKIP:
+            yield from self._walk(s, plan, i + 1, end, b, furthest)
+        elif c.negated:
+            if not self._exists(s, c.group or self._positive[id(c)], b):
+                yield from self._walk(s, plan, i + 1, end, b, furthest)
+        elif step is None:
+            for b2 in self._ground(s, c, b):
+                yield from self._walk(s, plan, i + 1, end, b2, furthest)
+        else:
+            sols, pruned = self._bind(s, c, step, b)
+            for x in sols:
+                yield from self._walk(s, plan, i + 1, end, {**b, step.var: x}, furthest)
+            for n in pruned:
+                if step.next_to[n]:
+                    furthest[0] = max(furthest[0], step.at[n])
+                else:
+                    self._pruned = max(self._pruned, step.at[n])
+
+    def _bind(self, s: Situation, c: Condition, step: _Binder, b: dict[str, str]
+              ) -> tuple[Iterable[str], set[int]]:
+        """The values of step.var, in order, under which c and step.filters hold (the
+        nearest few tested one by one, the rest read from truth sets, `_truth`), and the
+        filters that rejected one (by index, complete once they are all read). Kept on the
+        Situation as groundings are (`_ground`)."""
+        key = (step.key, tuple(b.get(n, "") for n in self._names[id(c)]), tuple(
+            tuple(b.get(n, "") for n in self._names[id(f)]) for f in step.filters))
+        cache: dict = s.__dict__.setdefault("_ground_cache", {})
+        got = cache.get(key)
+        if got is None:
+            p = PREDICATES[c.predicate]
+            checks = []
+            for n, f in enumerate(step.filters):
+                q = PREDICATES[f.predicate]
+                k = [a.value for a in f.args].index(step.var)
+                checks.append((q, f.negated, k, tuple(self._values(s, f, b, q)), n))
+            values = self._values(s, c, b, p)
+            base = _indexed(s, p.name, step.pos, values)
+            if base is None:  # the condition itself is a filter of every candidate
+                base = {"R": s.receptacles_by_distance, "O": s.objects_by_distance}.get(
+                    p.kinds[step.pos], s.things_by_distance)
+                checks.insert(0, (p, False, step.pos, tuple(values), -1))
+            pruned: set[int] = set()
+            got = cache[key] = (_Solutions(self._filtered(s, base, checks, pruned)), pruned)
+        return got
+
+    def _filtered(self, s: Situation, base: list[str], checks: list, pruned: set[int]
+                  ) -> Iterator[str]:
+        for x in base[:_SMALL]:
+            for q, neg, k, v, n in checks:
+                if self._test(q, s, v[:k] + (x,) + v[k + 1:]) == neg:
+                    if n >= 0:
+                        pruned.add(n)
+                    break
+            else:
+                yield x
+        rest = base[_SMALL:]
+        for q, neg, k, v, n in checks:
+            if not rest:
+                return
+            t = _truth(s, q, k, v)
+            kept = [x for x in rest if x not in t] if neg else [x for x in rest if x in t]
+            if n >= 0 and len(kept) < len(rest):
+                pruned.add(n)
+            rest = kept
+        yield from rest
+
+    def _exists(self, s: Situation, conds: tuple[Condition, ...], b: dict[str, str]) -> bool:
+        """Whether some binding satisfies the conjunction (a NOT's). Only existence is
+        asked, so a group of positive conditions that read only the knowledge runs its
+        most selective one first (`NOT (located_in(<o>, <c>) AND is_a(<c>, CounterTop))`
+        tries the countertops, not every object)."""
+        key = (id(conds), frozenset(b))
+        order = self._orders.get(key)
+        if order is None:
+            order = self._orders[key] = _selective_order(conds, set(b))
+        if order is not conds and any(self._names_a_thing(s, c, b) for c in conds):
+            order = conds  # is_a of a type named by an id: tried as written
+        return any(True for _ in self._holds(s, order, b))
 
     def _holds(self, s: Situation, conds: tuple[Condition, ...],
                b: dict[str, str]) -> Iterator[dict[str, str]]:
@@ -501,6 +742,12 @@ class RuleProduction(Production):
             return
         for b2 in self._ground(s, c, b):
             yield from self._holds(s, rest, b2)
+
+    def _names_a_thing(self, s: Situation, c: Condition, b: dict[str, str]) -> bool:
+        if c.predicate != "is_a":
+            return False
+        t = self._values(s, c, b, PREDICATES["is_a"])[1]
+        return t in s.env.receptacles or t in s.env.objects
 
     def _ground(self, s: Situation, c: Condition, b: dict[str, str]) -> Iterator[dict[str, str]]:
         """Every extension of bindings b under which condition c holds (ignoring NOT).
@@ -527,8 +774,8 @@ class RuleProduction(Production):
         for assign in sols:
             yield {**b, **dict(assign)} if assign else b
 
-    def _ground_all(self, s: Situation, c: Condition, b: dict[str, str],
-                    p) -> Iterator[dict[str, str]]:
+    def _values(self, s: Situation, c: Condition, b: dict[str, str], p) -> list[Any]:
+        """c's arguments under bindings b (_UNBOUND where a variable is not bound)."""
         values: list[Any] = []
         for a, k in zip(c.args, p.kinds, strict=True):
             if a.kind == "var":
@@ -537,6 +784,11 @@ class RuleProduction(Production):
                 values.append(self._fill_statement(s, a.value, b) if k == "S" else a.value)
             else:
                 values.append(a.value)
+        return values
+
+    def _ground_all(self, s: Situation, c: Condition, b: dict[str, str],
+                    p) -> Iterator[dict[str, str]]:
+        values = self._values(s, c, b, p)
         free = [i for i, v in enumerate(values) if v is _UNBOUND]
         if not free:
             if self._test(p, s, tuple(values)):
@@ -546,6 +798,10 @@ class RuleProduction(Production):
         var = c.args[i].value
         kind = p.kinds[i]
         indexed = _indexed(s, p.name, i, values)
+        if indexed is not None and len(free) == 1:
+            for cand in indexed:  # each makes the condition true
+                yield {**b, var: cand}
+            return
         if indexed is not None:
             cands = indexed
         elif kind == "T":
@@ -587,6 +843,44 @@ class RuleProduction(Production):
 
     def source_text(self) -> str:
         return self.rule.to_text()
+
+
+def _selective_order(conds: tuple[Condition, ...], bound: set[str]) -> tuple[Condition, ...]:
+    """The conjunction's conditions, most selective first, where their order cannot change
+    whether it holds: all positive, none reading a statement, every variable they bind
+    only ever a thing (drawn from the known things whatever binds it), and none whose
+    lookup is narrower than its test (`at`, `holding`; `is_a` of an id, checked where it
+    is used). Otherwise as written."""
+    local = {a for a in _var_args_all(conds) if a not in bound}
+    if any(c.negated or not _pure(c) or c.predicate in ("at", "holding") for c in conds) or any(
+            a.kind == "var" and a.value in local and PREDICATES[c.predicate].kinds[n] not in "ROE"
+            for c in conds for n, a in enumerate(c.args)):
+        return conds
+    left, out, bound = list(conds), [], set(bound)
+    while left:
+        best = min(left, key=lambda c: _cost(c, bound))
+        left.remove(best)
+        out.append(best)
+        bound.update(_var_args(best))
+    return tuple(out)
+
+
+def _var_args_all(conds: tuple[Condition, ...]) -> list[str]:
+    return [a for c in conds for a in _var_args(c)]
+
+
+def _cost(c: Condition, bound: set[str]) -> int:
+    """How many candidates grounding c tries, roughly: 0 a test, 1 one lookup, 2 a type's
+    or a place's things, 3 the receptacles, 4 every known thing."""
+    kinds = PREDICATES[c.predicate].kinds
+    free = [n for n, a in enumerate(c.args) if a.kind == "var" and a.value not in bound]
+    if not free:
+        return 0
+    if c.predicate in ("holding", "at") or (c.predicate == "located_in" and free == [1]):
+        return 1
+    if c.predicate in ("is_a", "located_in") and free == [0]:
+        return 2
+    return 3 if all(kinds[n] == "R" for n in free) else 4
 
 
 def _id_index(s: Situation) -> dict[str, str]:
