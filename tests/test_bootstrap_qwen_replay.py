@@ -58,11 +58,15 @@ def test_replaying_the_recording_reproduces_the_shipped_rule_set(replayed):
     ours = json.loads((replayed / "state.json").read_text())
     shipped = json.loads((SHIPPED / "state.json").read_text())
     assert ours["settings"] == shipped["settings"] and ours["families"] == shipped["families"]
-    # `decisions` (steps the model decided) was added to the record after that run
-    strip = [{k: v for k, v in e.items() if k not in ("seconds", "decisions")}
-             for e in ours["episodes"]]
-    assert strip == [{k: v for k, v in e.items() if k != "seconds"}
-                     for e in shipped["episodes"]]
+    # `decisions` (steps the model decided) was added to the record after that run, and
+    # exploring had no goal checker then (success None); it is judged now
+    def same(e: dict) -> dict:
+        return {k: v for k, v in e.items() if k not in ("seconds", "decisions")
+                and not (k == "success" and e["family"].startswith("explore"))}
+
+    assert [same(e) for e in ours["episodes"]] == [same(e) for e in shipped["episodes"]]
+    assert [e["success"] for e in shipped["episodes"] if e["family"].startswith("explore")
+            ] == [None]
     # the shipped logs are the run's own: every exchange, in order
     assert [x["reply"] for x in lines(replayed / "logs" / "llm.jsonl")] == \
         [x["reply"] for x in lines(SHIPPED / "logs" / "llm.jsonl")]

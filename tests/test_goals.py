@@ -188,3 +188,27 @@ def test_unknown_task_and_object_exists() -> None:
     assert object_exists("slice a/an bread", s)
     assert object_exists("clear the countertops", s)
     assert not check_goal("explore the kitchen", s, s).success
+
+
+def test_exploring_is_judged_where_the_robot_ends_in_front_of_the_open_receptacle():
+    from cogagent.sim.goals import score_episode
+    from cogagent.sim.kitchen import KitchenSim
+
+    env = KitchenSim()
+    env.reset("train_kitchen", 0)
+    start = env.world_state()
+    cab = next(r for r, t in start.receptacles.items() if t == "Cabinet")
+    task = f"explore a/an {cab}"
+    assert env.step(f"move to {cab}").success
+    assert score_episode(task, "done", start, env.world_state())["success"] is False  # closed
+    assert env.step(f"open {cab}").success
+    assert score_episode(task, "done", start, env.world_state())["success"] is True
+    counter = next(r for r, t in start.receptacles.items() if t == "CounterTop")
+    assert env.step(f"move to {counter}").success  # a countertop does not close
+    assert score_episode(f"explore a/an {counter}", "done", start,
+                         env.world_state())["success"] is True
+    assert score_episode(task, "done", start, env.world_state())["success"] is False
+    # where the world state says nothing of what is open (TextWorld), it stays unjudged
+    from dataclasses import replace
+    blind = replace(env.world_state(), open=None)
+    assert score_episode(task, "done", start, blind)["success"] is None

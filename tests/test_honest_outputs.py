@@ -26,9 +26,9 @@ def test_run_exit_code_says_whether_the_episode_succeeded():
     r = invoke("run", "find a/an egg", "--scene", "train_kitchen", "--max-steps", "3",
                "--json")
     assert r.exit_code == EXIT_NOT_SUCCEEDED and json.loads(r.stdout)["success"] is False
-    # no goal checker (explore): ending with done is success
+    # exploring is judged in the kitchen: done in front of the open fridge
     r = invoke("run", "explore a/an Fridge_d90c928b", "--scene", "train_kitchen", "--json")
-    assert r.exit_code == 0 and json.loads(r.stdout)["success"] is None
+    assert r.exit_code == 0 and json.loads(r.stdout)["success"] is True
     r = invoke("run", "explore a/an Fridge_d90c928b", "--scene", "train_kitchen",
                "--max-steps", "1")
     assert r.exit_code == EXIT_NOT_SUCCEEDED

@@ -69,7 +69,7 @@ TASK_FAMILIES = (
     TaskFamily("explore", "explore a/an <receptacle>",
                re.compile(r"explore (?:a/an |a |an )?(.+)"),
                (Slot("receptacle", "receptacle", by_id=True),), evaluated=False,
-               claimed=False, goal="unjudged"),
+               goal="explored"),
 )
 FAMILY = {f.name: f for f in TASK_FAMILIES}
 

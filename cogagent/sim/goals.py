@@ -82,8 +82,19 @@ def _cleared(things: Things, start: WorldState, end: WorldState) -> GoalResult:
 
 
 def _unjudged(things: Things, start: WorldState, end: WorldState) -> GoalResult:
-    # Exploring has no world-state goal; it is judged by the agent's own `done`.
     return GoalResult(False, 0, judged=False)
+
+
+def _explored(things: Things, start: WorldState, end: WorldState) -> GoalResult:
+    """The robot ended in front of the receptacle with its contents in view: open, or
+    one that does not close. Unjudged where the environment does not report where the
+    robot stands and what is open (TextWorld, AI2THOR here)."""
+    if end.open is None:
+        return _unjudged(things, start, end)
+    here = end.location
+    ok = here is not None and here in end.receptacles and _is(end, here, things[0]) and (
+        here in end.open or not RECEPTACLE_TYPES.get(end.receptacles[here], False))
+    return GoalResult(ok, int(ok))
 
 
 def _anything(things: Things, state: WorldState) -> bool:
@@ -112,6 +123,7 @@ GOALS: dict[str, Goal] = {
     "sliced": Goal(_sliced, _a_knife),
     "placed": Goal(_placed, _the_receptacle),
     "cleared": Goal(_cleared),
+    "explored": Goal(_explored),
     "unjudged": Goal(_unjudged),
 }
 """TaskFamily.goal -> its checker."""

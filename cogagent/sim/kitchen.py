@@ -399,6 +399,8 @@ class KitchenSim(Environment):
             objects={o.id: (o.type, o.parent, o.is_sliced) for o in self._objs.values()},
             gripper=self.gripper,
             visible=frozenset(o for o in self._objs if self._obj_visible(o)),
+            location=self.location,
+            open=frozenset(r for r, is_open in self._rec_open.items() if is_open),
         )
 
 

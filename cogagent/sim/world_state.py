@@ -17,6 +17,11 @@ class WorldState:
     lost: bool = False
     """The environment itself ended the episode as lost (a TextWorld game): scored as a
     failure whatever the goal says."""
+    location: str | None = None
+    """The receptacle the robot stands in front of (None: nowhere, or not reported)."""
+    open: frozenset[str] | None = None
+    """The openable receptacles that are open; None where the environment does not say
+    (then exploring cannot be judged)."""
 
     def type_of(self, ident: str) -> str:
         if ident in self.receptacles:
