@@ -766,9 +766,10 @@ def test_matching_work_grows_linearly_with_the_objects_known(tmp_path, monkeypat
 def test_matching_work_does_not_grow_with_the_objects_known(tmp_path, monkeypatch):
     """With 1,000 apples in view, `find_move_to_known` (is_a, located_in, receptacle,
     NOT in_gripper_or_view) tried each apple: 230 ms a step with 5,005 known. Now a
-    binder takes the later conditions on its thing alone as filters read from one truth
-    set per step, so the predicate tests on bindings, and the truth sets built, are the
-    same whatever the number of apples (find and slice, apples on the countertops)."""
+    binder takes the later conditions on its thing, or on where it is, as filters read
+    from one truth set per step, so the predicate tests on bindings, and the truth sets
+    built, are the same whatever the number of apples on the countertops (find, slice,
+    pick and place; clearing the countertops still tries each apple for a twin)."""
     from cogagent.engine.episode import run_episode
     from cogagent.productions import rule_lang
     from cogagent.productions.memory import ProceduralMemory, ruleset_path
@@ -788,6 +789,7 @@ def test_matching_work_does_not_grow_with_the_objects_known(tmp_path, monkeypatc
 
     monkeypatch.setattr(rule_lang.RuleProduction, "_test", counting)
     monkeypatch.setattr(rule_lang, "_truth", counting_truth)
+    tasks = ("find a/an apple", "slice a/an apple", "pick and place a/an apple in/on a/an Fridge")
     work = {}
     for n in (300, 1200):
         data = json.loads(shipped_scenes()["test_kitchen"].read_text())
@@ -795,7 +797,7 @@ def test_matching_work_does_not_grow_with_the_objects_known(tmp_path, monkeypatc
         data["objects"] += [{"id": f"Apple_{0x10000000 + i:08x}", "type": "Apple",
                              "in": counters[i % len(counters)]} for i in range(n)]
         (tmp_path / f"k{n}.json").write_text(json.dumps(data))
-        for task in ("find a/an apple", "slice a/an apple"):
+        for task in tasks:
             memory = ProceduralMemory.load(ruleset_path("handwritten"))
             memory.path = None
             tests[0] = 0
@@ -804,9 +806,9 @@ def test_matching_work_does_not_grow_with_the_objects_known(tmp_path, monkeypatc
                             max_steps=50, learn_utilities=False)
             assert r.ended_by == "done"
             work[task, n] = (r.steps, tests[0], len(truths))
-    for task in ("find a/an apple", "slice a/an apple"):
+    for task in tasks:
         assert work[task, 1200] == work[task, 300]
-        assert work[task, 300][1] < 300  # 42 and 189; 1,510 for find with 1,000 before
+        assert work[task, 300][1] < 1000  # 74, 286, 795; find with 1,000 apples was 1,510
 
 
 def test_a_weights_file_that_is_no_model_is_one_error_line(tmp_path, monkeypatch):

@@ -128,6 +128,27 @@ def test_binding_nearest_first_and_action_template():
     assert p2.apply() == f"motor action: pick up {ids(env, 'Apple')[0]}"
 
 
+
+def test_an_r_argument_holds_only_of_a_receptacle():
+    """Matching builds an R predicate's truth set from the receptacles alone."""
+    from cogagent.productions.predicates import PREDICATES
+
+    fridge = None
+    for actions in ((), ("move to CounterTop_1715b6aa",)):
+        sit, env = situation("find a/an apple", actions)
+        fridge = fridge or ids(env, "Fridge")[0]
+        things = [*sit.env.objects, "nothing", fridge + "x"]
+        assert len(things) > 2 or not actions
+        for p in PREDICATES.values():
+            for k, kind in enumerate(p.kinds):
+                if kind != "R" or p.name == "at":
+                    continue
+                for x in things:
+                    values = ["Apple"] * len(p.kinds)
+                    values[k] = x
+                    assert not p.test(sit, tuple(values)), (p.name, x)
+
+
 def test_negated_group_and_type_binding():
     sit, env = situation("clear the countertops")
     (p,) = compile_rules('RULE d\nFAMILY "clear the countertops"\n'

@@ -9,6 +9,8 @@ Argument kinds: R a known receptacle, O a known object, E either, T a type name 
 value, S a statement or task text (variables inside are filled in), B true/false.
 An unbound variable in an R/O/E position is bound by trying known entities nearest
 first; `is_a` can bind its type argument; every other argument must already be bound.
+A predicate is false of anything but a known receptacle in an R position (`at` aside):
+matching reads only the receptacles for it.
 """
 
 from __future__ import annotations

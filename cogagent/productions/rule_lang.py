@@ -319,8 +319,11 @@ def _truth(s: Situation, p, k: int, values: tuple[Any, ...]) -> set[str]:
             got = {o.location} & known if o is not None else set()
         elif p.name in ("holding", "at"):
             got = {env.gripper if p.name == "holding" else env.location} & known
-        else:
-            got = {x for x in known if p.test(s, values[:k] + (x,) + values[k + 1:])}
+        else:  # an R argument holds only of a receptacle (predicates.py)
+            things = env.receptacles.keys() if p.kinds[k] == "R" else known
+            test = p.test
+            got = ({x for x in things if test(s, (x,))} if len(values) == 1 else
+                   {x for x in things if test(s, values[:k] + (x,) + values[k + 1:])})
         cache[key] = got
     return got
 
@@ -376,6 +379,25 @@ def _by_type(s: Situation) -> dict[str, list[str]]:
     return cache
 
 
+def _places(s: Situation) -> dict[str, str]:
+    """Each known object's place where that is a known thing (what `located_in(<o>,
+    <place>)` binds); built once per step."""
+    got = s.__dict__.get("_places")
+    if got is None:
+        env = s.env
+        got = s.__dict__["_places"] = {
+            x: o.location for x, o in env.objects.items()
+            if o.location in env.receptacles or o.location in env.objects}
+    return got
+
+
+def _place(places: dict[str, str], x: str | None, hops: int) -> str | None:
+    """x's place `hops` places up (0: x itself), None where there is none known."""
+    for _ in range(hops):
+        x = places.get(x)  # type: ignore[arg-type]
+    return x
+
+
 def _pure(c: Condition) -> bool:
     """Whether c reads only the knowledge: a statement (`fact`) may ask the oracle and
     report an unknown statement, so no condition is moved past one, nor one pruned."""
@@ -390,10 +412,14 @@ def _var_args(c: Condition) -> list[str]:
 class _Binder:
     """A positive condition that binds one new variable `var` (argument `pos`), and the
     later conditions on that variable alone (`filters`) tested with it: a thing they
-    reject would fail them wherever it went, so it is never tried."""
+    reject would fail them wherever it went, so it is never tried. A filter may be on
+    where the thing is (`located_in(<o>, <l>) AND is_a(<l>, Fridge)`): `hops` says how
+    many places up from the thing its variable is; `located_in` itself, which binds that
+    place, stays in the rule and is a filter that the place be known."""
     var: str
     pos: int
     filters: tuple[Condition, ...]
+    hops: tuple[int, ...]
     at: tuple[int, ...]
     """The filters' places in the rule."""
     next_to: tuple[bool, ...]
@@ -624,21 +650,31 @@ class RuleProduction(Production):
             new = [a for a in _var_args(c) if a not in bound]
             pos = [n for n, a in enumerate(c.args) if a.kind == "var" and a.value in new]
             if len(new) == 1 and PREDICATES[c.predicate].kinds[pos[0]] in "ROE":
-                at = []
+                at, hops, up = [], [], {new[0]: 0}
                 for j in range(i + 1, end):
                     f = conds[j]
                     if not _pure(f):
                         break
                     names = _var_args(f)
-                    if (plan[j] is None and not f.group and names.count(new[0]) == 1
-                            and all(n in bound or n == new[0] for n in names)):
+                    if plan[j] is not None or f.group:
+                        continue
+                    if (f.predicate == "located_in" and not f.negated and len(names) == 2
+                            and names[0] in up and names[1] not in bound | up.keys()):
+                        at.append(j)  # the place of a thing: known, and maybe filtered
+                        hops.append(up[names[0]] + 1)
+                        up[names[1]] = up[names[0]] + 1
+                        continue
+                    mine = [n for n in names if n in up]
+                    if len(mine) == 1 and all(n in bound or n == mine[0] for n in names):
                         at.append(j)
+                        hops.append(up[mine[0]])
                         plan[j] = _SKIP
                 filters = tuple(conds[j] for j in at)
                 key = ("bind", self._key[id(c)], tuple(
                     ("NOT " if f.negated else "") + self._key[id(f)] for f in filters))
                 next_to = tuple(at[:n] == list(range(i + 1, j)) for n, j in enumerate(at))
-                plan[i] = _Binder(new[0], pos[0], filters, tuple(at), next_to, key)
+                plan[i] = _Binder(new[0], pos[0], filters, tuple(hops), tuple(at), next_to,
+                                  key)
             bound.update(new)
         return tuple(plan), tuple(first)
 
@@ -680,36 +716,52 @@ class RuleProduction(Production):
         if got is None:
             p = PREDICATES[c.predicate]
             checks = []
-            for n, f in enumerate(step.filters):
+            for n, (f, h) in enumerate(zip(step.filters, step.hops, strict=True)):
                 q = PREDICATES[f.predicate]
-                k = [a.value for a in f.args].index(step.var)
-                checks.append((q, f.negated, k, tuple(self._values(s, f, b, q)), n))
+                values = self._values(s, f, b, q)
+                if values.count(_UNBOUND) == 2:  # located_in(<thing>, <its place>)
+                    checks.append((None, False, 0, (), n, h))
+                else:
+                    checks.append((q, f.negated, values.index(_UNBOUND), tuple(values), n, h))
             values = self._values(s, c, b, p)
             base = _indexed(s, p.name, step.pos, values)
             if base is None:  # the condition itself is a filter of every candidate
                 base = {"R": s.receptacles_by_distance, "O": s.objects_by_distance}.get(
                     p.kinds[step.pos], s.things_by_distance)
-                checks.insert(0, (p, False, step.pos, tuple(values), -1))
+                checks.insert(0, (p, False, step.pos, tuple(values), -1, 0))
             pruned: set[int] = set()
             got = cache[key] = (_Solutions(self._filtered(s, base, checks, pruned)), pruned)
         return got
 
     def _filtered(self, s: Situation, base: list[str], checks: list, pruned: set[int]
                   ) -> Iterator[str]:
+        places = _places(s)
         for x in base[:_SMALL]:
-            for q, neg, k, v, n in checks:
-                if self._test(q, s, v[:k] + (x,) + v[k + 1:]) == neg:
+            for q, neg, k, v, n, h in checks:
+                y = _place(places, x, h)
+                if y is None or q is not None and self._test(
+                        q, s, v[:k] + (y,) + v[k + 1:]) == neg:
                     if n >= 0:
                         pruned.add(n)
                     break
             else:
                 yield x
         rest = base[_SMALL:]
-        for q, neg, k, v, n in checks:
+        for q, neg, k, v, n, h in checks:
             if not rest:
                 return
-            t = _truth(s, q, k, v)
-            kept = [x for x in rest if x not in t] if neg else [x for x in rest if x in t]
+            up = [x if h == 1 else _place(places, x, h - 1) for x in rest] if h else rest
+            if q is None:
+                kept = [x for x, u in zip(rest, up, strict=True) if u in places]
+            else:
+                t = _truth(s, q, k, v)
+                if h:
+                    get = places.get
+                    kept = [x for x, u in zip(rest, up, strict=True)
+                            if (y := get(u)) is not None and (y in t) != neg]  # type: ignore[arg-type]
+                else:
+                    kept = [x for x in rest if x not in t] if neg else [
+                        x for x in rest if x in t]
             if n >= 0 and len(kept) < len(rest):
                 pruned.add(n)
             rest = kept
