@@ -14,7 +14,7 @@ now; then softmax selection). Rule sets, the hand-written rules (27) plus genera
 Kitchen size: the hand-written rules' `find a/an apple` in the testing kitchen, and in
 the same kitchen with 10,000 more apples, at the decision that chooses `done`: apples
 in the closed receptacles the robot never opens (a big kitchen, mostly unseen), or on the
-countertops (the robot has seen the ~1,800 in view, and a rule may try each).
+countertops (the robot knows ~5,000 of them by then, and a rule may read each).
 """
 
 from __future__ import annotations
