@@ -387,7 +387,9 @@ class Bootstrap:
             self.progress(f"    {ep.ended_by} in {ep.steps} steps, {ep.decisions} decided by "
                           f"{'the teacher' if s.teacher else 'the model'}, "
                           f"{ep.usage.calls} LLM calls, {ep.usage.tokens} tokens, "
-                          f"{rec.rules_learned} rules learned ({rec.rules_total} in all), "
+                          + (f"{rec.rules_learned} rules learned" if rec.rules_learned >= 0
+                             else f"{-rec.rules_learned} fewer rules")
+                          + f" ({rec.rules_total} in all), "
                           + ("no goal checker" if ep.success is None else
                              f"goal {'reached' if ep.success else 'not reached'}"))
             self.watch.episode_done(family, attempt)
