@@ -505,6 +505,32 @@ def test_legal_actions_are_exactly_the_ones_that_succeed(label: str, state: Kitc
             assert set(action.split()) & seen, f"{action} names something not perceived"
 
 
+def test_legal_actions_are_forgotten_after_every_step_and_reset() -> None:
+    """legal_actions() is remembered per state: after each step (failed ones too) and each
+    reset it equals a fresh computation, in the same order, and a caller's edits to the
+    list it returned do not reach the next caller."""
+    env = KitchenSim()
+    env.reset("test_kitchen")
+    apple = obj_id("test_kitchen", "Apple")
+    fridge = rec_id("test_kitchen", "Fridge")
+
+    def check() -> None:
+        first = env.legal_actions()
+        assert first == env._compute_legal_actions()
+        first.clear()
+        assert env.legal_actions() == env._compute_legal_actions() != []
+
+    check()
+    for action in [f"move to {parent_of('test_kitchen', apple)}", f"pick up {apple}",
+                   f"pick up {apple}", f"move to {fridge}", f"open {fridge}",
+                   f"put {apple} in {fridge}", f"close {fridge}", "fly away"]:
+        env.step(action)
+        check()
+    for seed in (None, 3, 4):
+        env.reset("test_kitchen", seed, options={"countertop_objects": 4})
+        check()
+
+
 # ------------------------------------------------------------------ seeded shuffle
 def _placement(scene: str, seed: int | None, **kw: int) -> dict[str, str]:
     env = KitchenSim()

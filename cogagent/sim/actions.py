@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from functools import lru_cache
 
 MOTOR_PREFIX = "motor action: "
 
@@ -67,8 +68,15 @@ def strip_prefix(action: str) -> str:
     return action.strip()
 
 
+PARSE_CACHE_SIZE = 1 << 16
+"""Distinct action strings parse_action remembers: a step parses every legal action (some
+5,000 in a kitchen with 10,000 objects), mostly the same strings as the step before."""
+
+
+@lru_cache(maxsize=PARSE_CACHE_SIZE)
 def parse_action(action: str) -> MotorAction:
-    """Parse `open Fridge_683c888d` (with or without `motor action: `)."""
+    """Parse `open Fridge_683c888d` (with or without `motor action: `). A pure function of
+    the string, so remembered (MotorAction is immutable); a failure is not remembered."""
     text = strip_prefix(action)
     for verb, pattern in _PATTERNS:
         m = pattern.fullmatch(text)

@@ -63,6 +63,10 @@ class KitchenSim(Environment):
         self.location: str | None = None
         self.gripper: str | None = None
         self.start_state: WorldState | None = None
+        self._legal: list[str] | None = None
+        """legal_actions() in this state; every reset and step forgets it."""
+        self._seen: frozenset[str] | None = None
+        """While legal_actions() computes: what is visible now (each thing asked once)."""
 
     # ----------------------------------------------------------------- episode
     def reset(
@@ -76,6 +80,7 @@ class KitchenSim(Environment):
         second cup: clearing must not confuse them); `"nesting": True` puts some small
         objects inside a bowl, on a plate, in a mug... where that container lies, as
         AI2THOR does. The seed decides which."""
+        self._legal = None
         opts = check_options(options, ("countertop_objects", "twins", "nesting"))
         countertop_objects = opts.get("countertop_objects")
         sc = load_scene(scene) if isinstance(scene, str) else scene
@@ -263,6 +268,8 @@ class KitchenSim(Environment):
         return ident in self._rec_type or ident in self._objs
 
     def _visible(self, ident: str) -> bool:
+        if self._seen is not None:
+            return ident in self._seen
         if ident in self._rec_type:
             return self._rec_visible(ident)
         return self._obj_visible(ident)
@@ -359,6 +366,7 @@ class KitchenSim(Environment):
     def step(self, action: str) -> StepResult:
         if self.scene is None:
             raise RuntimeError("call reset(scene) before step()")
+        self._legal = None
         try:
             a = parse_action(action)
         except ActionParseError as e:
@@ -369,9 +377,16 @@ class KitchenSim(Environment):
         return StepResult(self.observe(), error is None, error or "")
 
     def legal_actions(self) -> list[str]:
-        """Every motor action that would succeed now, given what the robot perceives."""
+        """Every motor action that would succeed now, given what the robot perceives.
+        Computed once per state (the agent asks at every decision, the model's options
+        again): reset and step forget it."""
         if self.scene is None:
             return []
+        if self._legal is None:
+            self._legal = self._compute_legal_actions()
+        return list(self._legal)
+
+    def _compute_legal_actions(self) -> list[str]:
         cands: list[MotorAction] = [MotorAction("move", r) for r in sorted(self._rec_type)
                                     if r != self.location]
         visible_recs = [r for r in sorted(self._rec_type) if self._rec_visible(r)]
@@ -383,7 +398,11 @@ class KitchenSim(Environment):
                       MotorAction("toggle_on", oid), MotorAction("toggle_off", oid)]
         if self.gripper:
             cands += [MotorAction("put", self.gripper, r) for r in visible_recs + visible_objs]
-        return [self._format(a) for a in cands if self._check(a) is None]
+        self._seen = frozenset(visible_recs + visible_objs)  # _check asks each once
+        try:
+            return [self._format(a) for a in cands if self._check(a) is None]
+        finally:
+            self._seen = None
 
     def _format(self, a: MotorAction) -> str:
         if a.verb != "put":
