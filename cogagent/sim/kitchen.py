@@ -391,11 +391,23 @@ class KitchenSim(Environment):
                                     if r != self.location]
         visible_recs = [r for r in sorted(self._rec_type) if self._rec_visible(r)]
         visible_objs = [o for o in sorted(self._objs) if self._obj_visible(o)]
+        # Candidates _check would refuse whatever the object's state are not made: an
+        # object that does not open, pick up with something held, slice without a knife,
+        # toggle what does not toggle (thousands of them in a kitchen of 10,000 things).
+        held = self.gripper
+        pickup_ok = held is None
+        knife = bool(held) and self._objs[held].type in catalog.KNIFE_TYPES
         for ident in visible_recs + visible_objs:
-            cands += [MotorAction("open", ident), MotorAction("close", ident)]
+            if ident in self._rec_type or self._objs[ident].props.openable:
+                cands += [MotorAction("open", ident), MotorAction("close", ident)]
         for oid in visible_objs:
-            cands += [MotorAction("pickup", oid), MotorAction("slice", oid),
-                      MotorAction("toggle_on", oid), MotorAction("toggle_off", oid)]
+            p = self._objs[oid].props
+            if pickup_ok:
+                cands.append(MotorAction("pickup", oid))
+            if knife and p.sliceable:
+                cands.append(MotorAction("slice", oid))
+            if p.toggleable:
+                cands += [MotorAction("toggle_on", oid), MotorAction("toggle_off", oid)]
         if self.gripper:
             cands += [MotorAction("put", self.gripper, r) for r in visible_recs + visible_objs]
         self._seen = frozenset(visible_recs + visible_objs)  # _check asks each once
