@@ -67,6 +67,8 @@ class KitchenSim(Environment):
         """legal_actions() in this state; every reset and step forgets it."""
         self._seen: frozenset[str] | None = None
         """While legal_actions() computes: what is visible now (each thing asked once)."""
+        self._rec_seen: dict[str, bool] | None = None
+        """While legal_actions() computes: whether each receptacle's contents are in view."""
 
     # ----------------------------------------------------------------- episode
     def reset(
@@ -209,6 +211,8 @@ class KitchenSim(Environment):
             parent = p.parent
         if parent == GRIPPER:
             return True
+        if self._rec_seen is not None:
+            return self._rec_seen[parent]
         return self._rec_visible(parent) and self._rec_accessible(parent)
 
     def _contents(self, ident: str) -> tuple[str, ...]:
@@ -387,6 +391,14 @@ class KitchenSim(Environment):
         return list(self._legal)
 
     def _compute_legal_actions(self) -> list[str]:
+        self._rec_seen = {r: self._rec_visible(r) and self._rec_accessible(r)
+                          for r in self._rec_type}  # each receptacle asked once, not per object
+        try:
+            return self._list_legal_actions()
+        finally:
+            self._rec_seen = None
+
+    def _list_legal_actions(self) -> list[str]:
         cands: list[MotorAction] = [MotorAction("move", r) for r in sorted(self._rec_type)
                                     if r != self.location]
         visible_recs = [r for r in sorted(self._rec_type) if self._rec_visible(r)]
