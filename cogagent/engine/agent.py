@@ -233,8 +233,10 @@ class Agent:
         binds the nearest things whose action is possible; any other rule whose action is
         not possible is dropped (it would only fail in the environment, and that step
         would then be a cycle). Subtasks must not be blacklisted or refused."""
-        sit.possible = frozenset(parse_action(a) for a in env.legal_actions()
-                                 if MOTOR_PREFIX + a not in blocked)
+        legal = env.legal_actions()
+        if blocked:
+            legal = [a for a in legal if MOTOR_PREFIX + a not in blocked]
+        sit.possible = frozenset(map(parse_action, legal))
         return [(p, a) for p, a in self.memory.applicable(sit)
                 if a not in blocked and not self._refused_subtask(a) and sit.can_take(a)]
 
