@@ -1,6 +1,8 @@
 """Matching + conflict resolution time per agent step, with 30 and with 1,000 rules.
 
-    python benchmarks/bench_matching.py [--reps N]
+    python benchmarks/bench_matching.py [--reps N] [--kitchen]
+
+`--kitchen`: only the kitchen-size table (a minute or two).
 
 The situation is real: the hand-written rules run `slice a/an apple` in the testing
 kitchen, and the timed work is one decision in that state (the engine's
@@ -14,7 +16,11 @@ now; then softmax selection). Rule sets, the hand-written rules (27) plus genera
 Kitchen size: the hand-written rules' `find a/an apple` in the testing kitchen, and in
 the same kitchen with 10,000 more apples, at the decision that chooses `done`: apples
 in the closed receptacles the robot never opens (a big kitchen, mostly unseen), or on the
-countertops (the robot knows ~5,000 of them by then, and a rule may read each).
+countertops (the robot knows ~5,000 of them by then, and a rule may read each). The
+kitchen remembers its legal actions until the next step or reset, so a repeated decision
+reads them back; "first decision in a state" makes it list them again each time, as the
+first decision after a step does (the parsed actions stay remembered, as they do from one
+step to the next for the things that stay in view).
 """
 
 from __future__ import annotations
@@ -83,12 +89,15 @@ def mid_episode_agent(mem: ProceduralMemory, task: str = "slice a/an apple",
     return agent, env
 
 
-def time_decision(agent: Agent, env: KitchenSim, reps: int, possible: bool = True
-                  ) -> list[float]:
+def time_decision(agent: Agent, env: KitchenSim, reps: int, possible: bool = True,
+                  fresh: bool = False) -> list[float]:
     """Seconds per decision; `possible=False` skips dropping the matches whose action is
-    not possible now (the matching alone, as the engine did before it dropped them)."""
+    not possible now (the matching alone, as the engine did before it dropped them);
+    `fresh`: the kitchen lists its legal actions anew, as at a state's first decision."""
     times = []
     for _ in range(reps):
+        if fresh and hasattr(env, "_legal"):
+            env._legal = None
         t0 = time.perf_counter()
         sit = agent.situation()
         applicable = (agent.applicable(env, sit, set()) if possible
@@ -118,7 +127,8 @@ def kitchen_with_apples(folder: Path, extra: int, on_counters: bool) -> str:
 
 def kitchen_rows(reps: int) -> list[tuple]:
     """(label, objects in the kitchen, objects the robot knows, median ms, max ms,
-    matching alone median ms) for the testing kitchen and for it with 10,000 more apples."""
+    matching alone median ms, first decision in a state median ms) for the testing
+    kitchen and for it with 10,000 more apples."""
     rows = []
     with tempfile.TemporaryDirectory() as d:
         for extra, on_counters in ((0, True), (10_000, False), (10_000, True)):
@@ -130,28 +140,38 @@ def kitchen_rows(reps: int) -> list[tuple]:
             time_decision(agent, env, 5)  # warm up
             t = time_decision(agent, env, reps)
             m = time_decision(agent, env, reps, possible=False)
+            f = time_decision(agent, env, reps, fresh=True)
             where = " on the countertops" if on_counters else " where it does not look"
             rows.append((f"+{extra:,} apples" + (where if extra else ""),
                          len(env.world_state().objects),
                          len(agent.situation().env.objects), statistics.median(t) * 1e3,
-                         max(t) * 1e3, statistics.median(m) * 1e3))
+                         max(t) * 1e3, statistics.median(m) * 1e3,
+                         statistics.median(f) * 1e3))
     return rows
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=300)
+    ap.add_argument("--kitchen", action="store_true",
+                    help="only the kitchen-size table")
     args = ap.parse_args()
     print(f"machine: {platform.machine()} {platform.processor() or ''} python "
           f"{platform.python_version()}")
+    if not args.kitchen:
+        rule_table(args.reps)
+    kitchen_table(max(10, args.reps // 10))
+
+
+def rule_table(reps: int) -> None:
     rows = []
     for label, total, same in [("30", 30, True), ("1000/spread", 1000, False),
                                ("1000/same", 1000, True)]:
         mem = memory_with(total, same)
         agent, env = mid_episode_agent(mem)
         time_decision(agent, env, 20)  # warm up
-        t = time_decision(agent, env, args.reps)
-        m = time_decision(agent, env, args.reps, possible=False)
+        t = time_decision(agent, env, reps)
+        m = time_decision(agent, env, reps, possible=False)
         rows.append((label, len(mem), statistics.median(t) * 1e3, max(t) * 1e3,
                      len(agent.memory.candidates(agent.stack.top.task)),
                      statistics.median(m) * 1e3))
@@ -163,14 +183,18 @@ def main() -> None:
     for label, n, med, mx, cands, alone in rows:
         print(f"| {label} | {n} | {cands} | {med:.3f} | {mx:.3f} | {med / base:.1f}x "
               f"| {alone:.3f} | {med / alone:.2f}x |")
-    rows = kitchen_rows(max(10, args.reps // 10))
+
+
+def kitchen_table(reps: int) -> None:
+    rows = kitchen_rows(reps)
     print("\ntask at the timed step: 'find a/an apple'")
     print("| kitchen | objects in it | objects known | median ms/step | max ms | vs the "
-          "testing kitchen | matching alone, median ms |")
-    print("|---|---|---|---|---|---|---|")
-    for label, n, known, med, mx, alone in rows:
+          "testing kitchen | matching alone, median ms | first decision in a state, "
+          "median ms |")
+    print("|---|---|---|---|---|---|---|---|")
+    for label, n, known, med, mx, alone, first in rows:
         print(f"| {label} | {n} | {known} | {med:.3f} | {mx:.3f} | {med / rows[0][3]:.1f}x "
-              f"| {alone:.3f} |")
+              f"| {alone:.3f} | {first:.3f} |")
 
 
 if __name__ == "__main__":
