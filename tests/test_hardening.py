@@ -4,6 +4,7 @@ error line and a non-zero exit code, never a traceback."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import shutil
@@ -783,8 +784,12 @@ def test_matching_work_does_not_grow_with_the_objects_known(tmp_path, monkeypatc
         tests[0] += 1
         return test(self, *args)
 
+    serial = itertools.count()
+
     def counting_truth(s, p, k, values):
-        truths.add((id(s), p.name, k, values))
+        # a serial stamped on the situation, not id(s): a freed situation's id is reused,
+        # which made the count depend on memory allocation (a flaky failure)
+        truths.add((s.__dict__.setdefault("_test_serial", next(serial)), p.name, k, values))
         return truth(s, p, k, values)
 
     monkeypatch.setattr(rule_lang.RuleProduction, "_test", counting)
