@@ -174,3 +174,13 @@ def test_decisions_of_an_episode_that_missed_its_goal_are_forgotten():
     (ev,) = ind.forget({d1.key})
     assert ev.kind == "removed" and ev.rule == rule.name and "did not reach" in ev.detail
     assert len(memory) == 0 and not ind.rules
+
+
+def test_a_decision_made_again_in_a_state_on_record_marks_the_record():
+    k = knowledge("Cabinet_aaaaaaaa", [CAB_A])
+    h = DecisionHistory()
+    first = decision(EXPLORE, "explore a/an Cabinet_aaaaaaaa", DONE, k)
+    again = decision(EXPLORE, "explore a/an Cabinet_aaaaaaaa", DONE, k)
+    assert h.add(first) and not h.add(again)
+    h.mark_failed(again)  # its later episode missed its goal
+    assert first.failed and again.failed and h.records == [first]

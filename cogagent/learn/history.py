@@ -90,7 +90,7 @@ class DecisionHistory:
     def __init__(self, path: str | Path | None = None):
         self.path = Path(path) if path is not None else None
         self.records: list[DecisionRecord] = []
-        self._keys: set[str] = set()
+        self._by_key: dict[str, DecisionRecord] = {}
         if self.path is not None and self.path.exists():
             self._load(self.path)
 
@@ -108,27 +108,31 @@ class DecisionHistory:
                 if n == len(path.read_text(encoding="utf-8").splitlines()):
                     break  # a line cut by a kill: the decision is made again on resume
                 raise HistoryError(f"{path}:{n}: not a decision record ({e})") from None
-            if rec.key not in self._keys:
-                self._keys.add(rec.key)
+            if rec.key not in self._by_key:
+                self._by_key[rec.key] = rec
                 self.records.append(rec)
 
     def add(self, rec: DecisionRecord) -> bool:
         """Record a decision; False (and nothing written) when it is already on record."""
         k = rec.key
-        if k in self._keys:
+        if k in self._by_key:
             return False
-        self._keys.add(k)
+        self._by_key[k] = rec
         self.records.append(rec)
         if self.path is not None:
             append_jsonl(self.path, rec.to_dict())
         return True
 
     def mark_failed(self, rec: DecisionRecord) -> None:
-        """The decision's action failed in the environment (recorded as its own line, so
-        the decision's line is never rewritten)."""
-        if rec.failed:
+        """The decision is no evidence: its action failed, the cycle check blacklisted it,
+        or its episode missed its goal (recorded as its own line, so the decision's line
+        is never rewritten). A decision made again in a state already on record marks the
+        record."""
+        stored = self._by_key.get(rec.key, rec)
+        if stored.failed:
+            rec.failed = True
             return
-        rec.failed = True
+        stored.failed = rec.failed = True
         if self.path is not None:
             append_jsonl(self.path, {"failed_key": rec.key})
 

@@ -171,8 +171,8 @@ class LearningSource:
                              list(request.blacklisted), deepcopy(sit.env),
                              list(sit.previous_tasks), self.chooser_name,
                              len(request.agent.history) + 1, acceptable=acceptable)
-        if self.history.add(rec):
-            self._made.append((request.agent, rec))
+        self.history.add(rec)  # False where this state's decision is already on record
+        self._made.append((request.agent, rec))  # judged with this episode all the same
         return rec
 
     def _learn(self, request: DecisionRequest, option: str, messages,
