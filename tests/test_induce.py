@@ -67,12 +67,18 @@ def learn_all(decisions: list[DecisionRecord]) -> tuple[Inducer, ProceduralMemor
     return ind, memory, events
 
 
+def two_moves() -> tuple[DecisionRecord, DecisionRecord]:
+    """Two explore decisions of one shape: move to the receptacle the task names."""
+    return (decision(EXPLORE, "explore a/an Cabinet_aaaaaaaa",
+                     f"{MOTOR_PREFIX}move to Cabinet_aaaaaaaa",
+                     knowledge(None, [CAB_A, FRIDGE])),
+            decision(EXPLORE, "explore a/an Fridge_cccccccc",
+                     f"{MOTOR_PREFIX}move to Fridge_cccccccc",
+                     knowledge("Cabinet_aaaaaaaa", [CAB_A, FRIDGE])))
+
+
 def test_two_decisions_of_one_shape_generalise_into_one_rule_that_names_no_id():
-    d1 = decision(EXPLORE, "explore a/an Cabinet_aaaaaaaa",
-                  f"{MOTOR_PREFIX}move to Cabinet_aaaaaaaa", knowledge(None, [CAB_A, FRIDGE]))
-    d2 = decision(EXPLORE, "explore a/an Fridge_cccccccc",
-                  f"{MOTOR_PREFIX}move to Fridge_cccccccc",
-                  knowledge("Cabinet_aaaaaaaa", [CAB_A, FRIDGE]))
+    d1, d2 = two_moves()
     ind, memory, events = learn_all([d1, d2])
     assert [e.kind for e in events] == ["learned", "generalised"]
     (rule,) = memory
@@ -162,11 +168,7 @@ def test_the_history_persists_and_a_decision_is_recorded_once(tmp_path):
 
 
 def test_decisions_of_an_episode_that_missed_its_goal_are_forgotten():
-    d1 = decision(EXPLORE, "explore a/an Cabinet_aaaaaaaa",
-                  f"{MOTOR_PREFIX}move to Cabinet_aaaaaaaa", knowledge(None, [CAB_A, FRIDGE]))
-    d2 = decision(EXPLORE, "explore a/an Fridge_cccccccc",
-                  f"{MOTOR_PREFIX}move to Fridge_cccccccc",
-                  knowledge("Cabinet_aaaaaaaa", [CAB_A, FRIDGE]))
+    d1, d2 = two_moves()
     ind, memory, _ = learn_all([d1, d2])
     (rule,) = memory
     assert ind.forget({d2.key}) == []  # d1 still supports it
