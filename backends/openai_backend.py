@@ -120,16 +120,23 @@ class OpenAIBackend(Backend):
         return out["reply"]
 
     def _request(self, call):
-        """call() under the deadline, retried with backoff where asking again may help."""
+        """call() under the deadline, retried with backoff where asking again may help. A
+        server that cannot be reached hands the request to the next of base_urls at once,
+        each once an attempt: that is not a retry (with max_retries 0 the request failed
+        where another server was up)."""
         last: Exception | None = None
-        for attempt in range(self.max_retries + 1):
-            if attempt:
+        attempt, moved = 0, 0
+        while attempt <= self.max_retries:
+            if attempt and not moved:
                 time.sleep(min(0.5 * 2 ** (attempt - 1), 8.0))
             try:
                 return self._bounded(call)
             except openai.APIConnectionError as e:
                 last = e
                 self._next_server()  # another server may be up
+                if moved < len(self.base_urls) - 1:
+                    moved += 1
+                    continue
             except _Retryable as e:
                 last = e
             except openai.APIStatusError as e:
@@ -140,6 +147,7 @@ class OpenAIBackend(Backend):
                 raise self._translate(e) from None
             except ValueError as e:  # the SDK's json.loads of a body that is not JSON
                 last = _Retryable(f"a reply that is not JSON ({e})")
+            attempt, moved = attempt + 1, 0
         assert last is not None
         raise self._translate(last, tries=self.max_retries + 1) from None
 

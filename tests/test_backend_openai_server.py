@@ -155,3 +155,29 @@ def test_wrong_api_key_is_a_clear_401(tmp_path, server):
         b = load_backend(server_config(port, api_key="wrong-key", check_model=False))
         with pytest.raises(BackendError, match="401"):
             b.complete([Message("user", "hi")], None, GenerationParams(max_tokens=4))
+
+
+def test_requests_take_turns_over_two_real_servers_and_skip_one_that_is_gone(tmp_path):
+    """options.base_urls (issue 19, item 6) on two real llama.cpp servers: the requests
+    alternate, and once one server is stopped its turn goes to the other."""
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    opts = ["special action: 'done'", "special action: 'quit'"]
+    msgs = [Message("user", "Pick one: " + "; ".join(opts))]
+    p = GenerationParams(max_tokens=20, max_retries=0)
+
+    def served(d: Path) -> int:
+        return (d / "server.log").read_text().count("POST /v1/chat/completions")
+
+    with serving(tmp_path / "a") as port_a:
+        with serving(tmp_path / "b") as port_b:
+            urls = [f"http://127.0.0.1:{port}/v1" for port in (port_a, port_b)]
+            b = load_backend(server_config(port_a, base_urls=urls))  # base_urls wins
+            for _ in range(4):
+                assert b.complete(msgs, Choice(opts), p).parsed in opts
+            time.sleep(0.5)  # the access log line is written after the reply
+            assert (served(tmp_path / "a"), served(tmp_path / "b")) == (2, 2)
+        for _ in range(2):  # b is gone: every request, its turn too, is a's
+            assert b.complete(msgs, Choice(opts), p).parsed in opts
+        time.sleep(0.5)
+        assert served(tmp_path / "a") == 4
