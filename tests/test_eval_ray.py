@@ -8,20 +8,11 @@ import json
 
 import pytest
 from click.testing import CliRunner
+from test_eval_cli import untimed
 
 from cogagent.cli import main
 from cogagent.evaluation import execute
 from cogagent.evaluation.api import EvalRequest, evaluate
-
-TIMING = {"mean_seconds", "seconds"}
-
-
-def untimed(x):
-    if isinstance(x, dict):
-        return {k: untimed(v) for k, v in x.items() if k not in TIMING}
-    if isinstance(x, list):
-        return [untimed(v) for v in x]
-    return x
 
 
 def records(out) -> dict[str, dict]:

@@ -48,7 +48,7 @@ from ..productions.rule_lang import RuleError, RuleProduction, compile_rules
 from ..sim.catalog import OBJECT_TYPES, RECEPTACLE_TYPES, normalize_type
 from ..sim.families import family_of, slot_of
 from .caller import ModelCaller
-from .facts import english
+from .facts import english, predicate_words
 from .prompts import predicate_reference, render, system_prompt
 
 MAX_ASKS = 3
@@ -148,13 +148,8 @@ def _phrase(cond: str, names: dict[str, str]) -> str:
                       if v not in named})
         return ("there is no case where " if neg else "") + " and ".join(
             _phrase(c, named) for c in rest)
-    m = re.fullmatch(r"([a-z_]+)\((.*)\)", body)
-    if not m or m.group(1) not in PREDICATES:
-        return cond
-    doc = re.sub(r"\s*\(.*?\)", "", PREDICATES[m.group(1)].doc)
-    for a in [x.strip() for x in m.group(2).split(",")] if m.group(2) else []:
-        doc = re.sub(r"<(receptacle|object|thing|type)>", names.get(a, a), doc, count=1)
-    return ("not: " if neg else "") + doc
+    words = predicate_words(body, names)
+    return cond if words is None else ("not: " if neg else "") + words
 
 
 def goal_question(family: str, meaning: str, task: str, condition: str) -> list[Message]:

@@ -145,6 +145,19 @@ def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str,
     return fs
 
 
+def predicate_words(call: str, names: dict[str, str] | None = None) -> str | None:
+    """One predicate call (`located_in(<o>, <r>)`) in its doc's words, each argument
+    named as `names` says (else as written); None where it is no known predicate."""
+    m = re.fullmatch(r"([a-z_]+)\((.*)\)", call)
+    if not m or m.group(1) not in PREDICATES:
+        return None
+    doc = re.sub(r"\s*\(.*?\)", "", PREDICATES[m.group(1)].doc)
+    for a in [x.strip() for x in m.group(2).split(",")] if m.group(2) else []:
+        doc = re.sub(r"<(receptacle|object|thing|type)>", (names or {}).get(a, a), doc,
+                     count=1)
+    return doc
+
+
 def english(conds: list[str], action: str) -> str:
     """A readable line from the conditions (what the rule checks, in the predicates'
     own words)."""
@@ -154,15 +167,8 @@ def english(conds: list[str], action: str) -> str:
         if body.startswith("("):
             inner = [phrase(x) for x in body[1:-1].split(" AND ")]
             return "there is no case where " + " and ".join(inner)
-        m = re.fullmatch(r"([a-z_]+)\((.*)\)", body)
-        if not m:
-            return c
-        pred = PREDICATES[m.group(1)]
-        args = [a.strip() for a in m.group(2).split(",")] if m.group(2) else []
-        doc = re.sub(r"\s*\(.*?\)", "", pred.doc)
-        for a in args:
-            doc = re.sub(r"<(receptacle|object|thing|type)>", a, doc, count=1)
-        return ("not: " if neg else "") + doc
+        words = predicate_words(body)
+        return c if words is None else ("not: " if neg else "") + words
     parts = [phrase(c) for c in conds]
     return ("IF " + " AND ".join(parts) + " " if parts else "") + f"THEN choose {action}."
 
