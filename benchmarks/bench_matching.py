@@ -18,9 +18,13 @@ the same kitchen with 10,000 more apples, at the decision that chooses `done`: a
 in the closed receptacles the robot never opens (a big kitchen, mostly unseen), or on the
 countertops (the robot knows ~5,000 of them by then, and a rule may read each). The
 kitchen remembers its legal actions until the next step or reset, so a repeated decision
-reads them back; "first decision in a state" makes it list them again each time, as the
-first decision after a step does (the parsed actions stay remembered, as they do from one
-step to the next for the things that stay in view).
+reads them back. "First decision in a state" times the decision after real steps that
+bring the kitchen back to the same state (untimed, the kitchen asked for its legal
+actions in between, as the agent asks at every decision): the robot moves to the
+receptacle farthest away, where it sees none of these things, and back (every thing in
+view comes into view again); or it picks up the apple it found and puts it back (the
+gripper's change turns every `pick up` on and off). The decision then pays for what the
+kitchen does to list its legal actions after a step.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import platform
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from cogagent.engine.agent import Agent
@@ -90,14 +95,14 @@ def mid_episode_agent(mem: ProceduralMemory, task: str = "slice a/an apple",
 
 
 def time_decision(agent: Agent, env: KitchenSim, reps: int, possible: bool = True,
-                  fresh: bool = False) -> list[float]:
+                  steps: Callable[[], None] | None = None) -> list[float]:
     """Seconds per decision; `possible=False` skips dropping the matches whose action is
     not possible now (the matching alone, as the engine did before it dropped them);
-    `fresh`: the kitchen lists its legal actions anew, as at a state's first decision."""
+    `steps`, untimed before each decision, makes it a state's first decision."""
     times = []
     for _ in range(reps):
-        if fresh and hasattr(env, "_legal"):
-            env._legal = None
+        if steps is not None:
+            steps()
         t0 = time.perf_counter()
         sit = agent.situation()
         applicable = (agent.applicable(env, sit, set()) if possible
@@ -125,10 +130,34 @@ def kitchen_with_apples(folder: Path, extra: int, on_counters: bool) -> str:
     return str(path)
 
 
+def step_pairs(env: KitchenSim) -> tuple[Callable[[], None], Callable[[], None]]:
+    """Two pairs of steps that leave the kitchen as it was, the legal actions asked for
+    after the first: move to the farthest receptacle and back; pick up the apple in view
+    and put it back."""
+    here = env.location
+    assert here is not None
+    obs = env.observe()
+    far = max(obs.receptacles, key=lambda r: r.distance).id
+    apple = next(o for o in obs.objects if o.type == "Apple" and o.pickupable)
+
+    def take(first: str, then: Callable[[], str]) -> None:
+        assert env.step(first).success, first
+        env.legal_actions()
+        second = then()
+        assert env.step(second).success, second
+
+    def put_back() -> str:
+        return next(a for a in env.legal_actions()
+                    if a.startswith(f"put {apple.id} ") and a.endswith(" " + apple.parent))
+
+    return (lambda: take(f"move to {far}", lambda: f"move to {here}"),
+            lambda: take(f"pick up {apple.id}", put_back))
+
+
 def kitchen_rows(reps: int) -> list[tuple]:
     """(label, objects in the kitchen, objects the robot knows, median ms, max ms,
-    matching alone median ms, first decision in a state median ms) for the testing
-    kitchen and for it with 10,000 more apples."""
+    matching alone median ms, first decision median ms after a move back, after a pick
+    up and put back) for the testing kitchen and for it with 10,000 more apples."""
     rows = []
     with tempfile.TemporaryDirectory() as d:
         for extra, on_counters in ((0, True), (10_000, False), (10_000, True)):
@@ -140,13 +169,18 @@ def kitchen_rows(reps: int) -> list[tuple]:
             time_decision(agent, env, 5)  # warm up
             t = time_decision(agent, env, reps)
             m = time_decision(agent, env, reps, possible=False)
-            f = time_decision(agent, env, reps, fresh=True)
+            move_back, put_back = step_pairs(env)
+            before = env.legal_actions()
+            time_decision(agent, env, 2, steps=put_back)  # warm up
+            f = time_decision(agent, env, reps, steps=move_back)
+            g = time_decision(agent, env, reps, steps=put_back)
+            assert env.legal_actions() == before  # the same state again
             where = " on the countertops" if on_counters else " where it does not look"
             rows.append((f"+{extra:,} apples" + (where if extra else ""),
                          len(env.world_state().objects),
                          len(agent.situation().env.objects), statistics.median(t) * 1e3,
                          max(t) * 1e3, statistics.median(m) * 1e3,
-                         statistics.median(f) * 1e3))
+                         statistics.median(f) * 1e3, statistics.median(g) * 1e3))
     return rows
 
 
@@ -190,11 +224,11 @@ def kitchen_table(reps: int) -> None:
     print("\ntask at the timed step: 'find a/an apple'")
     print("| kitchen | objects in it | objects known | median ms/step | max ms | vs the "
           "testing kitchen | matching alone, median ms | first decision in a state, "
-          "median ms |")
-    print("|---|---|---|---|---|---|---|---|")
-    for label, n, known, med, mx, alone, first in rows:
+          "median ms: after a move back | after a pick up and put back |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for label, n, known, med, mx, alone, first, second in rows:
         print(f"| {label} | {n} | {known} | {med:.3f} | {mx:.3f} | {med / rows[0][3]:.1f}x "
-              f"| {alone:.3f} | {first:.3f} |")
+              f"| {alone:.3f} | {first:.3f} | {second:.3f} |")
 
 
 if __name__ == "__main__":

@@ -318,6 +318,24 @@ def test_a_rule_action_is_compared_with_the_possible_options_parsed():
         ("put_here", f"motor action: put {held} on {cab}", True)]
 
 
+def test_the_legal_actions_are_parsed_only_when_a_motor_action_is_asked_about():
+    """A decision hands the situation the legal actions as words; they are parsed into
+    `possible` at the first motor action asked about (5,000 in a big kitchen), never for
+    done, quit or a subtask."""
+    from cogagent.knowledge.environment import EnvironmentKnowledge
+
+    sit = Situation("t", EnvironmentKnowledge(), WorldKnowledge(),
+                    legal=["put Apple_1 in Fridge_1", "pick up Apple_2"])
+    assert sit.can_take(DONE) and sit.can_take("attend to subtask: find a/an apple")
+    assert sit.possible is None
+    assert sit.can_take("motor action: put Apple_1 on Fridge_1")
+    assert sit.possible is not None and len(sit.possible) == 2
+    assert not sit.can_take("motor action: pick up Apple_1")
+    assert not sit.can_take("motor action: fly away")
+    assert Situation("t", EnvironmentKnowledge(), WorldKnowledge()).can_take(
+        "motor action: fly away")  # nothing known: every action counts
+
+
 def test_a_rule_binds_the_nearest_thing_whose_action_can_be_taken_now():
     (to_counter,) = compile_rules('RULE to_counter\nFAMILY "t"\nIF is_a(<c>, CounterTop)\n'
                                   "THEN motor action: move to <c>\n")

@@ -531,6 +531,52 @@ def test_legal_actions_are_forgotten_after_every_step_and_reset() -> None:
         check()
 
 
+def _crowded_kitchen() -> Scene:
+    """The testing kitchen with 120 more apples on its countertops: a move shows or hides
+    dozens of things at once."""
+    import json
+
+    from cogagent.sim.scene_file import shipped_scenes
+
+    data = json.loads(shipped_scenes()["test_kitchen"].read_text())
+    counters = [r["id"] for r in data["receptacles"] if r["type"] == "CounterTop"]
+    data["objects"] += [{"id": f"Apple_{0x10000000 + i:08x}", "type": "Apple",
+                         "in": counters[i % len(counters)]} for i in range(120)]
+    return parse_scene(data)
+
+
+@pytest.mark.parametrize("scene", ["test_kitchen", "train_kitchen", "home_kitchen", "crowded"])
+def test_kept_up_to_date_listing_equals_a_listing_from_scratch(scene: str) -> None:
+    """legal_actions() is kept up to date step by step (what the robot's move shows and
+    hides, one object moved, sliced, toggled, opened); after random walks through every
+    shipped kitchen (nested objects and twins included) and a crowded one, with failed
+    steps and with steps between which nobody asked, it equals the listing from scratch,
+    in the same order."""
+    import random
+
+    verbs = set()
+    for seed in (1, 2, 3):
+        rng = random.Random(seed)
+        env = KitchenSim()
+        if scene == "crowded":  # no shuffle: the apples stay on the countertops
+            env.reset(_crowded_kitchen())
+        else:
+            env.reset(scene, seed, options={"nesting": True, "twins": 1})
+        for _ in range(300):
+            legal = env._compute_legal_actions()
+            if rng.random() < 0.7:
+                assert env.legal_actions() == legal
+                assert env._vis == env.world_state().visible
+            if rng.random() < 0.1:  # one that fails: the state stays, the listing too
+                action = rng.choice(_all_candidates(env))
+            else:  # moves are most of the legal actions: take the others more often
+                others = [a for a in legal if not a.startswith("move to ")]
+                action = rng.choice(others if others and rng.random() < 0.6 else legal)
+            if env.step(action).success:
+                verbs.add(action.split()[0])
+        assert env.legal_actions() == env._compute_legal_actions()
+    assert verbs == {"move", "open", "close", "pick", "put", "slice", "toggle"}
+
 # ------------------------------------------------------------------ seeded shuffle
 def _placement(scene: str, seed: int | None, **kw: int) -> dict[str, str]:
     env = KitchenSim()

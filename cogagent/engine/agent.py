@@ -18,7 +18,7 @@ from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
 from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation
 from ..productions.memory import ProceduralMemory
-from ..sim.actions import parse_action, strip_prefix
+from ..sim.actions import strip_prefix
 from ..sim.types import Environment
 from ..usage import Usage
 from .tasks import TaskStack
@@ -236,7 +236,7 @@ class Agent:
         legal = env.legal_actions()
         if blocked:
             legal = [a for a in legal if MOTOR_PREFIX + a not in blocked]
-        sit.possible = frozenset(map(parse_action, legal))
+        sit.legal, sit.possible = legal, None  # parsed if a rule's motor action is asked about
         return [(p, a) for p, a in self.memory.applicable(sit)
                 if a not in blocked and not self._refused_subtask(a) and sit.can_take(a)]
 

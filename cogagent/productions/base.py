@@ -34,11 +34,19 @@ class Situation:
     possible: frozenset[MotorAction] | None = None
     """The motor actions the environment allows now (parsed); None: not known, every
     binding counts. A rule binds the nearest things whose action is one of them."""
+    legal: list[str] | None = None
+    """Or the environment's legal actions as it words them, parsed into `possible` when a
+    motor action is first asked about: many decisions ask about none, and a big kitchen
+    has ~5,000 (parsing them into a set took ~1.5 ms a decision)."""
 
     def can_take(self, action: str) -> bool:
         """Whether `action` may be chosen now: any option but a motor action outside
         `possible` (compared parsed, so `put X on Y` is the environment's `put X in Y`)."""
-        if self.possible is None or not action.startswith(MOTOR_PREFIX):
+        if not action.startswith(MOTOR_PREFIX):
+            return True
+        if self.possible is None and self.legal is not None:
+            self.possible = frozenset(map(parse_action, self.legal))
+        if self.possible is None:
             return True
         try:
             return parse_action(action) in self.possible

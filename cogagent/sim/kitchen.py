@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import hashlib
 import random
+from bisect import bisect_left, bisect_right, insort
 from dataclasses import dataclass
+from itertools import chain
 
 from . import action_checks as checks
 from . import catalog
@@ -65,10 +67,40 @@ class KitchenSim(Environment):
         self.start_state: WorldState | None = None
         self._legal: list[str] | None = None
         """legal_actions() in this state; every reset and step forgets it."""
-        self._seen: frozenset[str] | None = None
-        """While legal_actions() computes: what is visible now (each thing asked once)."""
+        self._seen: set[str] | frozenset[str] | None = None
+        """While legal actions are listed: the objects visible now (each asked once)."""
         self._rec_seen: dict[str, bool] | None = None
-        """While legal_actions() computes: whether each receptacle's contents are in view."""
+        """While legal actions are listed: whether each receptacle's contents are in view."""
+        # What the legal actions are listed from, kept up to date step by step (see
+        # _refresh_index): a kitchen of 10,000 things has ~5,000 legal actions, and
+        # listing them anew after every step cost ~10 ms, while a step changes few.
+        self._children: dict[str, set[str]] = {}
+        """Parent (receptacle, object or GRIPPER) -> the objects directly in or on it."""
+        self._ids_sorted: list[str] = []
+        """Every object, in id order."""
+        self._vis: set[str] = set()
+        """The objects visible as of the last listing."""
+        self._vis_sorted: list[str] = []
+        """The same, in id order."""
+        self._shown_recs: dict[str, bool] = {}
+        """Whether each receptacle's contents were in view at the last listing."""
+        self._openable_objs: list[str] = []
+        """The objects that open (a kettle), and those that hold things (a bowl), in id
+        order: the few the listing asks about opening and putting into."""
+        self._receptacle_objs: list[str] = []
+        self._frags: dict[bool | None, dict[str, tuple[str, ...]]] = {}
+        """Per gripper state (None: empty, True: a knife, False: something else), each
+        object's own legal actions if it is visible (pick up, slice, toggle): they depend
+        only on its own state, so a step that changes it forgets them."""
+        self._bodies: dict[bool | None, list[str]] = {}
+        """Per gripper state, the visible objects' own actions in id order (one object's
+        are found by bisection on the id, each action's last word): a step that changes
+        a few objects patches them in each state's list, so picking something up and
+        putting it down again rebuilds none."""
+        self._dirty: set[str] = set()
+        """Objects whose state or place changed since the last listing."""
+        self._recs_dirty = False
+        """The robot moved or a receptacle opened or closed since the last listing."""
 
     # ----------------------------------------------------------------- episode
     def reset(
@@ -102,6 +134,7 @@ class KitchenSim(Environment):
             # No seed still means a fixed world: seed 0.
             self._shuffle(random.Random(0 if seed is None else seed), countertop_objects,
                           int(opts.get("twins", 0)), bool(opts.get("nesting", False)))
+        self._build_index()
         self.start_state = self.world_state()
         return self.observe()
 
@@ -272,10 +305,10 @@ class KitchenSim(Environment):
         return ident in self._rec_type or ident in self._objs
 
     def _visible(self, ident: str) -> bool:
-        if self._seen is not None:
-            return ident in self._seen
         if ident in self._rec_type:
             return self._rec_visible(ident)
+        if self._seen is not None:
+            return ident in self._seen
         return self._obj_visible(ident)
 
     def _not_visible(self, ident: str) -> str:
@@ -346,26 +379,32 @@ class KitchenSim(Environment):
             case "move":
                 self.position = self._rec_pos[t]
                 self.location = t
+                self._recs_dirty = True
             case "open" | "close":
                 if t in self._rec_type:
                     self._rec_open[t] = a.verb == "open"
+                    self._recs_dirty = True
                 else:
                     self._objs[t].is_open = a.verb == "open"
+                    self._dirty.add(t)
             case "pickup":
-                self._objs[t].parent = GRIPPER
+                self._reparent(t, GRIPPER)
                 self.gripper = t
             case "put":
-                self._objs[t].parent = a.receptacle or ""
+                self._reparent(t, a.receptacle or "")
                 self.gripper = None
             case "slice":
                 o = self._objs[t]
                 o.is_sliced = True
+                self._dirty.add(t)
                 for i in range(1 if o.type == "Egg" else SLICES_PER_OBJECT):
                     digest = hashlib.sha256(f"{t}/{i}".encode()).hexdigest()[:8]
                     sid = f"{o.props.slices_into}_{digest}"
                     self._objs[sid] = _Obj(sid, o.props.slices_into, o.parent)
+                    self._index_new(sid)
             case "toggle_on" | "toggle_off":
                 self._objs[t].is_toggled = a.verb == "toggle_on"
+                self._dirty.add(t)
 
     def step(self, action: str) -> StepResult:
         if self.scene is None:
@@ -383,50 +422,229 @@ class KitchenSim(Environment):
     def legal_actions(self) -> list[str]:
         """Every motor action that would succeed now, given what the robot perceives.
         Computed once per state (the agent asks at every decision, the model's options
-        again): reset and step forget it."""
+        again): reset and step forget it. Listed from what the kitchen keeps up to date
+        step by step; the same list, in the same order, as _compute_legal_actions."""
         if self.scene is None:
             return []
         if self._legal is None:
-            self._legal = self._compute_legal_actions()
+            changed = self._refresh_index()
+            self._legal = self._listing(
+                self._vis, self._vis_sorted,
+                [o for o in self._openable_objs if o in self._vis],
+                [o for o in self._receptacle_objs if o in self._vis],
+                self._body(changed))
         return list(self._legal)
 
     def _compute_legal_actions(self) -> list[str]:
+        """legal_actions() from scratch: every object asked whether it is visible and
+        for its actions. The reference the kept-up-to-date listing must equal (tests
+        compare the two after random steps)."""
         self._rec_seen = {r: self._rec_visible(r) and self._rec_accessible(r)
                           for r in self._rec_type}  # each receptacle asked once, not per object
         try:
-            return self._list_legal_actions()
+            objs = [o for o in sorted(self._objs) if self._obj_visible(o)]
         finally:
             self._rec_seen = None
-
-    def _list_legal_actions(self) -> list[str]:
-        cands: list[MotorAction] = [MotorAction("move", r) for r in sorted(self._rec_type)
-                                    if r != self.location]
-        visible_recs = [r for r in sorted(self._rec_type) if self._rec_visible(r)]
-        visible_objs = [o for o in sorted(self._objs) if self._obj_visible(o)]
-        # Candidates _check would refuse whatever the object's state are not made: an
-        # object that does not open, pick up with something held, slice without a knife,
-        # toggle what does not toggle (thousands of them in a kitchen of 10,000 things).
-        held = self.gripper
-        pickup_ok = held is None
-        knife = bool(held) and self._objs[held].type in catalog.KNIFE_TYPES
-        for ident in visible_recs + visible_objs:
-            if ident in self._rec_type or self._objs[ident].props.openable:
-                cands += [MotorAction("open", ident), MotorAction("close", ident)]
-        for oid in visible_objs:
-            p = self._objs[oid].props
-            if pickup_ok:
-                cands.append(MotorAction("pickup", oid))
-            if knife and p.sliceable:
-                cands.append(MotorAction("slice", oid))
-            if p.toggleable:
-                cands += [MotorAction("toggle_on", oid), MotorAction("toggle_off", oid)]
-        if self.gripper:
-            cands += [MotorAction("put", self.gripper, r) for r in visible_recs + visible_objs]
-        self._seen = frozenset(visible_recs + visible_objs)  # _check asks each once
+        seen = frozenset(objs)
+        self._seen = seen
         try:
-            return [self._format(a) for a in cands if self._check(a) is None]
+            body = [s for o in objs for s in self._object_actions(o)]
         finally:
             self._seen = None
+        return self._listing(seen, objs,
+                             [o for o in objs if self._objs[o].props.openable],
+                             [o for o in objs if self._objs[o].props.receptacle], body)
+
+    def _listing(self, seen: set[str] | frozenset[str], objs: list[str], openable: list[str],
+                 receptacles: list[str], body: list[str]) -> list[str]:
+        """The legal actions, given the visible objects (`seen`; `objs` in id order, and
+        those of them that open or hold things) and `body`, their own actions in that
+        order. Candidates _check would refuse whatever the state are not made: opening
+        what does not open, putting into what holds nothing."""
+        recs = sorted(self._rec_type)
+        visible_recs = [r for r in recs if self._rec_visible(r)]
+        cands = [MotorAction("move", r) for r in recs if r != self.location]
+        for ident in visible_recs + openable:
+            cands += [MotorAction("open", ident), MotorAction("close", ident)]
+        puts = ([MotorAction("put", self.gripper, r) for r in visible_recs + receptacles]
+                if self.gripper else [])
+        self._seen = seen  # _check asks each thing's visibility once
+        try:
+            return ([self._format(a) for a in cands if self._check(a) is None] + body
+                    + [self._format(a) for a in puts if self._check(a) is None])
+        finally:
+            self._seen = None
+
+    def _gripper_state(self) -> bool | None:
+        """What an object's own actions depend on in the gripper: empty (None), a knife
+        (True) or something else (False)."""
+        if self.gripper is None:
+            return None
+        return self._objs[self.gripper].type in catalog.KNIFE_TYPES
+
+    def _object_actions(self, oid: str) -> tuple[str, ...]:
+        """A visible object's own legal actions, in the listing's order: pick up (the
+        gripper empty), slice (a knife held), toggle on/off. Not opening: the listing
+        names every opening before any of these."""
+        p = self._objs[oid].props
+        held = self._gripper_state()
+        cands = [MotorAction("pickup", oid)] if held is None else []
+        if held and p.sliceable:
+            cands.append(MotorAction("slice", oid))
+        if p.toggleable:
+            cands += [MotorAction("toggle_on", oid), MotorAction("toggle_off", oid)]
+        return tuple(self._format(a) for a in cands if self._check(a) is None)
+
+    def _own_actions(self, oid: str, held: bool | None) -> tuple[str, ...]:
+        """A visible object's own legal actions with the gripper in state `held`, in the
+        listing's order: _check's rules for pick up (gripper empty), slice (a knife
+        held) and toggle, which ask only about the object itself, so that they are
+        known for every gripper state (the tests hold them to _check)."""
+        o = self._objs[oid]
+        p = o.props
+        out = []
+        if held is None and p.pickupable and not o.is_sliced:
+            out.append(format_action(MotorAction("pickup", oid)))
+        if held and p.sliceable and not o.is_sliced:
+            out.append(format_action(MotorAction("slice", oid)))
+        if p.toggleable:
+            verb = "toggle_off" if o.is_toggled else "toggle_on"
+            out.append(format_action(MotorAction(verb, oid)))
+        return tuple(out)
+
+    def _frag(self, held: bool | None, oid: str) -> tuple[str, ...]:
+        """_own_actions, remembered until a step changes the object."""
+        frags = self._frags.setdefault(held, {})
+        got = frags.get(oid)
+        if got is None:
+            got = frags[oid] = self._own_actions(oid, held)
+        return got
+
+    def _body(self, changed: set[str]) -> list[str]:
+        """The visible objects' own actions in id order, for the gripper's state now.
+        `changed`: the objects that changed or came into or out of view since the last
+        listing; a few are patched into every state's list, many drop them all."""
+        if len(changed) > 32:
+            self._bodies.clear()
+        for held, body in self._bodies.items():
+            for oid in changed:
+                lo = bisect_left(body, oid, key=_last_word)
+                hi = bisect_right(body, oid, lo, key=_last_word)
+                body[lo:hi] = self._frag(held, oid) if oid in self._vis else ()
+        held = self._gripper_state()
+        if held not in self._bodies:
+            frags = self._frags.setdefault(held, {})
+            parts = list(map(frags.get, self._vis_sorted))
+            for i in [i for i, f in enumerate(parts) if f is None]:
+                parts[i] = self._frag(held, self._vis_sorted[i])
+            self._bodies[held] = list(chain.from_iterable(parts))
+        return self._bodies[held]
+
+    # ------------------------------------------- the index the listing is made from
+    def _build_index(self) -> None:
+        """Children, visibility and the openable / holding objects, from scratch (reset)."""
+        self._children = {}
+        for o in self._objs.values():
+            self._children.setdefault(o.parent, set()).add(o.id)
+        ids = self._ids_sorted = sorted(self._objs)
+        self._openable_objs = [o for o in ids if self._objs[o].props.openable]
+        self._receptacle_objs = [o for o in ids if self._objs[o].props.receptacle]
+        self._shown_recs = {r: self._rec_visible(r) and self._rec_accessible(r)
+                            for r in self._rec_type}
+        self._rec_seen = self._shown_recs
+        try:
+            self._vis = {o for o in ids if self._obj_visible(o)}
+        finally:
+            self._rec_seen = None
+        self._vis_sorted = sorted(self._vis)
+        self._frags = {}
+        self._bodies = {}
+        self._dirty = set()
+        self._recs_dirty = False
+
+    def _reparent(self, oid: str, parent: str) -> None:
+        """Move an object (with what it holds) into `parent`, in the children index too."""
+        o = self._objs[oid]
+        self._children[o.parent].discard(oid)
+        self._children.setdefault(parent, set()).add(oid)
+        o.parent = parent
+        self._dirty.add(oid)
+
+    def _index_new(self, oid: str) -> None:
+        """A new object (a slice) enters the index."""
+        o = self._objs[oid]
+        self._children.setdefault(o.parent, set()).add(oid)
+        insort(self._ids_sorted, oid)
+        if o.props.openable:
+            insort(self._openable_objs, oid)
+        if o.props.receptacle:
+            insort(self._receptacle_objs, oid)
+        self._dirty.add(oid)
+
+    def _opens_up(self, oid: str) -> bool:
+        """Whether what lies in this object is in view when the object is: it is not a
+        closed receptacle that opens (as _obj_visible asks of each parent)."""
+        o = self._objs[oid]
+        return not (o.props.openable and o.props.receptacle) or o.is_open
+
+    def _refresh_index(self) -> set[str]:
+        """Bring the visible objects up to date with what the steps since the last listing
+        changed: the receptacles whose contents came into or went out of view (the robot
+        moved, one opened or closed) and the objects that changed (moved, sliced,
+        toggled, opened), each with what lies in it. Those changed objects' own actions
+        are forgotten. Returns them and the objects that came into or out of view."""
+        changed: set[str] = set(self._dirty)
+        flipped: list[str] = []
+        if self._recs_dirty:
+            shown = {r: self._rec_visible(r) and self._rec_accessible(r)
+                     for r in self._rec_type}
+            flipped = [r for r in shown if shown[r] != self._shown_recs[r]]
+            self._shown_recs = shown
+        self._rec_seen = self._shown_recs
+        try:
+            for r in flipped:
+                self._show_below(r, self._shown_recs[r], changed)
+            for oid in self._dirty:
+                for frags in self._frags.values():
+                    frags.pop(oid, None)
+                seen = self._obj_visible(oid)
+                self._show({oid}, seen, changed)
+                self._show_below(oid, seen and self._opens_up(oid), changed)
+        finally:
+            self._rec_seen = None
+        self._dirty.clear()
+        self._recs_dirty = False
+        if len(changed) > 32:  # many: one pass (in C) over every object, in id order
+            self._vis_sorted = list(filter(self._vis.__contains__, self._ids_sorted))
+            return changed
+        for oid in changed:  # a few: insert or remove each in place
+            i = bisect_left(self._vis_sorted, oid)
+            there = i < len(self._vis_sorted) and self._vis_sorted[i] == oid
+            if oid in self._vis and not there:
+                self._vis_sorted.insert(i, oid)
+            elif oid not in self._vis and there:
+                del self._vis_sorted[i]
+        return changed
+
+    def _show(self, ids: set[str], shown: bool, changed: set[str]) -> None:
+        """Mark `ids` visible or not, noting in `changed` those that were not already."""
+        change = ids - self._vis if shown else ids & self._vis
+        if change:
+            if shown:
+                self._vis |= change
+            else:
+                self._vis -= change
+            changed |= change
+
+    def _show_below(self, parent: str, shown: bool, changed: set[str]) -> None:
+        """What lies in `parent` (a receptacle or an object) is in view iff `shown`, and so
+        on down, except inside closed things."""
+        kids = self._children.get(parent)
+        if not kids:
+            return
+        self._show(kids, shown, changed)
+        for k in kids & self._children.keys():  # the few that hold things themselves
+            self._show_below(k, shown and self._opens_up(k), changed)
 
     def _format(self, a: MotorAction) -> str:
         if a.verb != "put":
@@ -445,6 +663,11 @@ class KitchenSim(Environment):
             location=self.location,
             open=frozenset(r for r, is_open in self._rec_open.items() if is_open),
         )
+
+
+def _last_word(action: str) -> str:
+    """The object an object's own action is of: `pick up Apple_1` -> `Apple_1`."""
+    return action[action.rindex(" ") + 1:]
 
 
 _IN_TYPES = {"Cabinet", "Drawer", "Fridge", "SinkBasin", "Microwave", "GarbageCan", "Mug",
