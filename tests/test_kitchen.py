@@ -567,6 +567,8 @@ def test_kept_up_to_date_listing_equals_a_listing_from_scratch(scene: str) -> No
             if rng.random() < 0.7:
                 assert env.legal_actions() == legal
                 assert env._vis == env.world_state().visible
+                assert {(p, o) for p, kids in env._children.items() for o in kids} == {
+                    (o.parent, o.id) for o in env._objs.values()}  # what _contents reads
             if rng.random() < 0.1:  # one that fails: the state stays, the listing too
                 action = rng.choice(_all_candidates(env))
             else:  # moves are most of the legal actions: take the others more often

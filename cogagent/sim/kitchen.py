@@ -249,7 +249,9 @@ class KitchenSim(Environment):
         return self._rec_visible(parent) and self._rec_accessible(parent)
 
     def _contents(self, ident: str) -> tuple[str, ...]:
-        return tuple(sorted(o.id for o in self._objs.values() if o.parent == ident))
+        """What lies directly in or on `ident`, from the children index (not a pass over
+        every object for each receptacle in view)."""
+        return tuple(sorted(self._children.get(ident, ())))
 
     def observe(self) -> Observation:
         recs = []
@@ -270,9 +272,13 @@ class KitchenSim(Environment):
                 )
             )
         objs = []
-        for oid in sorted(self._objs):
-            if not self._obj_visible(oid):
-                continue
+        self._rec_seen = {r: self._rec_visible(r) and self._rec_accessible(r)
+                          for r in self._rec_type}  # each receptacle asked once, not per object
+        try:
+            shown = [oid for oid in sorted(self._objs) if self._obj_visible(oid)]
+        finally:
+            self._rec_seen = None
+        for oid in shown:
             o = self._objs[oid]
             p = o.props
             objs.append(
