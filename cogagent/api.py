@@ -118,7 +118,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
               seed: int = 0, max_attempts: int | None = None, max_steps: int | None = None,
               max_revisions: int | None = None, section_scale: float | None = None,
               critic: bool = True, record: str | Path | None = None,
-              goal_rules: str | None = None,
+              goal_rules: str | None = None, decider: str = "",
               progress: Callable[[str], None] = lambda line: None,
               watch: Any = None) -> BootstrapSummary:
     """Learn rules into `out` (`cogagent bootstrap`; an existing folder resumes). `model`:
@@ -126,7 +126,9 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     rules folder that decides instead). `budget` names the limits (learn.budgets.BUDGETS);
     `max_*` override one. `goal_rules` ("state", "rank" or "" for none; learn.ending;
     default: "rank" with the induce writer and a model deciding) gets each family's goal
-    condition from the model. `progress` gets
+    condition from the model. `decider`: "" (the model, or the teacher) or "lookahead"
+    (the steps found by a search in the training kitchen for each family's goal rule;
+    learn.lookahead; the rule writer then defaults to induce). `progress` gets
     the run's lines; `watch` (learn.progress) its events."""
     from .backends import BOOTSTRAP_MODEL
     from .learn.bootstrap import Bootstrap, BootstrapError, Settings
@@ -139,7 +141,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     limits = BUDGETS[budget]
     families = load_curriculum(curriculum)
     descriptions = load_descriptions(curriculum)
-    rule_writer = rule_writer or ("induce" if teacher else "llm")
+    rule_writer = rule_writer or ("induce" if teacher or decider else "llm")
     if teacher:
         from .learn.teacher import RulesTeacher
 
@@ -158,7 +160,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
         scale=DEFAULT_SCALE if section_scale is None else section_scale, critic=critic,
         descriptions=descriptions, rule_writer=rule_writer, teacher=teacher or "",
         goal_rules=("rank" if rule_writer == "induce" and backend is not None and not teacher
-                    else "") if goal_rules is None else goal_rules)
+                    else "") if goal_rules is None else goal_rules, decider=decider)
     s = Bootstrap(out, backend, settings, progress=progress, watch=watch).run()
     return BootstrapSummary(out=Path(s["out"]), rules=s["rules"], families=s["families"],
                             episodes=s["episodes"], llm_calls=s["llm_calls"],

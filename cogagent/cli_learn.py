@@ -32,6 +32,11 @@ from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
               "P(yes) to 'is the task achieved when ...?', `state` has the model write "
               "it; the model is then no longer offered done or quit for the family "
               "[default: rank with --rule-writer induce and a model deciding, else none].")
+@click.option("--decider", type=click.Choice(["model", "lookahead"]), default="model",
+              show_default=True,
+              help="Who decides the steps: the model, or `lookahead`: a search in copies of "
+              "the training kitchen for each family's goal rule, no tokens (needs goal "
+              "rules from a model; the rule writer defaults to induce).")
 @click.option("--out", required=True, help="Output folder; an existing one is resumed.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--budget", type=click.Choice(list(BUDGETS)), default=DEFAULT_BUDGET,
@@ -53,8 +58,8 @@ from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
               help="Also record every model call to this JSONL file (for the replay backend).")
 @click.option("--decide", default=None, help=DECIDE_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, out, seed, budget,
-              max_attempts, max_steps, section_scale, max_revisions, no_critic, record,
+def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, decider, out, seed,
+              budget, max_attempts, max_steps, section_scale, max_revisions, no_critic, record,
               decide, as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum.
 
@@ -71,8 +76,9 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, o
         load_curriculum(curriculum_file)  # a bad file is said before any model loads
     except (OSError, ValueError) as e:
         raise click.ClickException(str(e)) from None
+    decider = "" if decider == "model" else decider
     if rule_writer is None:
-        rule_writer = "induce" if teacher else "llm"
+        rule_writer = "induce" if teacher or decider else "llm"
     if teacher:
         from .learn.teacher import RulesTeacher
 
@@ -92,7 +98,7 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, o
             max_steps=max_steps, max_revisions=max_revisions, section_scale=section_scale,
             critic=not no_critic,
             goal_rules=None if goal_rules is None else "" if goal_rules == "none" else goal_rules,
-            progress=watch.line,
+            decider=decider, progress=watch.line,
             watch=watch).to_dict()
     except (BootstrapError, SceneError, BackendError) as e:
         raise click.ClickException(str(e)) from None

@@ -49,6 +49,7 @@ from .ending import GOAL_WAYS, GoalLearner, load_goals
 from .history import DecisionHistory
 from .induce import Inducer
 from .log import RunLog
+from .lookahead import LookAhead
 from .oracle import llm_oracle
 from .progress import Watch
 from .rulegen import DEFAULT_MAX_REVISIONS
@@ -59,6 +60,8 @@ from .teacher import RulesTeacher
 STATE_VERSION = 1
 LEARNED_FILES = ("utilities.json", "world_knowledge.json", "induced.json")
 """Rewritten as the learner learns, inside an episode; rolled back with the rule files."""
+DECIDERS = ("", "lookahead")
+"""Who decides the steps besides a teacher: the model (""), or the look-ahead search."""
 APPENDED_FILES = ("decisions.jsonl",)
 """Appended to inside an episode; cut back to the checkpoint's length."""
 
@@ -88,6 +91,9 @@ class Settings:
     """"state" or "rank" (learn.ending.GOAL_WAYS): each family's done and quit rules from
     a goal condition the model gives, after which it is not offered done or quit for the
     family; "" for none."""
+    decider: str = ""
+    """Who decides the steps: "" the model (or `teacher`), or "lookahead" (learn.lookahead:
+    a search in copies of the training kitchen for the family's goal rule; no tokens)."""
 
     def check(self) -> None:
         """A BootstrapError for budgets that cannot work: zero attempts would mark every
@@ -108,6 +114,8 @@ class Settings:
             ident.update(teacher=self.teacher, rule_writer=self.rule_writer)
         if self.goal_rules:
             ident["goal_rules"] = self.goal_rules
+        if self.decider:
+            ident["decider"] = self.decider
         return ident
 
 
@@ -218,6 +226,14 @@ class Bootstrap:
                                  f"one of {', '.join(GOAL_WAYS)}")
         if self.call is None and settings.goal_rules:
             raise BootstrapError("goal rules are stated by a model; give one (--model)")
+        if settings.decider not in DECIDERS:
+            raise BootstrapError(f"unknown decider {settings.decider!r}; choose one of "
+                                 f"{', '.join(d or 'model' for d in DECIDERS)}")
+        if settings.decider == "lookahead" and (settings.teacher or not settings.goal_rules
+                                                or settings.rule_writer != "induce"):
+            raise BootstrapError("the look-ahead decider searches for each family's goal "
+                                 "rule: it needs goal rules (--goal-rules) from a model, "
+                                 "the induce rule writer, and no teacher")
         if self.call is None and settings.rule_writer == "llm":
             raise BootstrapError("the llm rule writer needs a model; with a teacher and no "
                                  "model use --rule-writer induce")
@@ -236,6 +252,8 @@ class Bootstrap:
                                   load_goals(self.state.get("goals")),
                                   way=settings.goal_rules)
                       if settings.goal_rules and self.call is not None else None)
+        self.lookahead: LookAhead | None = None
+        """The look-ahead decider (Settings.decider), made when the run starts."""
 
     # ------------------------------------------------------------ checkpoint
     def _load_state(self) -> dict[str, Any]:
@@ -308,12 +326,17 @@ class Bootstrap:
         s = self.settings
         families = s.curriculum
         teacher = RulesTeacher(s.teacher) if s.teacher else None
+        chooser, chooser_name = (teacher.choose, teacher.name) if teacher else (None, "")
+        if s.decider == "lookahead":
+            assert self.goals is not None
+            self.lookahead = LookAhead(self.env, self.goals.goal, families,
+                                       subtask_steps=s.max_steps)
+            chooser, chooser_name = self.lookahead.choose, LookAhead.name
         source = LearningSource(self.call, families, learn=True,
                                 end_conditions=self.end_conditions, scale=s.scale,
                                 max_revisions=s.max_revisions, log=self.log,
                                 descriptions=s.descriptions, rule_writer=s.rule_writer,
-                                chooser=teacher.choose if teacher else None,
-                                chooser_name=teacher.name if teacher else "",
+                                chooser=chooser, chooser_name=chooser_name,
                                 history=self.history, inducer=self.inducer)
         self._save_state()  # the folder says what run it holds from the first moment
         if self.state["episodes"]:
@@ -345,7 +368,8 @@ class Bootstrap:
         result = "learned" if any(e.decisions == 0 and e.ended_by in ("done", "quit")
                                   for e in map(EpisodeRecord.from_dict, done)) \
             else "budget"
-        first = (s.max_attempts + 1 if result == "learned" and not s.teacher
+        free = bool(s.teacher or s.decider)  # a decider that costs no tokens
+        first = (s.max_attempts + 1 if result == "learned" and not free
                  else len(done) + 1)
         for attempt in range(first, s.max_attempts + 1):
             seed = episode_seed(s.seed, fi, attempt)
@@ -367,7 +391,9 @@ class Bootstrap:
             self.watch.episode(family, attempt, task)
             ep = run_episode(self.env, s.scene, task, self.memory, world=self.world,
                              source=source, seed=seed, agent_seed=seed,
-                             supervisor=source.supervise if s.teacher else None,
+                             supervisor=(self.lookahead.supervisor(source.supervise)
+                                         if self.lookahead else
+                                         source.supervise if free else None),
                              max_steps=s.max_steps, learn_utilities=True,
                              end_conditions=self.end_conditions,
                              on_step=lambda r, a=attempt, t=task: self._on_step(family, a, t, r))
@@ -384,8 +410,10 @@ class Bootstrap:
                                 rules_total=len(self.memory), decisions=ep.decisions)
             self.state["episodes"].append(rec.to_dict())
             self._save_state()
+            decider = ("the teacher" if s.teacher else "the look-ahead" if s.decider
+                       else "the model")
             self.progress(f"    {ep.ended_by} in {ep.steps} steps, {ep.decisions} decided by "
-                          f"{'the teacher' if s.teacher else 'the model'}, "
+                          f"{decider}, "
                           f"{ep.usage.calls} LLM calls, {ep.usage.tokens} tokens, "
                           + (f"{rec.rules_learned} rules learned" if rec.rules_learned >= 0
                              else f"{-rec.rules_learned} fewer rules")
@@ -395,7 +423,7 @@ class Bootstrap:
             self.watch.episode_done(family, attempt)
             if ep.decisions == 0 and ep.ended_by == ("quit" if absent else "done"):
                 result = "learned"
-                if not s.teacher:  # a teacher costs nothing: every attempt is run
+                if not free:  # a teacher costs nothing: every attempt is run
                     break
         eps = [e for e in self.state["episodes"] if e["family"] == family]
         if eps and all(e["ended_by"] == "no_reply" for e in eps):

@@ -286,6 +286,11 @@ class GoalLearner:
     def ending_families(self) -> set[str]:
         return {f for f, g in self.goals.items() if g.condition}
 
+    def goal(self, family: str) -> RuleProduction | None:
+        """The family's done rule while it has an accepted goal (learn.lookahead
+        searches for it)."""
+        return self._goal(family)
+
     def _goal(self, family: str) -> RuleProduction | None:
         g = self.goals.get(family)
         if g is None or not g.rules or g.rules[0] not in self.memory.productions:

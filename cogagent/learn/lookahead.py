@@ -1,0 +1,333 @@
+"""Look-ahead in the training kitchen: a decider for the steps that needs no model.
+
+Soar, when it cannot choose, searches in a selection space: it tries each option on a
+copy of its state and chunks what the search found. Here the learner's steps are chosen
+that way: at a decision in a task whose family has a goal rule (learn.ending: the model
+states goals well and chooses steps badly, benchmarks/RESULTS.md), candidate options are
+simulated on copies of the training kitchen and of the agent's knowledge, breadth-first,
+and the decision is the first option of a shortest sequence after which the goal rule
+holds on the simulated knowledge. A motor option is one step of the kitchen; a subtask
+of a family with learned rules is run on those rules by a model-free Agent. No answer
+(None, as the rules teacher gives) where nothing reaches the goal within the bounds and
+no option shows anything new; where nothing reaches it but some options do show what the
+robot has not seen (the target is absent, or further than the bounds), those are the
+answer: in a kitchen the agent's knowledge cannot tell from this one, the thing it needs
+lies where they look.
+
+The candidates are the options about the task's things (candidate_ids): what its slots
+name, the family's tools (a knife to slice), where those lie, and, where the task names
+no receptacle and no subtask on offer is about its things, the unexplored receptacles.
+
+The search sees the kitchen's hidden state: exploring the one cabinet that holds the fork
+reaches the goal at once, for a reason the agent cannot know. So the acceptable options
+(what the history check takes as agreeing with the decision) are every first option of a
+shortest sequence, and every option the agent cannot tell apart from one of those by its
+own knowledge: the same step on things its knowledge describes alike (signature: their
+ids, positions and receptacle types left out, since none of them says what a receptacle
+holds that has not been explored). Exploring any unexplored receptacle is then as good as
+exploring the right one, and the induced find rule is not specialised to the fork's
+cabinet (`is_a(<r>, Drawer)`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from copy import deepcopy
+from dataclasses import dataclass, field
+
+from ..engine.agent import Agent, Decision, DecisionRequest, Supervisor
+from ..knowledge.environment import EnvironmentKnowledge
+from ..knowledge.world import WorldKnowledge
+from ..productions.base import DONE, MOTOR_PREFIX, SUBTASK_PREFIX, Situation, task_variables
+from ..productions.memory import ProceduralMemory
+from ..productions.rule_lang import RuleProduction
+from ..sim.actions import strip_prefix
+from ..sim.catalog import RECEPTACLE_TYPES, normalize_type
+from ..sim.families import slot_of, task_family
+from ..sim.types import GRIPPER, Environment
+from .ending import _named_types, holds
+from .rulegen import curriculum_family
+from .selection import fills
+
+MAX_DEPTH = 5
+"""Options in a sequence: pick and place into a closed cabinet takes five (find, pick up,
+move, open, put)."""
+MAX_NODES = 300
+"""Options simulated per decision, at most."""
+SUBTASK_STEPS = 40
+"""Steps a simulated subtask may take (it is pruned unless it ends `done`)."""
+RECEPTACLE_WORDS = frozenset(normalize_type(t) for t in RECEPTACLE_TYPES)
+
+
+@dataclass
+class _Node:
+    env: Environment
+    knowledge: EnvironmentKnowledge
+    firsts: list[str] = field(default_factory=list)
+    """The first options of the sequences found to this state, in the order found."""
+    path: list[str] = field(default_factory=list)
+    """The first sequence found to it."""
+
+
+def task_words(task: str, family: str) -> tuple[set[str], set[str]]:
+    """(the ids the task names, the types it names or its family needs: tools, and the
+    types a family without slots names), types as normalize_type writes them."""
+    values = task_variables(task, family)
+    ids = {v for s, v in values.items() if slot_of(family, s).by_id}
+    words = {normalize_type(v) for s, v in values.items() if not slot_of(family, s).by_id}
+    tf = task_family(family)
+    words |= {normalize_type(t) for t in (tf.tools if tf else ())}
+    if not values:
+        words |= {normalize_type(t) for t in _named_types(family)}
+    return ids, words
+
+
+def candidate_ids(k: EnvironmentKnowledge, task: str, family: str, *,
+                  explore: bool) -> set[str]:
+    """The things options may be about: those the task names by id or type (and the
+    family's tools), where those lie, the thing held, what lies on a receptacle the task
+    names when it names no object, and (`explore`, where the task names no receptacle)
+    the unexplored receptacles."""
+    named, words = task_words(task, family)
+    lower = {i.lower(): i for i in [*k.receptacles, *k.objects]}
+    ids = {lower[n.lower()] for n in named if n.lower() in lower}
+    ids |= {i for i, r in k.receptacles.items() if normalize_type(r.type) in words}
+    ids |= {i for i, o in k.objects.items() if normalize_type(o.type) in words}
+    typed = set(ids)
+    ids |= {o.location for o in k.objects.values()
+            if o.id in typed and o.location not in (None, GRIPPER)}
+    if not words - RECEPTACLE_WORDS:  # about receptacles only: what is in/on them
+        ids |= {o.id for o in k.objects.values() if o.location in typed}
+    if k.gripper:
+        ids.add(k.gripper)
+    if explore and not any(i in k.receptacles for i in typed):
+        ids |= {i for i, r in k.receptacles.items() if not r.explored}
+    return ids
+
+
+def about(option: str, ids: set[str], words: set[str]) -> bool:
+    """Whether an option names one of the things `ids` or a type of `words`."""
+    return any(t in ids or normalize_type(t) in words for t in option.split())
+
+
+def names_only(subtask: str, family: str, ids: set[str], words: set[str]) -> bool:
+    """Whether every thing a filled subtask names is one of the task's (`ids`, `words`):
+    a subtask is a step of the task when all it is about is (slicing an apple does not
+    take putting the apple in a cabinet)."""
+    values = task_variables(subtask, family).values()
+    return bool(values) and all(v in ids or normalize_type(v) in words for v in values)
+
+
+def signature(option: str, k: EnvironmentKnowledge, words: set[str],
+              named: set[str] = frozenset()) -> tuple:
+    """The option as the agent's knowledge tells it apart from others: each thing it
+    names as what is known of it (a receptacle: how far it is explored, whether it is
+    known to hold a thing of the task's types, whether the robot is at it; an object:
+    its type, whether it is in view or held; a type the task names: whether a thing of
+    it has been seen, is in view, is held), its id, place and receptacle type left out:
+    finding the knife or the apple first is alike while neither has been seen. A thing
+    the task names by id (`named`, lower case) is told apart by its id."""
+    out: list[object] = []
+    for t in option.split():
+        if t.lower() in named:  # the very thing the task names (explore a/an Cabinet_1)
+            out.append(t.lower())
+            continue
+        r = k.receptacles.get(t)
+        o = k.objects.get(t)
+        if r is not None:
+            holds_one = any(normalize_type(k.objects[c].type) in words
+                            for c in r.contents if c in k.objects)
+            out.append(("R", r.explored, holds_one, k.location == t))
+        elif o is not None:
+            out.append(("O", o.type, o.visible, k.gripper == t))
+        elif normalize_type(t) in words:
+            of = [x for x in k.objects.values() if normalize_type(x.type) == normalize_type(t)]
+            out.append(("T", bool(of), any(x.visible for x in of),
+                        any(k.gripper == x.id for x in of)))
+        else:
+            out.append(t)
+    return tuple(out)
+
+
+def _revealed(before: EnvironmentKnowledge, after: EnvironmentKnowledge) -> bool:
+    """Whether `after` knows what is in a receptacle, or a thing, `before` did not."""
+    was = {i for i, r in before.receptacles.items() if r.explored}
+    return (any(r.explored and i not in was for i, r in after.receptacles.items())
+            or bool(set(after.objects) - set(before.objects)))
+
+
+def has_rules(memory: ProceduralMemory, family: str) -> bool:
+    """Whether `family` has a rule that takes a step (not only its goal's ending rules)."""
+    return any(p.family == family and p.provenance.get("source") != "goal"
+               for p in memory.productions.values())
+
+
+class LookAhead:
+    """The look-ahead decider (a LearningSource chooser). `env`: the training kitchen the
+    episode runs in (its current state is copied, never stepped); `goal_of`: a family's
+    goal rule, or None while it has none."""
+
+    name = "lookahead"
+
+    def __init__(self, env: Environment,
+                 goal_of: Callable[[str], RuleProduction | None], families: list[str], *,
+                 max_depth: int = MAX_DEPTH, max_nodes: int = MAX_NODES,
+                 subtask_steps: int = SUBTASK_STEPS):
+        self.env = env
+        self.goal_of = goal_of
+        self.families = families
+        self.max_depth = max_depth
+        self.max_nodes = max_nodes
+        self.subtask_steps = subtask_steps
+        self.simulated = 0
+        """Options simulated so far (all decisions)."""
+
+    def _copy_env(self, env: Environment) -> Environment:
+        scene = getattr(env, "scene", None)  # the kitchen's data file: never changed
+        return deepcopy(env, {id(scene): scene} if scene is not None else None)
+
+    def choose(self, request: DecisionRequest) -> tuple[str, str, list[str]] | None:
+        """(option, why, the acceptable options) or None: see the module's docstring."""
+        sit = request.situation
+        family = curriculum_family(sit.task, self.families)
+        goal = self.goal_of(family)
+        if goal is None:
+            return None
+        agent = request.agent
+        if self.ending(request):
+            return None  # ending is the goal rule's to say, not a step to induce from
+        offered = [f for f in self._before(family) if has_rules(agent.memory, f)
+                   and SUBTASK_PREFIX + f in request.options]
+        root = _Node(self._copy_env(self.env), deepcopy(sit.env))
+        seen = {root.knowledge.state_key()}
+        level = [root]
+        budget = self.max_nodes
+        tried: list[tuple[str, _Node]] = []
+        for _depth in range(self.max_depth):
+            nxt: dict[tuple, _Node] = {}
+            for node in level:
+                for option in self._options(node, sit.task, family, offered, agent,
+                                            set(request.blacklisted) if node is root
+                                            else set()):
+                    if budget <= 0:
+                        break
+                    budget -= 1
+                    child = self._simulate(node, option, agent.memory, agent.world)
+                    if child is None:
+                        continue
+                    key = child.knowledge.state_key()
+                    if node is root:
+                        tried.append((option, child))
+                    if key in seen:
+                        continue
+                    firsts = node.firsts or [option]
+                    if key in nxt:
+                        nxt[key].firsts += [f for f in firsts if f not in nxt[key].firsts]
+                    else:
+                        child.firsts, child.path = list(firsts), [*node.path, option]
+                        nxt[key] = child
+            goals = [n for n in nxt.values()
+                     if holds(goal, sit.task, n.knowledge, agent.world)]
+            if goals:
+                best = list(dict.fromkeys(f for n in goals for f in n.firsts))
+                plan = goals[0].path
+                why = (f"look-ahead: after {' ; '.join(plan)} the goal of {sit.task!r} "
+                       f"holds ({len(plan)} option{'s' * (len(plan) > 1)})")
+                return plan[0], why, self._acceptable(best, request, family)
+            seen.update(nxt)
+            level = list(nxt.values())
+            if not level or budget <= 0:
+                break
+        reveal = [o for o, n in tried if _revealed(root.knowledge, n.knowledge)]
+        if not reveal:
+            return None
+        why = (f"look-ahead: no sequence of {self.max_depth} options reaches the goal of "
+               f"{sit.task!r}; {reveal[0]} shows what the robot has not seen")
+        return reveal[0], why, self._acceptable(reveal, request, family)
+
+    def _before(self, family: str) -> list[str]:
+        """The families taught before `family`: the skills its steps may use (a family
+        is not a step of itself, nor of one taught before it)."""
+        return self.families[:self.families.index(family)] if family in self.families \
+            else []
+
+    def ending(self, request: DecisionRequest) -> bool:
+        """Whether the goal of the request's task holds now (its family's done rule's
+        to say)."""
+        sit = request.situation
+        goal = self.goal_of(curriculum_family(sit.task, self.families))
+        return goal is not None and holds(goal, sit.task, sit.env, request.agent.world)
+
+    def supervisor(self, learned: Supervisor) -> Supervisor:
+        """`learned` (LearningSource.supervise: a rule's action checked against the
+        look-ahead's answer, learned from where it differs), except where the goal holds:
+        then the step is `done`, taken and not learned from (the goal rule says it, and
+        an induced copy would lose what the robot sees)."""
+        def supervise(request: DecisionRequest, action: str) -> Decision | None:
+            if self.ending(request):
+                return None if action == DONE else Decision(
+                    action=DONE, purpose=f"look-ahead: the goal of "
+                    f"{request.situation.task!r} holds")
+            return learned(request, action)
+        return supervise
+
+    def _options(self, node: _Node, task: str, family: str, offered: list[str],
+                 agent: Agent, blocked: set[str]) -> list[str]:
+        """The candidates at a node, subtasks first (a rule that attends to a learned
+        subtask serves every state the subtask's rules do)."""
+        k = node.knowledge
+        _named, words = task_words(task, family)
+        sit = Situation(task, k, agent.world)
+        subtasks = []
+        fam_of: dict[str, str] = {}
+        for fam in offered:
+            for filled in fills(fam, sit, tuple(sorted(words))):
+                if not agent.stack.blacklisted_subtask(filled) \
+                        and filled.lower() != task.strip().lower():
+                    subtasks.append(filled)
+                    fam_of[filled] = fam
+        ids = candidate_ids(k, task, family, explore=True)
+        unexplored = {i for i, r in k.receptacles.items() if not r.explored}
+        served = any(names_only(s, fam_of[s], ids - unexplored, words) for s in subtasks)
+        if served:  # a learned subtask looks for the task's things
+            ids = candidate_ids(k, task, family, explore=False)
+        out = [SUBTASK_PREFIX + s for s in subtasks if names_only(s, fam_of[s], ids, words)]
+        out += [MOTOR_PREFIX + a for a in node.env.legal_actions()
+                if about(a, ids, set())]
+        return [o for o in out if o not in blocked]
+
+    def _simulate(self, node: _Node, option: str, memory: ProceduralMemory,
+                  world: WorldKnowledge) -> _Node | None:
+        """The state after `option` on copies of the node's kitchen and knowledge; None
+        where the action fails or the subtask does not end `done`."""
+        self.simulated += 1
+        env, k = self._copy_env(node.env), deepcopy(node.knowledge)
+        if option.startswith(SUBTASK_PREFIX):
+            sub = Agent(memory, world, source=None, learn_utilities=False)
+            sub.env_knowledge = k
+            result = sub.run(env, option[len(SUBTASK_PREFIX):], max_steps=self.subtask_steps)
+            if result.ended_by != "done":
+                return None
+        else:
+            step = env.step(strip_prefix(option))
+            if not step.success:
+                return None
+            k.update(step.observation)
+        return _Node(env, k)
+
+    def _acceptable(self, best: list[str], request: DecisionRequest, family: str
+                    ) -> list[str]:
+        """`best` and every option on offer the agent cannot tell apart from one of them
+        (the same signature in its knowledge), in the order offered."""
+        k = request.situation.env
+        named, words = task_words(request.situation.task, family)
+        named = {n.lower() for n in named}
+        offered = list(dict.fromkeys([*best, *self._offered(request)]))
+        sigs = {signature(b, k, words, named) for b in best}
+        return [o for o in offered if o in best or signature(o, k, words, named) in sigs]
+
+    def _offered(self, request: DecisionRequest) -> list[str]:
+        """Every option of the decision, subtasks filled as the model is offered them."""
+        from .selection import build_options
+
+        return build_options(request, {}, fixed=True).legal

@@ -1,0 +1,225 @@
+"""The look-ahead decider (learn.lookahead): a search in copies of the training kitchen
+for the family's goal rule, and a bootstrap whose steps it decides while the goals come
+from Qwen's recorded scores (tests/data/goals/rank.jsonl)."""
+
+from __future__ import annotations
+
+import json
+import random
+import re
+from pathlib import Path
+
+import pytest
+from cogagent.backends.base import Backend
+from cogagent.backends.config import parse_config
+from cogagent.backends.replay import ReplayBackend
+
+from cogagent.engine.agent import Agent, DecisionRequest
+from cogagent.engine.tasks import TaskStack
+from cogagent.learn.bootstrap import Bootstrap, BootstrapError, Settings
+from cogagent.learn.curriculum import fill_family, load_curriculum, load_descriptions
+from cogagent.learn.ending import goal_candidates, goal_question, goal_rule
+from cogagent.learn.lookahead import LookAhead
+from cogagent.learn.rulegen import curriculum_family
+from cogagent.productions.base import DONE, MOTOR_PREFIX, SUBTASK_PREFIX
+from cogagent.productions.memory import ProceduralMemory, ruleset_path
+from cogagent.sim.kitchen import KitchenSim
+from cogagent.sim.scene_file import load_scene_file
+
+EXPLORE = "explore a/an <receptacle>"
+FIND = "find a/an <object>"
+FAMILIES = [EXPLORE, FIND]
+GOALS = {EXPLORE: "IF explored(<receptacle>)",
+         FIND: "IF is_a(<o>, <object>)\nAND in_gripper_or_view(<o>)"}
+COUNTER, CABINET, DRAWER, EMPTY = ("CounterTop_0000000a", "Cabinet_0000000b",
+                                   "Drawer_0000000c", "Cabinet_0000000d")
+SMALL = {"name": "small", "description": "four receptacles far apart",
+         "robot_start": [4.5, 0.9, 3.0],
+         "receptacles": [{"id": COUNTER, "type": "CounterTop", "position": [0.0, 0.9, 0.0]},
+                         {"id": CABINET, "type": "Cabinet", "position": [3.0, 0.9, -0.3]},
+                         {"id": DRAWER, "type": "Drawer", "position": [6.0, 0.9, 0.1]},
+                         {"id": EMPTY, "type": "Cabinet", "position": [9.0, 0.9, -0.3]}],
+         "objects": [{"id": "Knife_0000001a", "type": "Knife", "in": COUNTER},
+                     {"id": "Fork_0000001b", "type": "Fork", "in": CABINET},
+                     {"id": "Spoon_0000001c", "type": "Spoon", "in": DRAWER}],
+         "open": []}
+
+
+@pytest.fixture
+def kitchen(tmp_path) -> KitchenSim:
+    path = tmp_path / "small.json"
+    path.write_text(json.dumps(SMALL), encoding="utf-8")
+    env = KitchenSim()
+    env.reset(load_scene_file(path))
+    return env
+
+
+def memory(families: list[str], steps: tuple[str, ...] = ()) -> ProceduralMemory:
+    """The goal rules of `families` and the hand-written rules of `steps` families."""
+    m = ProceduralMemory()
+    for f in families:
+        rule = goal_rule(GOALS[f], f, f.split()[0] + "_goal")
+        rule.provenance = {"source": "goal"}
+        m.add(rule)
+    for p in ProceduralMemory.load(ruleset_path("handwritten")):
+        if p.family in steps:
+            m.add(p)
+    return m
+
+
+def request(env: KitchenSim, mem: ProceduralMemory, task: str) -> DecisionRequest:
+    agent = Agent(mem, learn_utilities=False)
+    agent.env_knowledge.update(env.observe())
+    agent.stack = TaskStack()
+    agent.stack.push(task, agent.state())
+    return DecisionRequest(agent.situation(), agent.options(env), [], "no_rule", agent)
+
+
+def decider(env: KitchenSim, mem: ProceduralMemory) -> LookAhead:
+    goals = {p.family: p for p in mem.productions.values()
+             if p.provenance.get("source") == "goal"}
+    return LookAhead(env, goals.get, FAMILIES)
+
+
+def test_explore_is_a_move_then_an_open(kitchen):
+    mem = memory([EXPLORE])
+    la = decider(kitchen, mem)
+    task = f"explore a/an {CABINET}"
+    option, why, acceptable = la.choose(request(kitchen, mem, task))
+    assert option == f"{MOTOR_PREFIX}move to {CABINET}"
+    assert f"open {CABINET}" in why and "(2 options)" in why
+    assert acceptable == [option]  # the search only copied the kitchen
+    assert kitchen.location is None
+    kitchen.step(f"move to {CABINET}")
+    option, _why, acceptable = la.choose(request(kitchen, mem, task))
+    assert option == f"{MOTOR_PREFIX}open {CABINET}" and acceptable == [option]
+    kitchen.step(f"open {CABINET}")
+    assert la.choose(request(kitchen, mem, task)) is None  # achieved: the goal rule's
+
+
+def test_find_is_an_explore_subtask_and_every_unexplored_receptacle_is_acceptable(kitchen):
+    mem = memory([EXPLORE, FIND], steps=(EXPLORE,))
+    la = decider(kitchen, mem)
+    option, why, acceptable = la.choose(request(kitchen, mem, "find a/an fork"))
+    # only the search knows the fork is in this cabinet: exploring any receptacle the
+    # robot has not explored is as good, as far as it can tell
+    assert option == f"{SUBTASK_PREFIX}explore a/an {CABINET}", why
+    explores = {o for o in acceptable if o.startswith(SUBTASK_PREFIX)}
+    assert explores == {f"{SUBTASK_PREFIX}explore a/an {r}"
+                        for r in (COUNTER, CABINET, DRAWER, EMPTY)}
+    assert DONE not in acceptable
+    # once the countertop is explored, exploring it again is not acceptable
+    kitchen.step(f"move to {COUNTER}")
+    option, _why, acceptable = la.choose(request(kitchen, mem, "find a/an fork"))
+    assert option == f"{SUBTASK_PREFIX}explore a/an {CABINET}"
+    assert f"{SUBTASK_PREFIX}explore a/an {COUNTER}" not in acceptable
+    assert f"{SUBTASK_PREFIX}explore a/an {EMPTY}" in acceptable
+
+
+def test_a_target_the_kitchen_lacks_is_looked_for_where_the_robot_has_not_looked(kitchen):
+    mem = memory([EXPLORE, FIND], steps=(EXPLORE,))
+    option, why, acceptable = decider(kitchen, mem).choose(
+        request(kitchen, mem, "find a/an apple"))
+    assert option.startswith(SUBTASK_PREFIX + "explore") and "has not seen" in why
+    assert len([o for o in acceptable if o.startswith(SUBTASK_PREFIX)]) == 4
+
+
+def test_no_goal_rule_no_answer(kitchen):
+    mem = memory([EXPLORE])
+    assert decider(kitchen, mem).choose(request(kitchen, mem, "find a/an fork")) is None
+
+
+def test_the_look_ahead_needs_goal_rules_and_the_induce_writer(tmp_path):
+    for s in (Settings(curriculum=FAMILIES, decider="lookahead", rule_writer="induce"),
+              Settings(curriculum=FAMILIES, decider="lookahead", goal_rules="rank"),
+              Settings(curriculum=FAMILIES, decider="search")):
+        with pytest.raises(BootstrapError):
+            Bootstrap(tmp_path, RecordedGoals(), s)
+
+
+# ------------------------------------------------------------- bootstrap
+DATA = Path(__file__).parent / "data" / "goals" / "rank.jsonl"
+TASK_RE = re.compile(r'The robot\'s task is "(.+?)":')
+
+
+class RecordedGoals(Backend):
+    """Qwen2.5-Coder-1.5B's recorded goal scores: each question about a task is answered
+    as the recording answered it about the task benchmarks/bench_goals.py posed for the
+    same family (the bootstrap poses other instances)."""
+
+    def __init__(self):
+        cfg = parse_config({"id": "replay:qwen2.5-coder-1.5b", "backend": "replay",
+                            "options": {"path": str(DATA), "model": "qwen2.5-coder-1.5b"}},
+                           "test")
+        super().__init__(cfg)
+        self.inner = ReplayBackend(cfg)
+        self.families = load_curriculum()
+        self.meanings = load_descriptions()
+        env = KitchenSim()
+        self.posed = {}
+        for fi, family in enumerate(self.families):  # as bench_goals.ask_goals does
+            env.reset("train_kitchen", fi + 1)
+            self.posed[family] = fill_family(family, env.world_state(), random.Random(fi + 1))
+        self.questions = 0
+
+    def generate_once(self, messages, constraint, params):
+        raise AssertionError("the look-ahead asks the model nothing but goals")
+
+    def score(self, messages, prefix, candidates):
+        self.questions += 1
+        task = TASK_RE.search(messages[-1].content).group(1)
+        family = curriculum_family(task, self.families)
+        meaning = self.meanings.get(family, "")
+        for cond in goal_candidates(family):
+            if goal_question(family, meaning, task, cond) == list(messages):
+                return self.inner.score(goal_question(family, meaning, self.posed[family],
+                                                      cond), prefix, candidates)
+        raise AssertionError(f"not a goal question: {messages[-1].content[:200]}")
+
+
+def bootstrap(out: Path, families: list[str], attempts: int) -> tuple[dict, RecordedGoals]:
+    backend = RecordedGoals()
+    s = Settings(scene="train_kitchen", curriculum=families, seed=0, max_attempts=attempts,
+                 rule_writer="induce", goal_rules="rank", decider="lookahead", critic=False)
+    return Bootstrap(out, backend, s).run(), backend
+
+
+def learned_rules(out: Path) -> dict[str, list[str]]:
+    by_family: dict[str, list[str]] = {}
+    for p in ProceduralMemory.load(out):
+        by_family.setdefault(p.family, []).append(p.provenance["source"])
+    return by_family
+
+
+def test_a_bootstrap_learns_explore_and_find_with_no_step_from_the_model(tmp_path):
+    summary, backend = bootstrap(tmp_path, FAMILIES, 4)
+    assert summary["families"] == {EXPLORE: {"result": "learned"},
+                                   FIND: {"result": "learned"}}
+    assert summary["llm_calls"] == backend.questions  # the goals' scoring calls alone
+    ledger = [json.loads(x) for x in (tmp_path / "ledger.jsonl").read_text().splitlines()]
+    assert {e["purpose"] for e in ledger} == {"goal"}
+    rules = learned_rules(tmp_path)
+    assert "induce" in rules[EXPLORE] and "induce" in rules[FIND]
+    decided = [json.loads(x) for x in (tmp_path / "decisions.jsonl").read_text().splitlines()]
+    assert decided and all(d["decided_by"] == "lookahead" for d in decided if "family" in d)
+    state = json.loads((tmp_path / "state.json").read_text())
+    assert state["settings"]["decider"] == "lookahead"
+    finds = [e for e in state["episodes"] if e["family"] == FIND]
+    assert [e["success"] for e in finds] == [True] * 4
+    assert finds[2]["ended_by"] == "quit"  # the third attempt's target is absent
+    assert finds[3]["decisions"] == 0  # the rules alone
+    # the induced find rule explores what is unexplored, of whatever type
+    (explore,) = [p for p in ProceduralMemory.load(tmp_path)
+                  if p.family == FIND and p.rule.action.startswith(SUBTASK_PREFIX)]
+    text = explore.source_text()
+    assert "NOT explored(" in text and "Drawer" not in text and "Cabinet" not in text
+
+
+@pytest.mark.slow
+def test_a_bootstrap_learns_pick_and_place_and_slicing_too(tmp_path):
+    families = load_curriculum()[:4]
+    summary, _backend = bootstrap(tmp_path, families, 6)
+    assert all(summary["families"][f] == {"result": "learned"} for f in families[:3])
+    state = json.loads((tmp_path / "state.json").read_text())
+    slices = [e for e in state["episodes"] if e["family"] == families[3]]
+    assert all(e["success"] for e in slices)
