@@ -1,8 +1,9 @@
 """Matching + conflict resolution time per agent step, with 30 and with 1,000 rules.
 
-    python benchmarks/bench_matching.py [--reps N] [--kitchen]
+    python benchmarks/bench_matching.py [--reps N] [--kitchen] [--clear]
 
-`--kitchen`: only the kitchen-size table (a minute or two).
+`--kitchen`: only the kitchen-size table (a minute or two); `--clear`: only the
+clearing table.
 
 The situation is real: the hand-written rules run `slice a/an apple` in the testing
 kitchen, and the timed work is one decision in that state (the engine's
@@ -25,6 +26,11 @@ receptacle farthest away, where it sees none of these things, and back (every th
 view comes into view again); or it picks up the apple it found and puts it back (the
 gripper's change turns every `pick up` on and off). The decision then pays for what the
 kitchen does to list its legal actions after a step.
+Clearing: the hand-written rules' `clear the countertops` in the testing kitchen, and in
+it with 10,000 more apples on the countertops, at the first decision where
+`clear_put_away` fires (every countertop explored in the big kitchen: ~10,000 things
+known, the nearest object without a twin behind thousands of apples): the decision, and
+`clear_put_away`'s own match in it (the rules matched in the engine's order, by name).
 """
 
 from __future__ import annotations
@@ -184,17 +190,70 @@ def kitchen_rows(reps: int) -> list[tuple]:
     return rows
 
 
+def ran(scene: str, task: str, max_steps: int) -> tuple[Agent, KitchenSim]:
+    """An agent with the hand-written rules after `max_steps` steps of `task`."""
+    env = KitchenSim()
+    obs = env.reset(scene, None)
+    agent = Agent(ProceduralMemory.load(ruleset_path("handwritten")), seed=0,
+                  learn_utilities=False)
+    agent.memory.path = None
+    agent.run(env, task, observation=obs, max_steps=max_steps)
+    return agent, env
+
+
+def clear_rows(reps: int) -> list[tuple]:
+    """(label, objects known, decision median ms, max ms, clear_put_away's match median
+    ms, max ms) at the first decision where `clear_put_away` fires."""
+    rows = []
+    task = "clear the countertops"
+    with tempfile.TemporaryDirectory() as d:
+        for extra in (0, 10_000):
+            scene = kitchen_with_apples(Path(d), extra, True)
+            step = next(r.step for r in ran(scene, task, 60)[0].history
+                        if r.stack == task and r.production == "clear_put_away")
+            agent, env = ran(scene, task, step - 1)
+            time_decision(agent, env, 3)  # warm up
+            t = time_decision(agent, env, reps)
+            m = []
+            for _ in range(reps):
+                sit = agent.situation()
+                sit.legal = env.legal_actions()
+                for p in sorted(agent.memory.candidates(task), key=lambda p: p.name):
+                    t0 = time.perf_counter()
+                    p.holds(sit)
+                    if p.name == "clear_put_away":
+                        m.append(time.perf_counter() - t0)
+            rows.append((f"+{extra:,} apples" + (" on the countertops" if extra else ""),
+                         len(agent.situation().env.objects), statistics.median(t) * 1e3,
+                         max(t) * 1e3, statistics.median(m) * 1e3, max(m) * 1e3))
+    return rows
+
+
+def clear_table(reps: int) -> None:
+    rows = clear_rows(reps)
+    print("\ntask at the timed step: 'clear the countertops' (clear_put_away fires)")
+    print("| kitchen | objects known | median ms/decision | max ms | clear_put_away's "
+          "match, median ms | max ms |")
+    print("|---|---|---|---|---|---|")
+    for label, known, med, mx, rule, rule_max in rows:
+        print(f"| {label} | {known} | {med:.3f} | {mx:.3f} | {rule:.3f} | {rule_max:.3f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=300)
     ap.add_argument("--kitchen", action="store_true",
                     help="only the kitchen-size table")
+    ap.add_argument("--clear", action="store_true", help="only the clearing table")
     args = ap.parse_args()
     print(f"machine: {platform.machine()} {platform.processor() or ''} python "
           f"{platform.python_version()}")
-    if not args.kitchen:
+    if not (args.kitchen or args.clear):
         rule_table(args.reps)
-    kitchen_table(max(10, args.reps // 10))
+    if not args.clear:
+        kitchen_table(max(10, args.reps // 10))
+    if not args.kitchen:
+        clear_table(max(10, args.reps // 10))
 
 
 def rule_table(reps: int) -> None:

@@ -770,7 +770,7 @@ def test_matching_work_does_not_grow_with_the_objects_known(tmp_path, monkeypatc
     binder takes the later conditions on its thing, or on where it is, as filters read
     from one truth set per step, so the predicate tests on bindings, and the truth sets
     built, are the same whatever the number of apples on the countertops (find, slice,
-    pick and place; clearing the countertops still tries each apple for a twin)."""
+    pick and place; clearing the countertops: the next test)."""
     from cogagent.engine.episode import run_episode
     from cogagent.productions import rule_lang
     from cogagent.productions.memory import ProceduralMemory, ruleset_path
@@ -814,6 +814,43 @@ def test_matching_work_does_not_grow_with_the_objects_known(tmp_path, monkeypatc
     for task in tasks:
         assert work[task, 1200] == work[task, 300]
         assert work[task, 300][1] < 1000  # 74, 286, 795; find with 1,000 apples was 1,510
+
+
+def test_clearing_does_not_try_each_apple_for_a_twin(tmp_path, monkeypatch):
+    """`clear_put_away` tried every object on a countertop, nearest first, and rejected
+    each apple by `NOT (is_a(<o2>, <t>) AND NOT same(<o2>, <o>))` (with 10,000 apples up
+    to 180 ms in one decision; 5,146 and 17,296 predicate tests in these 60 steps with 300
+    and 1,200 apples). The group is now a filter read from a count of the known things per
+    type, so the predicate tests are the same for 300 and 1,200 apples."""
+    from cogagent.engine.episode import run_episode
+    from cogagent.productions import rule_lang
+    from cogagent.productions.memory import ProceduralMemory, ruleset_path
+    from cogagent.sim.kitchen import KitchenSim
+    from cogagent.sim.scene_file import shipped_scenes
+
+    tests = [0]
+    test = rule_lang.RuleProduction._test
+
+    def counting(self, *args):
+        tests[0] += 1
+        return test(self, *args)
+
+    monkeypatch.setattr(rule_lang.RuleProduction, "_test", counting)
+    work = {}
+    for n in (300, 1200):
+        data = json.loads(shipped_scenes()["test_kitchen"].read_text())
+        counters = [r["id"] for r in data["receptacles"] if r["type"] == "CounterTop"]
+        data["objects"] += [{"id": f"Apple_{0x10000000 + i:08x}", "type": "Apple",
+                             "in": counters[i % len(counters)]} for i in range(n)]
+        (tmp_path / f"k{n}.json").write_text(json.dumps(data))
+        memory = ProceduralMemory.load(ruleset_path("handwritten"))
+        memory.path = None
+        tests[0] = 0
+        r = run_episode(KitchenSim(), str(tmp_path / f"k{n}.json"), "clear the countertops",
+                        memory, max_steps=60, learn_utilities=False)
+        work[n] = (r.steps, [(s.production, s.action) for s in r.trace], tests[0])
+    assert work[1200] == work[300]
+    assert work[300][2] < 3000  # 1,170
 
 
 def test_a_weights_file_that_is_no_model_is_one_error_line(tmp_path, monkeypatch):

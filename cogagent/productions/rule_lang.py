@@ -398,6 +398,82 @@ def _place(places: dict[str, str], x: str | None, hops: int) -> str | None:
     return x
 
 
+def _twin_group(c: Condition) -> tuple[Arg, Arg, Arg] | None:
+    """(<v>, T, W) for `NOT (is_a(<v>, T) AND NOT same(<v>, W))`, "no other thing of
+    type T than W" (same's arguments either way round), else None: it is decided from a
+    count of the things of each type (`_has_twin`), not by trying each of them."""
+    if len(c.group) != 2:
+        return None
+    a, n = c.group
+    if (a.negated or a.predicate != "is_a" or a.args[0].kind != "var"
+            or not n.negated or n.predicate != "same"):
+        return None
+    v = a.args[0]
+    others = [x for x in n.args if not (x.kind == "var" and x.value == v.value)]
+    if len(others) != 1 or a.args[1] == v:
+        return None
+    return v, a.args[1], others[0]
+
+
+def _twin_hops(f: Condition, earlier: set[str], bound: set[str], up: dict[str, int],
+               typed: dict[str, int]) -> tuple[int | None, int | None] | None:
+    """Where a binder may take the twin group f as a filter (`_twin_group`): how many
+    places up from its thing are the thing whose type is T and the thing W (None: bound
+    before the binder, or not a variable); None where f is no such filter."""
+    tw = _twin_group(f)
+    if tw is None or tw[0].value in earlier:
+        return None
+    _, t, w = tw
+    t_hop = typed.get(t.value) if t.kind == "var" else None
+    w_hop = up.get(w.value) if w.kind == "var" else None
+    if (t.kind == "var" and t_hop is None and t.value not in bound
+            or w.kind == "var" and w_hop is None and w.value not in bound
+            or t_hop is None and w_hop is None):
+        return None
+    return t_hop, w_hop
+
+
+def _type_count(s: Situation, t: str) -> set[str]:
+    """The things is_a(<v>, t) grounds, told apart as `same` tells them (by normalised
+    id), counted up to two: kept per type and step, so whether a thing has a twin is one
+    lookup, not a search."""
+    cache: dict = s.__dict__.setdefault("_type_count", {})
+    norms = cache.get(t)
+    if norms is None:
+        norms = cache[t] = set()
+        for x in _indexed(s, "is_a", 0, [_UNBOUND, t]) or ():
+            norms.add(normalize_type(x))
+            if len(norms) == 2:
+                break
+    return norms
+
+
+def _has_twin(s: Situation, t: str, w: str) -> bool:
+    """Whether is_a(<v>, t) holds of a thing <v> not the same as w (`_twin_group`)."""
+    norms = _type_count(s, t)
+    return len(norms) > 1 or bool(norms) and normalize_type(w) not in norms
+
+
+def _without_twins(s: Situation, places: dict[str, str], xs: list[str], hops: tuple,
+                   fixed: tuple) -> list[str]:
+    """The candidates xs for which a twin group does not hold (`RuleProduction._twin_of`
+    for each, read per type: a normalised id is computed only for a type of one thing)."""
+    env = s.env
+    ts = [fixed[0]] * len(xs) if hops[0] is None else [
+        env.type_of(_place(places, x, hops[0])) for x in xs]  # type: ignore[arg-type]
+    ws = [fixed[1]] * len(xs) if hops[1] is None else xs if hops[1] == 0 else [
+        _place(places, x, hops[1]) for x in xs]
+    many, single = set(), {}  # a type or a place not known yet: kept (`_twin_of`)
+    for t in set(ts) - {None}:
+        norms = _type_count(s, t)
+        if len(norms) > 1:
+            many.add(t)
+        elif norms:
+            single[t] = next(iter(norms))
+    return [x for x, t, w in zip(xs, ts, ws, strict=True) if t not in many and (
+        t not in single or w is None or normalize_type(w) == single[t])]
+
+
 def _pure(c: Condition) -> bool:
     """Whether c reads only the knowledge: a statement (`fact`) may ask the oracle and
     report an unknown statement, so no condition is moved past one, nor one pruned."""
@@ -415,11 +491,19 @@ class _Binder:
     reject would fail them wherever it went, so it is never tried. A filter may be on
     where the thing is (`located_in(<o>, <l>) AND is_a(<l>, Fridge)`): `hops` says how
     many places up from the thing its variable is; `located_in` itself, which binds that
-    place, stays in the rule and is a filter that the place be known."""
+    place, stays in the rule and is a filter that the place be known. So does
+    `is_a(<o>, <t>)` binding <o>'s type, a filter that it has one; a twin group on that
+    type (`_twin_group`) is then a filter too. `located_in(<o>, <l>)` binding both is a
+    binder of <o> whose place is <l> (`place`)."""
     var: str
     pos: int
     filters: tuple[Condition, ...]
-    hops: tuple[int, ...]
+    hops: tuple[Any, ...]
+    """Per filter, how many places up from the thing its variable is; for a "twin"
+    filter, (that of its type's variable or None, that of its other thing or None)."""
+    kinds: tuple[str, ...]
+    """Per filter: "test" (a truth set), "place" (located_in: the place is known),
+    "type" (is_a(<x>, <t>) binding <t>: x has a type) or "twin" (`_twin_group`)."""
     at: tuple[int, ...]
     """The filters' places in the rule."""
     next_to: tuple[bool, ...]
@@ -427,6 +511,8 @@ class _Binder:
     (a thing it rejected did get as far as it)."""
     key: tuple
     """What the candidates depend on besides the bindings (shared by rules alike)."""
+    place: str = ""
+    """For `located_in(<o>, <l>)` binding both: <l>, bound to the place of each <o>."""
 
 
 _SKIP = "skip"
@@ -470,6 +556,9 @@ class RuleProduction(Production):
         self._pruned = 0
         """The furthest place of a binder's filter that rejected a thing (`_furthest`)."""
         self._orders: dict[tuple, tuple[Condition, ...]] = {}
+        self._twins = {id(c.group): tw for c in rule.conditions
+                       if c.group and (tw := _twin_group(c)) is not None}
+        """The twin groups (`_twin_group`), by the identity of their conditions."""
         for c in rule.conditions:
             if c.negated and not c.group:
                 self._positive[id(c)] = (replace(c, negated=False),)
@@ -627,10 +716,11 @@ class RuleProduction(Production):
 
     def _plan(self, bound: set[str], i0: int, end: int) -> tuple[tuple, tuple[int, ...]]:
         """How each condition is evaluated with the variables `bound` at i0: a _Binder
-        for a positive one that binds one new thing, taking with it the later conditions
-        on that thing alone (across conditions that only read the knowledge); _SKIP for
-        those and for the conditions on no variable bound after i0, which are decided
-        first, once (the second part of the plan); None to ground as written."""
+        for a positive one that binds one new thing (or a thing and its place), taking
+        with it the later conditions on that thing alone, its places and its type
+        (across conditions that only read the knowledge); _SKIP for those and for the
+        conditions on no variable bound after i0, which are decided first, once (the
+        second part of the plan); None to ground as written."""
         conds = self.rule.conditions
         plan: list = [None] * len(conds)
         first, later = [], set()
@@ -649,32 +739,57 @@ class RuleProduction(Production):
                 continue
             new = [a for a in _var_args(c) if a not in bound]
             pos = [n for n, a in enumerate(c.args) if a.kind == "var" and a.value in new]
-            if len(new) == 1 and PREDICATES[c.predicate].kinds[pos[0]] in "ROE":
-                at, hops, up = [], [], {new[0]: 0}
+            # located_in(<o>, <l>) binding both binds <o> among the known objects, and
+            # <l> as its place: <l>'s conditions are filters one place up
+            both = c.predicate == "located_in" and len(new) == 2 and new[0] != new[1]
+            if both or len(new) == 1 and PREDICATES[c.predicate].kinds[pos[0]] in "ROE":
+                at, hops, kinds = [], [], []
+                up = {new[0]: 0, new[1]: 1} if both else {new[0]: 0}
+                typed: dict[str, int] = {}  # <t> of is_a(<x>, <t>) binding x's type
+                earlier = bound | set(new)  # bound before conds[j] (by any condition)
                 for j in range(i + 1, end):
                     f = conds[j]
                     if not _pure(f):
                         break
                     names = _var_args(f)
-                    if plan[j] is not None or f.group:
+                    binds = [n for n in names if n not in earlier and not f.negated]
+                    earlier |= set(binds)
+                    if plan[j] is not None:
+                        continue
+                    if f.group:
+                        hop = _twin_hops(f, earlier, bound, up, typed)
+                        if hop is not None:
+                            at.append(j)
+                            hops.append(hop)
+                            kinds.append("twin")
+                            plan[j] = _SKIP
                         continue
                     if (f.predicate == "located_in" and not f.negated and len(names) == 2
                             and names[0] in up and names[1] not in bound | up.keys()):
                         at.append(j)  # the place of a thing: known, and maybe filtered
                         hops.append(up[names[0]] + 1)
+                        kinds.append("place")
                         up[names[1]] = up[names[0]] + 1
+                        continue
+                    if (f.predicate == "is_a" and len(names) == 2 and names[0] in up
+                            and binds == names[1:]):
+                        at.append(j)  # binds a thing's type, kept in the rule to bind it
+                        hops.append(up[names[0]])
+                        kinds.append("type")
+                        typed[names[1]] = up[names[0]]
                         continue
                     mine = [n for n in names if n in up]
                     if len(mine) == 1 and all(n in bound or n == mine[0] for n in names):
                         at.append(j)
                         hops.append(up[mine[0]])
+                        kinds.append("test")
                         plan[j] = _SKIP
                 filters = tuple(conds[j] for j in at)
-                key = ("bind", self._key[id(c)], tuple(
-                    ("NOT " if f.negated else "") + self._key[id(f)] for f in filters))
+                key = ("bind", self._key[id(c)], both, tuple(
+                    kind + " " + f.text() for kind, f in zip(kinds, filters, strict=True)))
                 next_to = tuple(at[:n] == list(range(i + 1, j)) for n, j in enumerate(at))
-                plan[i] = _Binder(new[0], pos[0], filters, tuple(hops), tuple(at), next_to,
-                                  key)
+                plan[i] = _Binder(new[0], pos[0], filters, tuple(hops), tuple(kinds),
+                                  tuple(at), next_to, key, new[1] if both else "")
             bound.update(new)
         return tuple(plan), tuple(first)
 
@@ -695,10 +810,13 @@ class RuleProduction(Production):
                 yield from self._walk(s, plan, i + 1, end, b2, furthest)
         else:
             sols, pruned = self._bind(s, c, step, b)
+            places = _places(s)
             for x in sols:
-                yield from self._walk(s, plan, i + 1, end, {**b, step.var: x}, furthest)
+                b2 = {**b, step.var: x, step.place: places[x]} if step.place else {
+                    **b, step.var: x}
+                yield from self._walk(s, plan, i + 1, end, b2, furthest)
             for n in pruned:
-                if step.next_to[n]:
+                if step.next_to[n] and step.kinds[n] != "twin":
                     furthest[0] = max(furthest[0], step.at[n])
                 else:
                     self._pruned = max(self._pruned, step.at[n])
@@ -706,54 +824,109 @@ class RuleProduction(Production):
     def _bind(self, s: Situation, c: Condition, step: _Binder, b: dict[str, str]
               ) -> tuple[Iterable[str], set[int]]:
         """The values of step.var, in order, under which c and step.filters hold (the
-        nearest few tested one by one, the rest read from truth sets, `_truth`), and the
-        filters that rejected one (by index, complete once they are all read). Kept on the
-        Situation as groundings are (`_ground`)."""
+        nearest few tested one by one, the rest read from truth sets, `_truth`, or from
+        the count of things per type, `_type_count`), and the filters that rejected one
+        (by index, complete once they are all read). Kept on the Situation as groundings
+        are (`_ground`)."""
         key = (step.key, tuple(b.get(n, "") for n in self._names[id(c)]), tuple(
             tuple(b.get(n, "") for n in self._names[id(f)]) for f in step.filters))
         cache: dict = s.__dict__.setdefault("_ground_cache", {})
         got = cache.get(key)
         if got is None:
             p = PREDICATES[c.predicate]
-            checks = []
-            for n, (f, h) in enumerate(zip(step.filters, step.hops, strict=True)):
-                q = PREDICATES[f.predicate]
-                values = self._values(s, f, b, q)
-                if values.count(_UNBOUND) == 2:  # located_in(<thing>, <its place>)
-                    checks.append((None, False, 0, (), n, h))
+            checks: list[tuple] = []
+            for n, (f, h, kind) in enumerate(zip(step.filters, step.hops, step.kinds,
+                                                 strict=True)):
+                if kind == "twin":  # the other thing and the type, where already bound
+                    _, t, w = _twin_group(f)  # type: ignore[misc]
+                    fixed = [b.get(a.value) if a.kind == "var" else a.value for a in (t, w)]
+                    checks.append((kind, n, h, tuple(fixed)))
+                elif kind != "test":
+                    checks.append((kind, n, h, None))
                 else:
-                    checks.append((q, f.negated, values.index(_UNBOUND), tuple(values), n, h))
+                    q = PREDICATES[f.predicate]
+                    values = self._values(s, f, b, q)
+                    checks.append((kind, n, h, (q, f.negated, values.index(_UNBOUND),
+                                                tuple(values))))
             values = self._values(s, c, b, p)
-            base = _indexed(s, p.name, step.pos, values)
-            if base is None:  # the condition itself is a filter of every candidate
+            base = None if step.place else _indexed(s, p.name, step.pos, values)
+            if step.place:  # located_in(<o>, <l>) binding both: o's place is known
+                base = s.objects_by_distance
+                checks.insert(0, ("place", -1, 1, None))
+            elif base is None:  # the condition itself is a filter of every candidate
                 base = {"R": s.receptacles_by_distance, "O": s.objects_by_distance}.get(
                     p.kinds[step.pos], s.things_by_distance)
-                checks.insert(0, (p, False, step.pos, tuple(values), -1, 0))
+                checks.insert(0, ("test", -1, 0, (p, False, step.pos, tuple(values))))
+            # a twin group is one lookup per candidate: it runs first, so the thousands
+            # of apples it rejects build no truth set (what it rejects may not have got as
+            # far as it: `_walk` leaves that to `_furthest`)
+            checks.sort(key=lambda check: check[0] != "twin")
             pruned: set[int] = set()
             got = cache[key] = (_Solutions(self._filtered(s, base, checks, pruned)), pruned)
         return got
 
-    def _filtered(self, s: Situation, base: list[str], checks: list, pruned: set[int]
-                  ) -> Iterator[str]:
-        places = _places(s)
-        for x in base[:_SMALL]:
-            for q, neg, k, v, n, h in checks:
-                y = _place(places, x, h)
-                if y is None or q is not None and self._test(
-                        q, s, v[:k] + (y,) + v[k + 1:]) == neg:
+    def _keeps(self, s: Situation, places: dict[str, str], x: str, kind: str, h: Any,
+               data: Any) -> bool:
+        """Whether the binder's check (`_bind`) keeps the candidate x, tested alone."""
+        if kind == "twin":
+            return not self._twin_of(s, places, x, h, data)
+        y = _place(places, x, h)
+        if y is None or kind == "place":
+            return y is not None
+        if kind == "type":
+            return bool(s.env.type_of(y))
+        q, neg, k, v = data
+        return self._test(q, s, v[:k] + (y,) + v[k + 1:]) != neg
+
+    @staticmethod
+    def _twin_of(s: Situation, places: dict[str, str], x: str, hops: tuple, fixed: tuple
+                 ) -> bool:
+        """Whether a twin group (`_twin_group`) holds for the candidate x: T the type of
+        the thing hops[0] places up from x (or fixed), W the thing hops[1] up (or fixed).
+        It is tested before the filters that bind them (`_bind`): where the place or the
+        type is not known, x is kept for those filters to reject."""
+        t = fixed[0] if hops[0] is None else s.env.type_of(_place(places, x, hops[0]))
+        w = fixed[1] if hops[1] is None else _place(places, x, hops[1])
+        return t is not None and w is not None and _has_twin(s, t, w)
+
+    def _one_by_one(self, s: Situation, places: dict[str, str], xs: list[str],
+                    checks: list, pruned: set[int]) -> Iterator[str]:
+        """The candidates xs that every check keeps, each tested alone."""
+        for x in xs:
+            for kind, n, h, data in checks:
+                if not self._keeps(s, places, x, kind, h, data):
                     if n >= 0:
                         pruned.add(n)
                     break
             else:
                 yield x
+
+    def _filtered(self, s: Situation, base: list[str], checks: list, pruned: set[int]
+                  ) -> Iterator[str]:
+        places = _places(s)
+        yield from self._one_by_one(s, places, base[:_SMALL], checks, pruned)
         rest = base[_SMALL:]
-        for q, neg, k, v, n, h in checks:
+        for i, (kind, n, h, data) in enumerate(checks):
             if not rest:
                 return
+            if len(rest) <= _SMALL:  # a few left: tested one by one, no truth set built
+                yield from self._one_by_one(s, places, rest, checks[i:], pruned)
+                return
+            if kind == "twin":
+                kept = _without_twins(s, places, rest, h, data)
+                if n >= 0 and len(kept) < len(rest):
+                    pruned.add(n)
+                rest = kept
+                continue
             up = [x if h == 1 else _place(places, x, h - 1) for x in rest] if h else rest
-            if q is None:
+            if kind == "place":
                 kept = [x for x, u in zip(rest, up, strict=True) if u in places]
+            elif kind == "type":
+                type_of, get = s.env.type_of, places.get
+                kept = [x for x, u in zip(rest, up, strict=True)
+                        if (y := get(u) if h else u) is not None and type_of(y)]  # type: ignore[arg-type]
             else:
+                q, neg, k, v = data
                 t = _truth(s, q, k, v)
                 if h:
                     get = places.get
@@ -772,6 +945,11 @@ class RuleProduction(Production):
         asked, so a group of positive conditions that read only the knowledge runs its
         most selective one first (`NOT (located_in(<o>, <c>) AND is_a(<c>, CounterTop))`
         tries the countertops, not every object)."""
+        twin = self._twins.get(id(conds))
+        if twin is not None:  # no other thing of a type: read from a count per type
+            v, t, w = (b.get(a.value) if a.kind == "var" else a.value for a in twin)
+            if v is None and t is not None and w is not None:
+                return _has_twin(s, t, w)
         key = (id(conds), frozenset(b))
         order = self._orders.get(key)
         if order is None:
