@@ -7,6 +7,13 @@
   * "grammar": the llama.cpp server's `grammar` field (GBNF), sent via extra_body.
   * "vllm": vLLM's `structured_outputs: {"grammar": ...}` field.
   * "none": validate-and-retry only.
+`options.score = "echo"` lets the backend score replies (`score()`, for the `score` way of
+asking and the ranked goal questions): each candidate is sent to the server's legacy
+`/v1/completions` with `echo`, `logprobs` and one token to generate, and the
+log-probabilities of the prompt's own tokens come back. llama-cpp-python's server and
+vLLM answer that; llama.cpp's own C++ server and OpenAI's chat models do not, so it is
+off by default ("none"). The prompt is rendered here, so the config must name its
+`chat_format` (chatml or gemma): the server's template is not known to the client.
 429/5xx/connection errors, timeouts and replies that are not a chat completion (a body
 that is not JSON, no choices) are retried with exponential backoff (`options.max_retries`),
 each attempt bounded as a whole by `options.timeout`; errors that retrying cannot fix are
@@ -19,10 +26,13 @@ import json
 import os
 import threading
 import time
+import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import openai
 
+from . import chat
 from .base import (
     Backend,
     BackendError,
@@ -38,6 +48,9 @@ from .config import ModelConfig
 from .constraints import Constraint
 
 MODES = ("json_schema", "grammar", "vllm", "none")
+SCORE_MODES = ("none", "echo")
+"""How the server gives log-probabilities of a reply: not at all, or by echoing the
+prompt's on /v1/completions (options.score)."""
 RETRY_STATUS = (408, 409, 429)
 """HTTP statuses worth asking again (with every 5xx)."""
 
@@ -47,7 +60,8 @@ class _Retryable(Exception):
 
 
 class OpenAIBackend(Backend):
-    """A chat completions server; no log-probabilities of the prompt, so no score()."""
+    """A chat completions server; it scores replies only where options.score says the
+    server echoes the prompt's log-probabilities."""
 
     name = "openai"
 
@@ -72,6 +86,14 @@ class OpenAIBackend(Backend):
                 raise ConfigError(f"model {config.id!r}: set the API key in environment "
                                   f"variable {key_env} (named by options.api_key_env in "
                                   f"{config.source})")
+        self.score_mode = str(o.get("score", "none"))
+        if self.score_mode not in SCORE_MODES:
+            raise ConfigError(f"model {config.id!r}: options.score {self.score_mode!r} is not "
+                              f"one of {SCORE_MODES}")
+        if self.score_mode == "echo" and config.chat_format not in ("chatml", "gemma"):
+            raise ConfigError(f"model {config.id!r}: options.score = \"echo\" renders the "
+                              "prompt here, so the config must name its chat_format (chatml "
+                              f"or gemma), not {config.chat_format!r}")
         self.timeout = float(o.get("timeout", 60.0))
         self.max_retries = int(o.get("max_retries", 2))
         self._key = key or "none"
@@ -253,3 +275,67 @@ class OpenAIBackend(Backend):
             seconds=seconds, finish_reason=choice.finish_reason or "",
             model=self.config.id, backend=self.name,
             extra={"served_model": r.model, "structured": self.mode})
+
+    # ------------------------------------------------------------------ scoring
+    @property
+    def can_score(self) -> bool:
+        return self.score_mode == "echo"
+
+    def score(self, messages: Sequence[Message], prefix: str,
+              candidates: Sequence[str]) -> Completion:
+        """Log-probabilities of each candidate as the reply after `prefix`, as
+        LocalBackend.score gives them (the tokens after those all candidates share),
+        from the server's echo of each whole prompt."""
+        if self.score_mode != "echo":
+            return super().score(messages, prefix, candidates)
+        if not candidates:
+            raise BackendError("score() needs at least one candidate")
+        if self._check_model:
+            self.ensure_model()
+        head = chat.render(self.config.chat_format, messages, None, self.config.id) + prefix
+        t0 = time.perf_counter()
+        echoes = [self._echo(head + c) for c in candidates]
+        shortest = min(len(toks) for toks, _, _ in echoes)
+        common = min(shortest - 1, len(os.path.commonprefix([t for t, _, _ in echoes])))
+        out = [[float(x) for x in lps[common:]] for _, lps, _ in echoes]
+        # tokens the echo leaves out (llama-cpp-python: every BOS-id token, which chat
+        # markup may hold) all lie in the shared part
+        hidden = echoes[0][2] - len(echoes[0][0])
+        return Completion(
+            text="", prompt_tokens=hidden + common + sum(len(t) - common for t, _, _ in echoes),
+            completion_tokens=0, cached_tokens=None, seconds=time.perf_counter() - t0,
+            finish_reason="score", model=self.config.id, backend=self.name,
+            extra={"logprobs": out, "shared_tokens": hidden + common})
+
+    def _echo(self, prompt: str) -> tuple[list[str], list[float | None], int]:
+        """The prompt's tokens and their log-probabilities as the server echoes them (the
+        one generated token left off), and how many tokens the server counts in it."""
+        self._next_server()
+
+        def create() -> Any:
+            with warnings.catch_warnings():  # the SDK calls /v1/completions legacy; the
+                warnings.simplefilter("ignore", DeprecationWarning)  # servers serve it
+                r = self.client.completions.create(model=self.model, prompt=prompt,
+                                                   max_tokens=1, echo=True, logprobs=1,
+                                                   temperature=0.0)
+            choices = getattr(r, "choices", None)
+            if not isinstance(choices, list) or not choices:
+                raise _Retryable(f"a reply that is not a completion with a choice: "
+                                 f"{str(r)[:80]!r}")
+            return r
+
+        r = self._request(create)
+        lp = getattr(r.choices[0], "logprobs", None)
+        toks = list(getattr(lp, "tokens", None) or [])
+        lps = list(getattr(lp, "token_logprobs", None) or [])
+        generated = r.usage.completion_tokens if r.usage is not None else 1
+        n = len(toks) - generated
+        counted = r.usage.prompt_tokens if r.usage is not None else n
+        if n < 2 or len(lps) != len(toks) or any(x is None for x in lps[1:n]):
+            raise BackendError(
+                f"{self.config.id}: {self._where()} did not echo the prompt's "
+                "log-probabilities (it does not support echo with logprobs on "
+                "/v1/completions; llama.cpp's own server does not); set options.score = "
+                f"\"none\" in {self.config.source}")
+        return toks[:n], lps[:n], max(counted, n)
+

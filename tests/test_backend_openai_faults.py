@@ -29,6 +29,14 @@ BODIES = {
     "null": (200, "application/json", b"null"),
     "HTTP 500": (500, "application/json", b'{"error": {"message": "down"}}'),
 }
+# /v1/completions with echo and logprobs as llama.cpp's own server answers it: the
+# generated token's log-probability only, none of the prompt's (ggml-org/llama.cpp#27174).
+NO_ECHO = {"id": "x", "object": "text_completion", "created": 0, "model": "m",
+           "choices": [{"index": 0, "text": " yes", "finish_reason": "length",
+                        "logprobs": {"tokens": [" yes"], "token_logprobs": [-0.1],
+                                     "top_logprobs": [{" yes": -0.1}], "text_offset": [9]}}],
+           "usage": {"prompt_tokens": 12, "completion_tokens": 1, "total_tokens": 13}}
+BODIES["no echo"] = (200, "application/json", json.dumps(NO_ECHO).encode())
 
 
 class FaultServer:
@@ -80,13 +88,13 @@ def server():
     s.httpd.shutdown()
 
 
-def backend(**options):
+def backend(chat_format: str = "template", **options):
     from cogagent.backends.openai_backend import OpenAIBackend
 
     opts = {"model": "m", "api_key": "none", "structured": "none", "timeout": 5.0,
             "max_retries": 1, **options}
     return OpenAIBackend(parse_config({"id": "faulty", "backend": "openai",
-                                       "options": opts}, "test"))
+                                       "chat_format": chat_format, "options": opts}, "test"))
 
 
 MSGS = [Message("user", "hi")]
@@ -98,7 +106,7 @@ def test_a_good_reply_is_a_completion(server):
     assert c.text == "hello" and c.prompt_tokens == 3
 
 
-@pytest.mark.parametrize("mode", BODIES)
+@pytest.mark.parametrize("mode", [m for m in BODIES if m != "no echo"])
 def test_a_malformed_reply_is_retried_then_reported(server, mode):
     server.mode, server.requests = mode, 0
     with pytest.raises(BackendError) as e:
@@ -122,3 +130,24 @@ def test_errors_name_the_endpoint_set_in_the_environment(server, monkeypatch):
     with pytest.raises(BackendError) as e:
         backend(max_retries=0).complete(MSGS)
     assert server.url in str(e.value) and "OpenAI API" not in str(e.value)
+
+
+def test_scoring_is_off_unless_the_config_says_the_server_echoes():
+    from cogagent.backends import ConfigError
+
+    assert not backend(base_url="http://127.0.0.1:9/v1").can_score
+    assert backend("chatml", base_url="http://127.0.0.1:9/v1", score="echo").can_score
+    with pytest.raises(BackendError, match="cannot score"):
+        backend(base_url="http://127.0.0.1:9/v1").score(MSGS, "", ["yes", "no"])
+    with pytest.raises(ConfigError, match="must name its chat_format"):
+        backend(base_url="http://127.0.0.1:9/v1", score="echo")
+    with pytest.raises(ConfigError, match=r"options.score 'logits' is not one of"):
+        backend("chatml", base_url="http://127.0.0.1:9/v1", score="logits")
+
+
+def test_a_server_that_does_not_echo_the_prompt_says_how_to_turn_scoring_off(server):
+    server.mode, server.requests = "no echo", 0
+    b = backend("chatml", base_url=server.url, score="echo", max_retries=0)
+    with pytest.raises(BackendError, match=r'did not echo .* set options.score = "none"') as e:
+        b.score(MSGS, "", ["yes", "no"])
+    assert server.url in str(e.value) and server.requests == 1

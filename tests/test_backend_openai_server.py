@@ -43,13 +43,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def server_config(port: int, **options) -> object:
+def server_config(port: int, chat_format: str = "template", **options) -> object:
     """Like models/local-server.toml, on `port`."""
     opts = {"base_url": f"http://127.0.0.1:{port}/v1", "model": "local", "api_key": "none",
             "structured": "grammar", "local": True, "check_model": True, "timeout": 60.0,
             "max_retries": 0}
     opts.update(options)
     return parse_config({"id": "test-server", "backend": "openai", "context_length": 2048,
+                         "chat_format": chat_format,
                          "generation": {"temperature": 0.0, "seed": 0, "max_tokens": 128},
                          "options": opts}, "test_backend_openai_server")
 
@@ -181,3 +182,26 @@ def test_requests_take_turns_over_two_real_servers_and_skip_one_that_is_gone(tmp
             assert b.complete(msgs, Choice(opts), p).parsed in opts
         time.sleep(0.5)
         assert served(tmp_path / "a") == 4
+
+
+def test_echo_scoring_gives_the_local_backends_log_probabilities(server):
+    """options.score = "echo": the server's echo of each prompt's log-probabilities gives
+    what LlamaCppBackend.score computes on the same weights, tokens shared by every
+    candidate left out as there, so the goal questions and the `score` way run on it."""
+    remote = load_backend(server_config(server, "chatml", score="echo"))
+    assert remote.can_score
+    local = load_backend(get_config("smollm2-135m"))
+    msgs = [Message("system", "You control a kitchen robot."),
+            Message("user", "The robot holds a knife and sees an apple. What next?")]
+    assert local.render(msgs) == __import__("cogagent.backends.chat", fromlist=["x"]
+                                            ).render_chatml(msgs)
+    for prefix, cands in (("", ["yes", "no"]),
+                          ("motor action: ", ["slice Apple_1", "open Fridge_2",
+                                              "pick up Apple_1"])):
+        want = local.score(msgs, prefix, cands)
+        got = remote.score(msgs, prefix, cands)
+        assert got.extra["shared_tokens"] == want.extra["shared_tokens"]
+        assert got.prompt_tokens == want.prompt_tokens and got.backend == "openai"
+        for g, w in zip(got.extra["logprobs"], want.extra["logprobs"], strict=True):
+            assert g == pytest.approx(w, abs=1e-3)
+    local.close()

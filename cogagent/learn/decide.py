@@ -13,7 +13,7 @@
 
 Every way returns a legal option or None, and every call goes to the token ledger (a
 scoring call's evaluated tokens count as prompt tokens). A backend that cannot score (an
-OpenAI-compatible server: prompt log-probabilities are not implemented here) falls back
+OpenAI-compatible server without `score = "echo"`: no prompt log-probabilities) falls back
 to `option`, with a note in the run log and on standard error, once.
 """
 
