@@ -52,8 +52,8 @@ from .selection import fills
 MAX_DEPTH = 5
 """Options in a sequence: pick and place into a closed cabinet takes five (find, pick up,
 move, open, put)."""
-MAX_NODES = 300
-"""Options simulated per decision, at most."""
+MAX_NODES = 1000
+"""Options simulated per decision, at most (a few ms each in the training kitchen)."""
 SUBTASK_STEPS = 40
 """Steps a simulated subtask may take (it is pruned unless it ends `done`)."""
 RECEPTACLE_WORDS = frozenset(normalize_type(t) for t in RECEPTACLE_TYPES)
@@ -198,6 +198,7 @@ class LookAhead:
             return None  # ending is the goal rule's to say, not a step to induce from
         offered = [f for f in self._before(family) if has_rules(agent.memory, f)
                    and SUBTASK_PREFIX + f in request.options]
+        closing = "is_open(" in goal.source_text()
         root = _Node(self._copy_env(self.env), deepcopy(sit.env))
         seen = {root.knowledge.state_key()}
         level = [root]
@@ -208,7 +209,7 @@ class LookAhead:
             for node in level:
                 for option in self._options(node, sit.task, family, offered, agent,
                                             set(request.blacklisted) if node is root
-                                            else set()):
+                                            else set(), closing):
                     if budget <= 0:
                         break
                     budget -= 1
@@ -272,16 +273,20 @@ class LookAhead:
         return supervise
 
     def _options(self, node: _Node, task: str, family: str, offered: list[str],
-                 agent: Agent, blocked: set[str]) -> list[str]:
+                 agent: Agent, blocked: set[str], closing: bool) -> list[str]:
         """The candidates at a node, subtasks first (a rule that attends to a learned
-        subtask serves every state the subtask's rules do)."""
+        subtask serves every state the subtask's rules do). Below the first option, of
+        options the robot cannot tell apart (signature) only the first is tried: which of
+        them a later step uses is not the robot's to know, and the search stays small.
+        Closing is tried only where the goal says whether something is open (`closing`):
+        it only hides what a receptacle holds."""
         k = node.knowledge
         _named, words = task_words(task, family)
         sit = Situation(task, k, agent.world)
         subtasks = []
         fam_of: dict[str, str] = {}
         for fam in offered:
-            for filled in fills(fam, sit, tuple(sorted(words))):
+            for filled in fills(fam, sit, tuple(sorted(words - RECEPTACLE_WORDS))):
                 if not agent.stack.blacklisted_subtask(filled) \
                         and filled.lower() != task.strip().lower():
                     subtasks.append(filled)
@@ -293,8 +298,19 @@ class LookAhead:
             ids = candidate_ids(k, task, family, explore=False)
         out = [SUBTASK_PREFIX + s for s in subtasks if names_only(s, fam_of[s], ids, words)]
         out += [MOTOR_PREFIX + a for a in node.env.legal_actions()
-                if about(a, ids, set())]
-        return [o for o in out if o not in blocked]
+                if about(a, ids, set()) and (closing or not a.startswith("close "))]
+        out = [o for o in out if o not in blocked]
+        if node.path:  # below the first option: one of each kind the robot tells apart
+            named = {n.lower() for n in task_words(task, family)[0]}
+            kinds: set[tuple] = set()
+            kept = []
+            for o in out:
+                sig = signature(o, k, words, named)
+                if sig not in kinds:
+                    kinds.add(sig)
+                    kept.append(o)
+            out = kept
+        return out
 
     def _simulate(self, node: _Node, option: str, memory: ProceduralMemory,
                   world: WorldKnowledge) -> _Node | None:
