@@ -28,9 +28,11 @@ from cogagent.sim.scene_file import load_scene_file
 
 EXPLORE = "explore a/an <receptacle>"
 FIND = "find a/an <object>"
+SLICE = "slice a/an <object>"
 FAMILIES = [EXPLORE, FIND]
 GOALS = {EXPLORE: "IF explored(<receptacle>)",
-         FIND: "IF is_a(<o>, <object>)\nAND in_gripper_or_view(<o>)"}
+         FIND: "IF is_a(<o>, <object>)\nAND in_gripper_or_view(<o>)",
+         SLICE: "IF is_a(<o>, <object>)\nAND sliced(<o>)"}
 COUNTER, CABINET, DRAWER, EMPTY = ("CounterTop_0000000a", "Cabinet_0000000b",
                                    "Drawer_0000000c", "Cabinet_0000000d")
 SMALL = {"name": "small", "description": "four receptacles far apart",
@@ -41,7 +43,8 @@ SMALL = {"name": "small", "description": "four receptacles far apart",
                          {"id": EMPTY, "type": "Cabinet", "position": [9.0, 0.9, -0.3]}],
          "objects": [{"id": "Knife_0000001a", "type": "Knife", "in": COUNTER},
                      {"id": "Fork_0000001b", "type": "Fork", "in": CABINET},
-                     {"id": "Spoon_0000001c", "type": "Spoon", "in": DRAWER}],
+                     {"id": "Spoon_0000001c", "type": "Spoon", "in": DRAWER},
+                     {"id": "Apple_0000001d", "type": "Apple", "in": DRAWER}],
          "open": []}
 
 
@@ -78,7 +81,7 @@ def request(env: KitchenSim, mem: ProceduralMemory, task: str) -> DecisionReques
 def decider(env: KitchenSim, mem: ProceduralMemory) -> LookAhead:
     goals = {p.family: p for p in mem.productions.values()
              if p.provenance.get("source") == "goal"}
-    return LookAhead(env, goals.get, FAMILIES)
+    return LookAhead(env, goals.get, [*FAMILIES, SLICE])
 
 
 def test_explore_is_a_move_then_an_open(kitchen):
@@ -119,9 +122,20 @@ def test_find_is_an_explore_subtask_and_every_unexplored_receptacle_is_acceptabl
 def test_a_target_the_kitchen_lacks_is_looked_for_where_the_robot_has_not_looked(kitchen):
     mem = memory([EXPLORE, FIND], steps=(EXPLORE,))
     option, why, acceptable = decider(kitchen, mem).choose(
-        request(kitchen, mem, "find a/an apple"))
+        request(kitchen, mem, "find a/an egg"))
     assert option.startswith(SUBTASK_PREFIX + "explore") and "has not seen" in why
     assert len([o for o in acceptable if o.startswith(SUBTASK_PREFIX)]) == 4
+
+
+def test_finding_the_knife_or_the_apple_first_is_alike_while_neither_has_been_seen(kitchen):
+    mem = memory([EXPLORE, FIND, SLICE], steps=(EXPLORE, FIND))
+    option, why, acceptable = decider(kitchen, mem).choose(
+        request(kitchen, mem, "slice a/an apple"))
+    # the knife first is one option shorter here (the apple lies in the drawer the
+    # search for the knife looks in first), which the robot cannot know
+    assert option == f"{SUBTASK_PREFIX}find a/an knife" and "(4 options)" in why, why
+    assert set(acceptable) == {f"{SUBTASK_PREFIX}find a/an knife",
+                               f"{SUBTASK_PREFIX}find a/an apple"}
 
 
 def test_no_goal_rule_no_answer(kitchen):
