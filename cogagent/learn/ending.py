@@ -75,9 +75,11 @@ ONE_THING = ("E", "O", "R")
 """Predicate argument kinds a thing fills (an entity, an object, a receptacle)."""
 
 
-WHAT_IT_IS = frozenset({"receptacle", "openable", "pickupable", "sliceable", "toggleable"})
+WHAT_IT_IS = frozenset({"object", "receptacle", "openable", "pickupable", "sliceable",
+                        "toggleable"})
 """Predicates of what a thing is, which no action changes: never what a task achieves
-(Qwen 1.5B ranked `sliceable` first for slicing; benchmarks/RESULTS.md)."""
+(Qwen 1.5B ranked `sliceable` first for slicing, and asked about lettuce `object` first;
+benchmarks/RESULTS.md)."""
 
 
 def _unary(kinds: tuple[str, ...]) -> list[str]:
