@@ -17,6 +17,7 @@ from cogagent.learn.induce import Inducer, check_history
 from cogagent.productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX
 from cogagent.productions.memory import ProceduralMemory
 from cogagent.productions.rule_lang import compile_rules
+from cogagent.sim.types import GRIPPER
 
 EXPLORE = "explore a/an <receptacle>"
 FIND = "find a/an <object>"
@@ -140,6 +141,26 @@ def test_the_history_check_rejects_the_recorded_over_general_find_rule():
     assert check_history(rule, [own, later], own) is later
     failed = DecisionRecord(**{**later.__dict__, "failed": True})
     assert check_history(rule, [own, failed], own) is None  # a failed choice is no evidence
+
+
+def test_a_put_in_rule_agrees_with_a_put_on_of_the_same_things():
+    """`put X in Y` and `put X on Y` are one motor action: a `put ... in` rule firing where
+    `put ... on` was chosen is no counter-example (the look-ahead's pick and place rule
+    kept `sliceable(<a1>)` when it was one)."""
+    place = "pick and place a/an <object> in/on a/an <receptacle>"
+    (rule,) = compile_rules(f'RULE put_in\nFAMILY "{place}"\n'
+                            "IF holding(<a1>)\nAND is_a(<a2>, <receptacle>)\n"
+                            "THEN motor action: put <a1> in <a2>\n")
+    top = ("CounterTop_aaaaaaaa", "CounterTop", 1, False, None, 2, ())
+    k = knowledge("CounterTop_aaaaaaaa", [top, CAB_B],
+                  [("Plate_dddddddd", "Plate", None, True)], gripper="Plate_dddddddd")
+    k.objects["Plate_dddddddd"].location = GRIPPER
+    on = f"{MOTOR_PREFIX}put Plate_dddddddd on CounterTop_aaaaaaaa"
+    d = DecisionRecord(place, "pick and place a/an plate in/on a/an countertop", on,
+                       options(k, on), [], k, decided_by="test")
+    other = DecisionRecord(**{**d.__dict__, "action": f"{MOTOR_PREFIX}move to Cabinet_bbbbbbbb"})
+    assert check_history(rule, [d], other) is None
+    assert check_history(rule, [other], d) is other
 
 
 def test_the_history_persists_and_a_decision_is_recorded_once(tmp_path):

@@ -39,9 +39,17 @@ from typing import Any
 
 from ..atomic import write_json
 from ..knowledge.world import WorldKnowledge
-from ..productions.base import DONE, QUIT, Situation, family_regex, task_match
+from ..productions.base import (
+    DONE,
+    MOTOR_PREFIX,
+    QUIT,
+    Situation,
+    family_regex,
+    task_match,
+)
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import Rule, RuleError, RuleProduction, compile_rules
+from ..sim.actions import ActionParseError, parse_action
 from ..sim.types import GRIPPER
 from ..userfile import UserFileError, read_json
 from .curriculum import named_by_id
@@ -102,6 +110,21 @@ def _rename(conds: tuple[str, ...], n: int) -> tuple[str, ...]:
     """Give a feature's own (existential) variables names no other feature uses."""
     return tuple(re.sub(r"<(q|u)>", lambda m: f"<{m.group(1)}{n}>", c) for c in conds)
 
+
+
+def same_action(a: str, b: str) -> bool:
+    """One option: equal, or the same motor action however worded (`put X in Y` is the
+    environment's `put X on Y`; a `put ... in` rule that fires where `put ... on` was
+    chosen agrees with it, and kept `sliceable(<a1>)` when that counted as a
+    counter-example)."""
+    if a == b:
+        return True
+    if not (a.startswith(MOTOR_PREFIX) and b.startswith(MOTOR_PREFIX)):
+        return False
+    try:
+        return parse_action(a) == parse_action(b)
+    except ActionParseError:
+        return False
 
 
 SEEN = ("visible", "in_gripper_or_view", "holding", "near")
@@ -296,15 +319,16 @@ class Inducer:
     def consistent(self, p: RuleProduction, d: DecisionRecord, own: bool) -> bool:
         """Whether rule p agrees with decision d: in its own decisions it fires with the
         option chosen (or the same on another thing of that type that it would also
-        take); elsewhere it does not fire, or fires with the option chosen there."""
+        take); elsewhere it does not fire, or fires with the option chosen there. Options
+        are compared as the environment takes them (`same_action`)."""
         sit = self._sit(d)
         ok, _ = p.precondition(sit)
         if not ok:
             return not own
         got = p.apply()
-        if not own and got in d.blacklisted:
+        if not own and any(same_action(got, b) for b in d.blacklisted):
             return True
-        if d.accepts(got):
+        if any(same_action(got, a) for a in [d.action, *d.acceptable]):
             return True
         return any(refines(got, a, sit) or (same_up_to_type(got, a, sit)
                                             and p.can_give(sit, a))
