@@ -19,7 +19,11 @@ UNARY_STATE = {"R": ("at", "explored", "fully_explored", "is_open", "is_empty", 
                      "toggled_on", "is_open")}
 UNARY_STATIC = {"R": ("openable",),
                 "O": ("pickupable", "sliceable", "toggleable", "openable")}
-EXIST_PROPS = ("in_gripper_or_view", "visible", "sliced", "holding", "location_known")
+EXIST_PROPS = ("at", "in_gripper_or_view", "visible", "sliced", "holding", "location_known")
+"""What may hold of some thing of a type (`is_a(<q>, T) AND p(<q>)`, negated too). `at`
+first: where the robot stands at a receptacle of the task's type it puts, not moves on
+(with `visible` first the look-ahead's pick and place rules waited for no receptacle of
+the target's type in view, and a closed fridge in view stopped them in TextWorld)."""
 
 
 @dataclass(frozen=True)
