@@ -19,7 +19,7 @@ from cogagent.engine.tasks import TaskStack
 from cogagent.learn.bootstrap import Bootstrap, BootstrapError, Settings
 from cogagent.learn.curriculum import fill_family, load_curriculum, load_descriptions
 from cogagent.learn.ending import goal_candidates, goal_question, goal_rule
-from cogagent.learn.lookahead import LookAhead, progressed, puts_away, violations
+from cogagent.learn.lookahead import LookAhead
 from cogagent.learn.rulegen import curriculum_family
 from cogagent.productions.base import DONE, MOTOR_PREFIX, SUBTASK_PREFIX
 from cogagent.productions.memory import ProceduralMemory, ruleset_path
@@ -136,57 +136,6 @@ def test_finding_the_knife_or_the_apple_first_is_alike_while_neither_has_been_se
     assert option == f"{SUBTASK_PREFIX}find a/an knife" and "(4 options)" in why, why
     assert set(acceptable) == {f"{SUBTASK_PREFIX}find a/an knife",
                                f"{SUBTASK_PREFIX}find a/an apple"}
-
-
-CLEAR = "clear the countertops"
-CLEAR_GOAL = ("IF NOT (is_a(<c>, CounterTop) AND NOT explored(<c>))\n"
-              "AND NOT (is_a(<c>, CounterTop) AND located_in(<o>, <c>) AND pickupable(<o>))")
-
-
-def test_clearing_out_of_reach_answers_with_what_undoes_a_violation(kitchen):
-    """Clearing's goal says what must not be; beyond the bound, a shortest sequence that
-    leaves less of it violated is the answer: explore the countertop, then put the knife
-    it shows away in/on a receptacle of a type the task does not name."""
-    mem = memory([EXPLORE, FIND], steps=(EXPLORE, FIND))
-    for p in ProceduralMemory.load(ruleset_path("handwritten")):
-        if p.family == "pick and place a/an <object> in/on a/an <receptacle>":
-            mem.add(p)
-    goal = goal_rule(CLEAR_GOAL, CLEAR, "clear_goal")
-    la = LookAhead(kitchen, {CLEAR: goal}.get,
-                   [EXPLORE, FIND, "pick and place a/an <object> in/on a/an <receptacle>",
-                    SLICE, CLEAR], max_depth=1)
-    req = request(kitchen, mem, CLEAR)
-    start = violations(goal, CLEAR, req.situation.env, req.agent.world)
-    assert start == {(0, frozenset({("c", COUNTER)}))}  # the one countertop, unexplored
-    option, why, acceptable = la.choose(req)
-    assert option == f"{SUBTASK_PREFIX}explore a/an {COUNTER}" and "out of reach" in why
-    # exploring a cabinet is told apart (its type is not the one clearing needs)
-    assert not any(CABINET in o or DRAWER in o for o in acceptable), acceptable
-    kitchen.step(f"move to {COUNTER}")
-    req = request(kitchen, mem, CLEAR)
-    k = req.situation.env
-    assert puts_away("pick and place a/an knife in/on a/an cabinet",
-                     "pick and place a/an <object> in/on a/an <receptacle>", k, {"countertop"})
-    assert not puts_away("pick and place a/an fork in/on a/an cabinet",  # not on it
-                         "pick and place a/an <object> in/on a/an <receptacle>", k,
-                         {"countertop"})
-    assert not puts_away("pick and place a/an knife in/on a/an countertop",
-                         "pick and place a/an <object> in/on a/an <receptacle>", k,
-                         {"countertop"})
-    option, why, acceptable = la.choose(req)
-    assert option.startswith(f"{SUBTASK_PREFIX}pick and place a/an knife in/on a/an "), why
-    assert "holds" in why  # the last violation undone: the goal itself, one option away
-    assert f"{MOTOR_PREFIX}pick up Knife_0000001a" not in acceptable  # held is not put away
-
-
-def test_progress_is_a_violation_undone_and_none_of_known_things_added():
-    before = {(1, frozenset({("c", "C_1"), ("o", "A_1")})), (0, frozenset({("c", "C_2")}))}
-    explored = {(1, frozenset({("c", "C_1"), ("o", "A_1")})),
-                (1, frozenset({("c", "C_2"), ("o", "B_1")}))}  # B_1 first seen there
-    assert progressed(before, explored, {"C_1", "C_2", "A_1"})
-    back = {(0, frozenset({("c", "C_2")})), (1, frozenset({("c", "C_1"), ("o", "K_1")}))}
-    assert not progressed(before, back, {"C_1", "C_2", "A_1", "K_1"})  # K_1 put back on
-    assert not progressed(before, before, {"C_1", "C_2", "A_1"})
 
 
 def test_no_goal_rule_no_answer(kitchen):

@@ -27,19 +27,6 @@ ids, positions and receptacle types left out, since none of them says what a rec
 holds that has not been explored). Exploring any unexplored receptacle is then as good as
 exploring the right one, and the induced find rule is not specialised to the fork's
 cabinet (`is_a(<r>, Drawer)`).
-
-A goal that says only what must not be (clearing: no countertop unexplored, none holding
-a thing that can be picked up) is often beyond the bounds: five put-aways and the
-countertops' exploration deep. Then a shortest sequence that undoes one of its
-violations (violations: the bindings that make a NOT false), adding none among things
-known before, is the answer: a subgoal reached. Such a sequence, and the goal itself,
-must leave the gripper as it found it (a thing held is not put anywhere, and the done
-rule would end the task there). A task about receptacles only (clearing names the
-countertops, no object and no other receptacle) is made of put-aways, which name what
-it does not: `pick and place a/an <object> in/on a/an <receptacle>` is offered filled
-with the types of things lying on its receptacles and the known receptacle types it does
-not name (puts_away), as the family's description says (to a receptacle that is not a
-countertop).
 """
 
 from __future__ import annotations
@@ -53,7 +40,7 @@ from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
 from ..productions.base import DONE, MOTOR_PREFIX, SUBTASK_PREFIX, Situation, task_variables
 from ..productions.memory import ProceduralMemory
-from ..productions.rule_lang import RuleProduction, _id_index
+from ..productions.rule_lang import RuleProduction
 from ..sim.actions import strip_prefix
 from ..sim.catalog import RECEPTACLE_TYPES, normalize_type
 from ..sim.families import slot_of, task_family
@@ -131,35 +118,15 @@ def names_only(subtask: str, family: str, ids: set[str], words: set[str]) -> boo
     return bool(values) and all(v in ids or normalize_type(v) in words for v in values)
 
 
-def puts_away(subtask: str, family: str, k: EnvironmentKnowledge, words: set[str]
-              ) -> bool:
-    """Whether a filled subtask puts a thing lying on a receptacle of the task's types
-    (`words`) in/on a receptacle of a known type the task does not name: what clearing
-    the countertops is made of (`pick and place a/an apple in/on a/an cabinet`), though
-    its task names neither the apple nor the cabinet."""
-    values = task_variables(subtask, family)
-    kinds = {slot_of(family, s).kind for s in values}
-    if len(values) != 2 or kinds != {"object", "receptacle"}:
-        return False
-    lying = {normalize_type(o.type) for o in k.objects.values()
-             if o.location in k.receptacles
-             and normalize_type(k.receptacles[o.location].type) in words}
-    away = {normalize_type(r.type) for r in k.receptacles.values()} - words
-    return all(normalize_type(v) in (away if slot_of(family, s).kind == "receptacle"
-                                     else lying) for s, v in values.items())
-
-
 def signature(option: str, k: EnvironmentKnowledge, words: set[str],
-              named: set[str] = frozenset(), tools: set[str] = frozenset()) -> tuple:
+              named: set[str] = frozenset()) -> tuple:
     """The option as the agent's knowledge tells it apart from others: each thing it
     names as what is known of it (a receptacle: how far it is explored, whether it is
     known to hold a thing of the task's types, whether the robot is at it; an object:
     its type, whether it is in view or held; a type the task names: whether a thing of
     it has been seen, is in view, is held), its id, place and receptacle type left out:
     finding the knife or the apple first is alike while neither has been seen. A thing
-    the task names by id (`named`, lower case) is told apart by its id, and a receptacle
-    of a type the family needs (`tools`: clearing's countertops) by that: exploring a
-    countertop is a step of clearing, exploring a cabinet is not."""
+    the task names by id (`named`, lower case) is told apart by its id."""
     out: list[object] = []
     for t in option.split():
         if t.lower() in named:  # the very thing the task names (explore a/an Cabinet_1)
@@ -168,12 +135,9 @@ def signature(option: str, k: EnvironmentKnowledge, words: set[str],
         r = k.receptacles.get(t)
         o = k.objects.get(t)
         if r is not None:
-            tool = normalize_type(r.type) in tools
             holds_one = any(normalize_type(k.objects[c].type) in words
-                            or (tool and k.objects[c].pickupable)
                             for c in r.contents if c in k.objects)
-            out.append(("R", r.explored, holds_one, k.location == t)
-                       + ((tool,) if tools else ()))
+            out.append(("R", r.explored, holds_one, k.location == t))
         elif o is not None:
             out.append(("O", o.type, o.visible, k.gripper == t))
         elif normalize_type(t) in words:
@@ -190,42 +154,6 @@ def _revealed(before: EnvironmentKnowledge, after: EnvironmentKnowledge) -> bool
     was = {i for i, r in before.receptacles.items() if r.explored}
     return (any(r.explored and i not in was for i, r in after.receptacles.items())
             or bool(set(after.objects) - set(before.objects)))
-
-
-def family_tools(family: str) -> set[str]:
-    """The receptacle types a family needs beside its slots' (clearing's countertops),
-    as normalize_type writes them."""
-    tf = task_family(family)
-    return {normalize_type(t) for t in (tf.tools if tf else ())} & RECEPTACLE_WORDS
-
-
-def violations(goal: RuleProduction, task: str, k: EnvironmentKnowledge,
-               world: WorldKnowledge) -> set[tuple] | None:
-    """For a goal that says only what must not be (every condition a NOT: `NOT
-    (is_a(<c>, CounterTop) AND NOT explored(<c>))`), the bindings that make one of its
-    conditions false, as (the condition's index, its bindings); None for any other goal.
-    The goal holds where there are none."""
-    conds = goal.rule.conditions
-    if not conds or not all(c.negated for c in conds):
-        return None
-    sit = Situation(task, k, world)
-    ids = _id_index(sit)
-    start = {n: ids.get(v.lower(), v) for n, v in (goal.match_task(task) or {}).items()}
-    out: set[tuple] = set()
-    for i, c in enumerate(conds):
-        positive = c.group or goal._positive[id(c)]
-        for b in goal._holds(sit, positive, dict(start)):
-            out.add((i, frozenset((n, v) for n, v in b.items() if n not in start)))
-    return out
-
-
-def progressed(before: set[tuple], after: set[tuple], known: set[str]) -> bool:
-    """Whether `after` violates the goal less than `before` (violations): a binding that
-    violated it no longer does, and no binding of things known before (`known`: their
-    ids) violates it anew. A binding of a thing first seen after (what a countertop's
-    exploration shows on it) is what the robot learned, not what it undid."""
-    return bool(before - after) and all(
-        any(x not in known for _n, x in v[1]) for v in after - before)
 
 
 def has_rules(memory: ProceduralMemory, family: str) -> bool:
@@ -276,12 +204,6 @@ class LookAhead:
         level = [root]
         budget = self.max_nodes
         tried: list[tuple[str, _Node]] = []
-        before = violations(goal, sit.task, root.knowledge, agent.world)
-        known = {*root.knowledge.receptacles, *root.knowledge.objects}
-        held = root.knowledge.gripper
-        """A goal of what must not be (`before`) is met, or nearer, only by a sequence
-        that lets go of what it takes: a thing held is not yet put anywhere (picking up
-        the last thing on a countertop is not clearing it; the kitchen says so)."""
         for _depth in range(self.max_depth):
             nxt: dict[tuple, _Node] = {}
             for node in level:
@@ -291,8 +213,7 @@ class LookAhead:
                     if budget <= 0:
                         break
                     budget -= 1
-                    child = self._simulate(node, option, agent.memory, agent.world,
-                                           settle=before is not None)
+                    child = self._simulate(node, option, agent.memory, agent.world)
                     if child is None:
                         continue
                     key = child.knowledge.state_key()
@@ -306,29 +227,16 @@ class LookAhead:
                     else:
                         child.firsts, child.path = list(firsts), [*node.path, option]
                         nxt[key] = child
-            ended = {key for key, n in nxt.items()
-                     if holds(goal, sit.task, n.knowledge, agent.world)}
-            goals = [n for key, n in nxt.items() if key in ended
-                     and (before is None or n.knowledge.gripper == held)]
+            goals = [n for n in nxt.values()
+                     if holds(goal, sit.task, n.knowledge, agent.world)]
             if goals:
                 best = list(dict.fromkeys(f for n in goals for f in n.firsts))
                 plan = goals[0].path
                 why = (f"look-ahead: after {' ; '.join(plan)} the goal of {sit.task!r} "
                        f"holds ({len(plan)} option{'s' * (len(plan) > 1)})")
                 return plan[0], why, self._acceptable(best, request, family)
-            if before:  # out of reach: a shortest sequence that undoes a violation
-                ahead = [n for n in nxt.values() if n.knowledge.gripper == held
-                         and progressed(before, violations(goal, sit.task, n.knowledge,
-                                                           agent.world), known)]
-                if ahead:
-                    best = list(dict.fromkeys(f for n in ahead for f in n.firsts))
-                    plan = ahead[0].path
-                    why = (f"look-ahead: the goal of {sit.task!r} is out of reach; after "
-                           f"{' ; '.join(plan)} less of the world violates it")
-                    return plan[0], why, self._acceptable(best, request, family)
             seen.update(nxt)
-            level = [n for key, n in nxt.items() if key not in ended]  # the done rule ends
-            # the task where its goal holds: nothing follows (a thing still held)
+            level = list(nxt.values())
             if not level or budget <= 0:
                 break
         reveal = [o for o, n in tried if _revealed(root.knowledge, n.knowledge)]
@@ -388,10 +296,7 @@ class LookAhead:
         served = any(names_only(s, fam_of[s], ids - unexplored, words) for s in subtasks)
         if served:  # a learned subtask looks for the task's things
             ids = candidate_ids(k, task, family, explore=False)
-        clearing = not task_variables(task, family) and bool(words) \
-            and not words - RECEPTACLE_WORDS  # a task about receptacles only
-        out = [SUBTASK_PREFIX + s for s in subtasks if names_only(s, fam_of[s], ids, words)
-               or (clearing and puts_away(s, fam_of[s], k, words))]
+        out = [SUBTASK_PREFIX + s for s in subtasks if names_only(s, fam_of[s], ids, words)]
         out += [MOTOR_PREFIX + a for a in node.env.legal_actions()
                 if about(a, ids, set()) and (closing or not a.startswith("close "))]
         out = [o for o in out if o not in blocked]
@@ -400,7 +305,7 @@ class LookAhead:
             kinds: set[tuple] = set()
             kept = []
             for o in out:
-                sig = signature(o, k, words, named, family_tools(family))
+                sig = signature(o, k, words, named)
                 if sig not in kinds:
                     kinds.add(sig)
                     kept.append(o)
@@ -408,22 +313,15 @@ class LookAhead:
         return out
 
     def _simulate(self, node: _Node, option: str, memory: ProceduralMemory,
-                  world: WorldKnowledge, settle: bool = False) -> _Node | None:
+                  world: WorldKnowledge) -> _Node | None:
         """The state after `option` on copies of the node's kitchen and knowledge; None
-        where the action fails or the subtask does not end `done`. `settle`: a subtask
-        whose goal holds already changes nothing (the supervisor ends it at once; its
-        rules alone may take a step first: exploring an explored countertop moves to
-        it). Used for goals of what must not be, where such a step looks like progress."""
+        where the action fails or the subtask does not end `done`."""
         self.simulated += 1
         env, k = self._copy_env(node.env), deepcopy(node.knowledge)
         if option.startswith(SUBTASK_PREFIX):
-            task = option[len(SUBTASK_PREFIX):]
-            goal = self.goal_of(curriculum_family(task, self.families))
-            if settle and goal is not None and holds(goal, task, k, world):
-                return _Node(env, k)  # done at once, as the supervisor ends it
             sub = Agent(memory, world, source=None, learn_utilities=False)
             sub.env_knowledge = k
-            result = sub.run(env, task, max_steps=self.subtask_steps)
+            result = sub.run(env, option[len(SUBTASK_PREFIX):], max_steps=self.subtask_steps)
             if result.ended_by != "done":
                 return None
         else:
@@ -440,11 +338,9 @@ class LookAhead:
         k = request.situation.env
         named, words = task_words(request.situation.task, family)
         named = {n.lower() for n in named}
-        tools = family_tools(family)
         offered = list(dict.fromkeys([*best, *self._offered(request)]))
-        sigs = {signature(b, k, words, named, tools) for b in best}
-        return [o for o in offered
-                if o in best or signature(o, k, words, named, tools) in sigs]
+        sigs = {signature(b, k, words, named) for b in best}
+        return [o for o in offered if o in best or signature(o, k, words, named) in sigs]
 
     def _offered(self, request: DecisionRequest) -> list[str]:
         """Every option of the decision, subtasks filled as the model is offered them."""
