@@ -23,7 +23,7 @@ from ..knowledge.world import WorldKnowledge
 from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Situation
 from ..productions.memory import ProceduralMemory, ruleset_path
 from ..productions.rule_lang import MAX_BINDINGS, RuleProduction
-from ..sim.actions import ActionParseError, parse_action
+from ..sim.actions import parse_action, same_motor_action
 from ..sim.catalog import normalize_type
 from ..sim.families import TASK_FAMILIES, task_family
 from .prompts import HISTORY_SHOWN
@@ -45,10 +45,7 @@ def same_option(a: str, b: str) -> bool:
     """Motor actions compare parsed (`put X on Y` is `put X in Y`); other options compare
     as the stack compares tasks (case, spaces and underscores aside)."""
     if a.startswith(MOTOR_PREFIX) and b.startswith(MOTOR_PREFIX):
-        try:
-            return parse_action(a) == parse_action(b)
-        except ActionParseError:
-            return False
+        return same_motor_action(a, b)
     return normalize_type(a) == normalize_type(b)
 
 

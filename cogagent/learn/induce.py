@@ -49,7 +49,7 @@ from ..productions.base import (
 )
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import Rule, RuleError, RuleProduction, compile_rules
-from ..sim.actions import ActionParseError, parse_action
+from ..sim.actions import same_motor_action
 from ..sim.types import GRIPPER
 from ..userfile import UserFileError, read_json
 from .curriculum import named_by_id
@@ -119,12 +119,8 @@ def same_action(a: str, b: str) -> bool:
     counter-example)."""
     if a == b:
         return True
-    if not (a.startswith(MOTOR_PREFIX) and b.startswith(MOTOR_PREFIX)):
-        return False
-    try:
-        return parse_action(a) == parse_action(b)
-    except ActionParseError:
-        return False
+    return (a.startswith(MOTOR_PREFIX) and b.startswith(MOTOR_PREFIX)
+            and same_motor_action(a, b))
 
 
 SEEN = ("visible", "in_gripper_or_view", "holding", "near")

@@ -89,6 +89,15 @@ def parse_action(action: str) -> MotorAction:
     )
 
 
+def same_motor_action(a: str, b: str) -> bool:
+    """Whether two motor action strings are one action as the environment takes it
+    (`put X on Y` is `put X in Y`); False where either does not parse."""
+    try:
+        return parse_action(a) == parse_action(b)
+    except ActionParseError:
+        return False
+
+
 def format_action(a: MotorAction, preposition: str = "in") -> str:
     words = VERB[a.verb].words
     if a.receptacle is None:
