@@ -728,15 +728,9 @@ def test_control_characters_in_a_kitchen_file_are_escaped_on_the_terminal(tmp_pa
 
 
 # ------------------------------------------------------ matching scales with the kitchen
-def test_matching_work_grows_linearly_with_the_objects_known(tmp_path, monkeypatch):
-    """`located_in(<o>, <l>)` tried every object against every thing: a kitchen of
-    10,000 apples took 176 s for one episode. Now the predicate tests of the hand-written
-    `find a/an apple` grow with the apples in view, not with their square."""
-    from cogagent.engine.episode import run_episode
+def count_predicate_tests(monkeypatch) -> list[int]:
+    """A counter ([0]) of the matcher's predicate tests (RuleProduction._test calls)."""
     from cogagent.productions import rule_lang
-    from cogagent.productions.memory import ProceduralMemory, ruleset_path
-    from cogagent.sim.kitchen import KitchenSim
-    from cogagent.sim.scene_file import shipped_scenes
 
     calls = [0]
     test = rule_lang.RuleProduction._test
@@ -746,18 +740,44 @@ def test_matching_work_grows_linearly_with_the_objects_known(tmp_path, monkeypat
         return test(self, *args)
 
     monkeypatch.setattr(rule_lang.RuleProduction, "_test", counting)
+    return calls
+
+
+def apple_kitchen(tmp_path: Path, n: int) -> str:
+    """The testing kitchen with `n` more apples spread over its countertops, as a file."""
+    from cogagent.sim.scene_file import shipped_scenes
+
+    data = json.loads(shipped_scenes()["test_kitchen"].read_text())
+    counters = [r["id"] for r in data["receptacles"] if r["type"] == "CounterTop"]
+    data["objects"] += [{"id": f"Apple_{0x10000000 + i:08x}", "type": "Apple",
+                         "in": counters[i % len(counters)]} for i in range(n)]
+    path = tmp_path / f"k{n}.json"
+    path.write_text(json.dumps(data))
+    return str(path)
+
+
+def handwritten_episode(kitchen: str, task: str, max_steps: int):
+    """One episode of `task` by the hand-written rules (nothing saved)."""
+    from cogagent.engine.episode import run_episode
+    from cogagent.productions.memory import ProceduralMemory, ruleset_path
+    from cogagent.sim.kitchen import KitchenSim
+
+    memory = ProceduralMemory.load(ruleset_path("handwritten"))
+    memory.path = None
+    return run_episode(KitchenSim(), kitchen, task, memory, max_steps=max_steps,
+                       learn_utilities=False)
+
+
+def test_matching_work_grows_linearly_with_the_objects_known(tmp_path, monkeypatch):
+    """`located_in(<o>, <l>)` tried every object against every thing: a kitchen of
+    10,000 apples took 176 s for one episode. Now the predicate tests of the hand-written
+    `find a/an apple` grow with the apples in view, not with their square."""
+    calls = count_predicate_tests(monkeypatch)
     tests = {}
     for n in (500, 1000):
-        data = json.loads(shipped_scenes()["test_kitchen"].read_text())
-        counters = [r["id"] for r in data["receptacles"] if r["type"] == "CounterTop"]
-        data["objects"] += [{"id": f"Apple_{0x10000000 + i:08x}", "type": "Apple",
-                             "in": counters[i % len(counters)]} for i in range(n)]
-        (tmp_path / f"k{n}.json").write_text(json.dumps(data))
-        memory = ProceduralMemory.load(ruleset_path("handwritten"))
-        memory.path = None
+        kitchen = apple_kitchen(tmp_path, n)
         calls[0] = 0
-        r = run_episode(KitchenSim(), str(tmp_path / f"k{n}.json"), "find a/an apple", memory,
-                        max_steps=50, learn_utilities=False)
+        r = handwritten_episode(kitchen, "find a/an apple", 50)
         assert r.ended_by == "done"
         tests[n] = calls[0]
     assert tests[1000] < 2.2 * tests[500] and tests[1000] < 5 * 1000  # was 3.8x, 265,633
@@ -771,18 +791,10 @@ def test_matching_work_does_not_grow_with_the_objects_known(tmp_path, monkeypatc
     from one truth set per step, so the predicate tests on bindings, and the truth sets
     built, are the same whatever the number of apples on the countertops (find, slice,
     pick and place; clearing the countertops: the next test)."""
-    from cogagent.engine.episode import run_episode
     from cogagent.productions import rule_lang
-    from cogagent.productions.memory import ProceduralMemory, ruleset_path
-    from cogagent.sim.kitchen import KitchenSim
-    from cogagent.sim.scene_file import shipped_scenes
 
-    tests, truths = [0], set()
-    test, truth = rule_lang.RuleProduction._test, rule_lang._truth
-
-    def counting(self, *args):
-        tests[0] += 1
-        return test(self, *args)
+    tests, truths = count_predicate_tests(monkeypatch), set()
+    truth = rule_lang._truth
 
     serial = itertools.count()
 
@@ -792,23 +804,15 @@ def test_matching_work_does_not_grow_with_the_objects_known(tmp_path, monkeypatc
         truths.add((s.__dict__.setdefault("_test_serial", next(serial)), p.name, k, values))
         return truth(s, p, k, values)
 
-    monkeypatch.setattr(rule_lang.RuleProduction, "_test", counting)
     monkeypatch.setattr(rule_lang, "_truth", counting_truth)
     tasks = ("find a/an apple", "slice a/an apple", "pick and place a/an apple in/on a/an Fridge")
     work = {}
     for n in (300, 1200):
-        data = json.loads(shipped_scenes()["test_kitchen"].read_text())
-        counters = [r["id"] for r in data["receptacles"] if r["type"] == "CounterTop"]
-        data["objects"] += [{"id": f"Apple_{0x10000000 + i:08x}", "type": "Apple",
-                             "in": counters[i % len(counters)]} for i in range(n)]
-        (tmp_path / f"k{n}.json").write_text(json.dumps(data))
+        kitchen = apple_kitchen(tmp_path, n)
         for task in tasks:
-            memory = ProceduralMemory.load(ruleset_path("handwritten"))
-            memory.path = None
             tests[0] = 0
             truths.clear()
-            r = run_episode(KitchenSim(), str(tmp_path / f"k{n}.json"), task, memory,
-                            max_steps=50, learn_utilities=False)
+            r = handwritten_episode(kitchen, task, 50)
             assert r.ended_by == "done"
             work[task, n] = (r.steps, tests[0], len(truths))
     for task in tasks:
@@ -822,32 +826,12 @@ def test_clearing_does_not_try_each_apple_for_a_twin(tmp_path, monkeypatch):
     to 180 ms in one decision; 5,146 and 17,296 predicate tests in these 60 steps with 300
     and 1,200 apples). The group is now a filter read from a count of the known things per
     type, so the predicate tests are the same for 300 and 1,200 apples."""
-    from cogagent.engine.episode import run_episode
-    from cogagent.productions import rule_lang
-    from cogagent.productions.memory import ProceduralMemory, ruleset_path
-    from cogagent.sim.kitchen import KitchenSim
-    from cogagent.sim.scene_file import shipped_scenes
-
-    tests = [0]
-    test = rule_lang.RuleProduction._test
-
-    def counting(self, *args):
-        tests[0] += 1
-        return test(self, *args)
-
-    monkeypatch.setattr(rule_lang.RuleProduction, "_test", counting)
+    tests = count_predicate_tests(monkeypatch)
     work = {}
     for n in (300, 1200):
-        data = json.loads(shipped_scenes()["test_kitchen"].read_text())
-        counters = [r["id"] for r in data["receptacles"] if r["type"] == "CounterTop"]
-        data["objects"] += [{"id": f"Apple_{0x10000000 + i:08x}", "type": "Apple",
-                             "in": counters[i % len(counters)]} for i in range(n)]
-        (tmp_path / f"k{n}.json").write_text(json.dumps(data))
-        memory = ProceduralMemory.load(ruleset_path("handwritten"))
-        memory.path = None
+        kitchen = apple_kitchen(tmp_path, n)
         tests[0] = 0
-        r = run_episode(KitchenSim(), str(tmp_path / f"k{n}.json"), "clear the countertops",
-                        memory, max_steps=60, learn_utilities=False)
+        r = handwritten_episode(kitchen, "clear the countertops", 60)
         work[n] = (r.steps, [(s.production, s.action) for s in r.trace], tests[0])
     assert work[1200] == work[300]
     assert work[300][2] < 3000  # 1,170
