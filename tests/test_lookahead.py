@@ -16,13 +16,21 @@ from cogagent.backends.replay import ReplayBackend
 
 from cogagent.engine.agent import Agent, DecisionRequest
 from cogagent.engine.tasks import TaskStack
+from cogagent.evaluation.api import EvalRequest, evaluate
 from cogagent.learn.bootstrap import Bootstrap, BootstrapError, Settings
 from cogagent.learn.curriculum import fill_family, load_curriculum, load_descriptions
 from cogagent.learn.ending import goal_candidates, goal_question, goal_rule
-from cogagent.learn.lookahead import LookAhead
+from cogagent.learn.lookahead import (
+    LookAhead,
+    progressed,
+    puts_away,
+    task_words,
+    violations,
+)
 from cogagent.learn.rulegen import curriculum_family
 from cogagent.productions.base import DONE, MOTOR_PREFIX, SUBTASK_PREFIX
 from cogagent.productions.memory import ProceduralMemory, ruleset_path
+from cogagent.productions.rule_lang import compile_rules
 from cogagent.sim.kitchen import KitchenSim
 from cogagent.sim.scene_file import load_scene_file
 
@@ -138,6 +146,96 @@ def test_finding_the_knife_or_the_apple_first_is_alike_while_neither_has_been_se
                                f"{SUBTASK_PREFIX}find a/an apple"}
 
 
+CLEAR = "clear the countertops"
+CLEAR_GOAL = ("IF NOT (is_a(<c>, CounterTop) AND NOT explored(<c>))\n"
+              "AND NOT (is_a(<c>, CounterTop) AND located_in(<o>, <c>) AND pickupable(<o>))")
+
+
+def test_clearing_out_of_reach_answers_with_what_undoes_a_violation(kitchen):
+    """Clearing's goal says what must not be; beyond the bound, a shortest sequence that
+    leaves less of it violated is the answer: explore the countertop, then put the knife
+    it shows away in/on a receptacle of a type the task does not name."""
+    mem = memory([EXPLORE, FIND], steps=(EXPLORE, FIND))
+    for p in ProceduralMemory.load(ruleset_path("handwritten")):
+        if p.family == "pick and place a/an <object> in/on a/an <receptacle>":
+            mem.add(p)
+    goal = goal_rule(CLEAR_GOAL, CLEAR, "clear_goal")
+    la = LookAhead(kitchen, {CLEAR: goal}.get,
+                   [EXPLORE, FIND, "pick and place a/an <object> in/on a/an <receptacle>",
+                    SLICE, CLEAR], max_depth=1)
+    req = request(kitchen, mem, CLEAR)
+    start = violations(goal, CLEAR, req.situation.env, req.agent.world)
+    assert start == {(0, frozenset({("c", COUNTER)}))}  # the one countertop, unexplored
+    option, why, acceptable = la.choose(req)
+    assert option == f"{SUBTASK_PREFIX}explore a/an {COUNTER}" and "out of reach" in why
+    # exploring a cabinet is told apart (its type is not the one clearing needs)
+    assert not any(CABINET in o or DRAWER in o for o in acceptable), acceptable
+    kitchen.step(f"move to {COUNTER}")
+    req = request(kitchen, mem, CLEAR)
+    k = req.situation.env
+    assert puts_away("pick and place a/an knife in/on a/an cabinet",
+                     "pick and place a/an <object> in/on a/an <receptacle>", k, {"countertop"})
+    assert not puts_away("pick and place a/an fork in/on a/an cabinet",  # not on it
+                         "pick and place a/an <object> in/on a/an <receptacle>", k,
+                         {"countertop"})
+    assert not puts_away("pick and place a/an knife in/on a/an countertop",
+                         "pick and place a/an <object> in/on a/an <receptacle>", k,
+                         {"countertop"})
+    option, why, acceptable = la.choose(req)
+    assert option.startswith(f"{SUBTASK_PREFIX}pick and place a/an knife in/on a/an "), why
+    assert "holds" in why  # the last violation undone: the goal itself, one option away
+    assert f"{MOTOR_PREFIX}pick up Knife_0000001a" not in acceptable  # held is not put away
+
+
+def test_an_option_that_fails_does_not_hide_others_the_robot_tells_apart_from_it(kitchen):
+    """Put-aways into a cabinet or a drawer are alike to the robot, and are tried one of
+    the kind; where the first fails (these pick and place rules cannot put into a
+    cabinet, nor go to a thing out of reach), the next is tried: moving to the
+    countertop and putting the knife in the drawer is found."""
+    place = "pick and place a/an <object> in/on a/an <receptacle>"
+    mem = memory([EXPLORE, FIND], steps=(EXPLORE, FIND))
+    for p in ProceduralMemory.load(ruleset_path("handwritten")):
+        if p.family == place and p.name != "place_move_to_object":
+            if p.name == "place_put":
+                (p,) = compile_rules(p.source_text().replace(
+                    "AND is_open(<r>)", "AND is_open(<r>)\nAND NOT is_a(<r>, Cabinet)"))
+            mem.add(p)
+    goal = goal_rule(CLEAR_GOAL, CLEAR, "clear_goal")
+    la = LookAhead(kitchen, {CLEAR: goal}.get, [EXPLORE, FIND, place, SLICE, CLEAR],
+                   max_depth=2)
+    agent = Agent(mem, learn_utilities=False)
+    agent.env_knowledge.update(kitchen.observe())
+    for step in (f"move to {COUNTER}", f"move to {DRAWER}"):  # the knife seen, left
+        agent.env_knowledge.update(kitchen.step(step).observation)
+    agent.stack = TaskStack()
+    agent.stack.push(CLEAR, agent.state())
+    req = DecisionRequest(agent.situation(), agent.options(kitchen), [], "no_rule", agent)
+    option, why, _acceptable = la.choose(req)
+    assert option == f"{MOTOR_PREFIX}move to {COUNTER}", why
+    assert "in/on a/an drawer" in why and "holds" in why
+
+
+def test_progress_is_a_violation_undone_and_none_of_known_things_added():
+    before = {(1, frozenset({("c", "C_1"), ("o", "A_1")})), (0, frozenset({("c", "C_2")}))}
+    explored = {(1, frozenset({("c", "C_1"), ("o", "A_1")})),
+                (1, frozenset({("c", "C_2"), ("o", "B_1")}))}  # B_1 first seen there
+    assert progressed(before, explored, {"C_1", "C_2", "A_1"})
+    back = {(0, frozenset({("c", "C_2")})), (1, frozenset({("c", "C_1"), ("o", "K_1")}))}
+    assert not progressed(before, back, {"C_1", "C_2", "A_1", "K_1"})  # K_1 put back on
+    assert not progressed(before, before, {"C_1", "C_2", "A_1"})
+
+
+def test_a_task_may_name_the_very_thing_its_typed_slot_takes(kitchen):
+    """A put-away rule names the thing it puts away by id (`pick and place a/an
+    Knife_1 ...`): that is the thing, not a type word `knife1`."""
+    kitchen.step(f"move to {COUNTER}")  # the knife lies there
+    k = request(kitchen, memory([]), FIND).situation.env
+    family = "pick and place a/an <object> in/on a/an <receptacle>"
+    task = "pick and place a/an Knife_0000001a in/on a/an drawer"
+    assert task_words(task, family, k) == ({"Knife_0000001a"}, {"drawer"})
+    assert task_words(task, family) == (set(), {"knife0000001a", "drawer"})  # unknown
+
+
 def test_no_goal_rule_no_answer(kitchen):
     mem = memory([EXPLORE])
     assert decider(kitchen, mem).choose(request(kitchen, mem, "find a/an fork")) is None
@@ -230,10 +328,23 @@ def test_a_bootstrap_learns_explore_and_find_with_no_step_from_the_model(tmp_pat
 
 
 @pytest.mark.slow
-def test_a_bootstrap_learns_pick_and_place_and_slicing_too(tmp_path):
-    families = load_curriculum()[:4]
+def test_a_bootstrap_learns_every_family_and_its_rules_clear_the_testing_kitchen(tmp_path):
+    families = load_curriculum()
     summary, _backend = bootstrap(tmp_path, families, 6)
-    assert all(summary["families"][f] == {"result": "learned"} for f in families[:3])
+    assert all(summary["families"][f] == {"result": "learned"} for f in families[:4])
     state = json.loads((tmp_path / "state.json").read_text())
     slices = [e for e in state["episodes"] if e["family"] == families[3]]
     assert all(e["success"] for e in slices)
+    clears = [e for e in state["episodes"] if e["family"] == CLEAR]
+    assert sum(e["success"] for e in clears) >= 4  # its goal is beyond the search's bound
+    # clearing's rules say what their own things are like (Inducer.own_first)
+    (explore,) = [p for p in ProceduralMemory.load(tmp_path)
+                  if p.family == CLEAR and p.rule.action.startswith(SUBTASK_PREFIX + "explore")]
+    assert {"is_a(<a1>, CounterTop)", "NOT explored(<a1>)"} <= {
+        line.split(" ", 1)[1] for line in explore.source_text().splitlines()
+        if line.startswith(("IF ", "AND "))}
+    results = evaluate(EvalRequest(out=tmp_path / "eval", rules=str(tmp_path)),
+                       progress=lambda *a: None)["results"]
+    got = {r["task"]: (r["success"], r["trials"]) for r in results}
+    assert got["find a/an <object>"] == (15, 15), got
+    assert got[CLEAR][0] >= 9, got  # of 15 objects on its countertops (10 measured, 0 before)

@@ -217,3 +217,27 @@ def test_generated_grammar_rejects_unknown_predicates():
         g.parse('RULE x\nFAMILY "find a/an <object>"\nTHEN attend to subtask: conquer a/an x\n')
     gbnf = rule_grammar("find a/an <object>", ["find a/an <object>"], form="gbnf")
     assert '"holding(" ent ")"' in gbnf and "flies" not in gbnf
+
+
+def test_violations_are_the_bindings_that_make_a_not_false():
+    """A goal of what must not be is measured by what violates it (learn.lookahead):
+    each countertop not yet explored, each thing to pick up on one; a rule with a
+    positive condition has no such measure."""
+    (goal,) = compile_rules(
+        'RULE clear_goal\nFAMILY "clear the countertops"\n'
+        "IF NOT (is_a(<c>, CounterTop) AND NOT explored(<c>))\n"
+        "AND NOT (is_a(<c>, CounterTop) AND located_in(<o>, <c>) AND pickupable(<o>))\n"
+        "THEN special action: 'done'\n")
+    sit, env = situation("clear the countertops")
+    counters = ids(env, "CounterTop")
+    assert goal.violations(sit) == {(0, frozenset({("c", c)})) for c in counters}
+    assert not goal.holds(sit)
+    sit, env = situation("clear the countertops", [f"move to {counters[0]}"])
+    seen = {o for o in sit.env.objects if sit.env.objects[o].location == counters[0]
+            and sit.env.objects[o].pickupable}
+    assert seen  # what the first countertop shows on it
+    assert goal.violations(sit) == (
+        {(0, frozenset({("c", c)})) for c in counters[1:]}
+        | {(1, frozenset({("c", counters[0]), ("o", o)})) for o in seen})
+    (find_done,) = compile_rules(FIND_DONE)
+    assert find_done.violations(sit) is None

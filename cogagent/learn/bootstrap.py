@@ -245,7 +245,8 @@ class Bootstrap:
             self.out / "world_knowledge.json",
             oracle=llm_oracle(self.call, lambda: self._task) if self.call else None)
         self.history = DecisionHistory(self.out / "decisions.jsonl")
-        self.inducer = (Inducer(self.memory, settings.curriculum, self.out / "induced.json")
+        self.inducer = (Inducer(self.memory, settings.curriculum, self.out / "induced.json",
+                                own_first=settings.decider == "lookahead")
                         if settings.rule_writer == "induce" else None)
         self.end_conditions: dict[str, str] = dict(self.state.get("end_conditions", {}))
         self.goals = (GoalLearner(self.call, self.memory, self.world, settings.descriptions,

@@ -19,11 +19,14 @@ UNARY_STATE = {"R": ("at", "explored", "fully_explored", "is_open", "is_empty", 
                      "toggled_on", "is_open")}
 UNARY_STATIC = {"R": ("openable",),
                 "O": ("pickupable", "sliceable", "toggleable", "openable")}
-EXIST_PROPS = ("at", "in_gripper_or_view", "visible", "sliced", "holding", "location_known")
+EXIST_PROPS = (("at",), ("visible", "is_open"), ("in_gripper_or_view",), ("visible",),
+               ("sliced",), ("holding",), ("location_known",))
 """What may hold of some thing of a type (`is_a(<q>, T) AND p(<q>)`, negated too). `at`
 first: where the robot stands at a receptacle of the task's type it puts, not moves on
 (with `visible` first the look-ahead's pick and place rules waited for no receptacle of
-the target's type in view, and a closed fridge in view stopped them in TextWorld)."""
+the target's type in view, and a closed fridge in view stopped them in TextWorld); then
+an open one in reach, where the robot puts from where it stands (beside an open cabinet)
+and a closed one in view is still to be explored."""
 
 
 @dataclass(frozen=True)
@@ -60,12 +63,19 @@ def _ok_const(t: str) -> bool:
 
 
 def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str, str],
-                       vocab: Iterable[str]) -> list[Feature]:
+                       vocab: Iterable[str], tools: Iterable[str] = ()) -> list[Feature]:
     """Every candidate condition about a decision's things, both polarities (the caller
     keeps those true in the state). `anchors`: variable -> id of the task's and the
-    option's things; `words`: slots whose value is a type word (`<object>` = apple)."""
+    option's things; `words`: slots whose value is a type word (`<object>` = apple);
+    `tools`: the types the family needs beside its slots' (clearing's countertops,
+    slicing's knife), ranked as a slot's type is, not as any type of the kitchen's."""
     env = sit.env
     fs: list[Feature] = []
+    needed = {normalize_type(t) for t in tools}
+    types = sorted({t for t in vocab if _ok_const(t)})
+
+    def rank_of(t: str, other: int) -> int:
+        return 1 if normalize_type(t) in needed else other
 
     def add(rank: int, *conds: str) -> None:
         fs.append(Feature(tuple(conds), rank))
@@ -83,7 +93,7 @@ def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str,
             add(1, f"NOT is_a(<{v}>, <{s}>)")
         t = env.type_of(ident)
         if t and _ok_const(t):
-            add(6, f"is_a(<{v}>, {t})")
+            add(rank_of(t, 6), f"is_a(<{v}>, {t})")
         if k == "O":
             loc = env.objects[ident].location
             if loc and loc != GRIPPER and env.type_of(loc):
@@ -98,15 +108,14 @@ def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str,
                     add(2, where, f"NOT is_a(<{v}_in>, <{s}>)")
                 lt = env.type_of(loc)
                 if lt and _ok_const(lt):
-                    add(6, where, f"is_a(<{v}_in>, {lt})")
-                    add(6, where, f"NOT is_a(<{v}_in>, {lt})")
+                    add(rank_of(lt, 6), where, f"is_a(<{v}_in>, {lt})")
+                    add(rank_of(lt, 6), where, f"NOT is_a(<{v}_in>, {lt})")
             for v2, _id2 in anchors.items():
                 if v2 != v:
                     add(2, f"located_in(<{v}>, <{v2}>)")
                     add(2, f"NOT located_in(<{v}>, <{v2}>)")
     add(3, "gripper_empty()")
     add(3, "NOT gripper_empty()")
-    types = sorted({t for t in vocab if _ok_const(t)})
 
     def typed(binder: str, v: str) -> None:
         """Of which type the thing `binder` finds is, or is not (the held thing, the
@@ -115,8 +124,8 @@ def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str,
             add(3, binder, f"is_a(<{v}>, <{s}>)")
             add(3, binder, f"NOT is_a(<{v}>, <{s}>)")
         for t in types:
-            add(5, binder, f"is_a(<{v}>, {t})")
-            add(5, binder, f"NOT is_a(<{v}>, {t})")
+            add(rank_of(t, 5), binder, f"is_a(<{v}>, {t})")
+            add(rank_of(t, 5), binder, f"NOT is_a(<{v}>, {t})")
 
     if env.gripper and env.gripper in env.objects:
         typed("holding(<held>)", "held")
@@ -126,14 +135,16 @@ def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str,
             add(3, here, f"{p}(<here>)")
             add(3, here, f"NOT {p}(<here>)")
         typed(here, "here")
-    kinds = [(f"<{s}>", 1) for s in words] + [(t, 5) for t in types]
+    kinds = [(f"<{s}>", 1) for s in words] + [(t, rank_of(t, 5)) for t in types]
     for x, rank in kinds:
         add(rank, f"NOT is_a(<q>, {x})")
         add(rank, f"is_a(<q>, {x})")
-        for p in EXIST_PROPS:
-            add(rank, f"is_a(<q>, {x})", f"{p}(<q>)")
-            add(rank, f"is_a(<q>, {x})", f"NOT {p}(<q>)")
-            add(rank, f"NOT (is_a(<q>, {x}) AND {p}(<q>))")
+        for props in EXIST_PROPS:
+            holds = [f"{p}(<q>)" for p in props]
+            add(rank, f"is_a(<q>, {x})", *holds)
+            if len(props) == 1:
+                add(rank, f"is_a(<q>, {x})", f"NOT {props[0]}(<q>)")
+            add(rank, f"NOT (is_a(<q>, {x}) AND {' AND '.join(holds)})")
         for y, _r in kinds:
             if y != x:
                 add(rank, f"is_a(<q>, {x})", "located_in(<q>, <u>)", f"is_a(<u>, {y})")

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from itertools import combinations
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,7 @@ from ..productions.base import (
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import Rule, RuleError, RuleProduction, compile_rules
 from ..sim.actions import same_motor_action
+from ..sim.families import task_family
 from ..sim.types import GRIPPER
 from ..userfile import UserFileError, read_json
 from .curriculum import named_by_id
@@ -71,6 +73,17 @@ from .shapes import (
 
 MAX_CONDITIONS = 8
 """Conditions a rule may gain beyond the binders of its action's things."""
+OWN_RANK = 2
+OWN_PAIRS = 2
+"""With Inducer.own_first, up to this many conditions about the decision's own things
+(its action's variables) of rank OWN_RANK or lower (facts.Feature.rank: their state,
+their types and the task's and the family's tools', where they lie) are tried, every
+choice of them, before fit adds conditions one at a time from all candidates: a rule that
+says what its own things are like generalises; a fact about other things that happens to
+separate the decisions so far (`NOT is_a(<q>, Bread)`, or "some countertop is
+unexplored" for "this one is") does not, and the one-at-a-time choice takes it where it
+settles more decisions at once, or stops where only two conditions together settle one
+(explore <a1> where it is a countertop AND unexplored)."""
 
 
 # ------------------------------------------------------------------ the rules
@@ -142,8 +155,14 @@ class Inducer:
     """Builds and keeps the induced rules of a bootstrap, from its decision history."""
 
     def __init__(self, memory: ProceduralMemory, families: list[str],
-                 state_path: str | Path | None = None):
+                 state_path: str | Path | None = None, *, own_first: bool = False):
         self.memory = memory
+        self.own_first = own_first
+        """Prefer conditions about a decision's own things (OWN_PAIRS) and rank the
+        family's tool types as its slots' types: for a look-ahead's decisions, whose
+        acceptable options are those the robot tells apart by what it knows of the
+        option's own things (learn.lookahead.signature). A rules teacher's decisions
+        follow hand-written conditions of any kind; for them induction is as before."""
         self.families = families
         self.state_path = Path(state_path) if state_path is not None else None
         self.rules: dict[str, InducedRule] = {}
@@ -239,7 +258,8 @@ class Inducer:
                 if o is not None and o.location and o.location != GRIPPER:
                     theta[f"{v}_in"] = o.location
             out = {}
-            for f in candidate_features(anchors, sit, words, vocab):
+            tf = task_family(rule.family) if self.own_first else None
+            for f in candidate_features(anchors, sit, words, vocab, tf.tools if tf else ()):
                 if self._holds(rule.family, f, sit, theta):
                     out[f.key] = f
         self._feats[ck] = out
@@ -352,6 +372,26 @@ class Inducer:
             cands = [f for f in cands if not robot_centred(f)]
         by_key = {f.key: f for f in cands}
         chosen = [by_key[k] for k in start if k in by_key]
+        own = [f"<{t.value}>" for t in rule.terms if t.kind in ("var", "tvar")]
+        own_things = [f for f in cands if f not in chosen and f.rank <= OWN_RANK
+                      and any(v in f.key for v in own)]
+        p = self.compose(rule, chosen, binders)
+        if p is not None and (chosen or binders) and not self._wrong(p, rule, decisions):
+            return self._prune(rule, chosen, binders, decisions, p)
+        for size in range(1, OWN_PAIRS + 1 if self.own_first else 1):  # own things first
+            for extra in combinations(own_things, size):
+                q = self.compose(rule, [*chosen, *extra], binders)
+                if q is not None and not self._wrong(q, rule, decisions):
+                    return self._prune(rule, [*chosen, *extra], binders, decisions, q)
+        return self._greedy(rule, cands, chosen, binders, history, decisions)
+
+    def _greedy(self, rule: InducedRule, cands: list[Feature], chosen: list[Feature],
+                binders: list[str], history: dict[str, DecisionRecord],
+                decisions: list[DecisionRecord]) -> tuple[list[str], RuleProduction] | None:
+        """Conditions from `cands` added one at a time (fit), each the one that settles
+        most of the decisions the rule still gets wrong; None when they cannot make it
+        agree with every decision."""
+        chosen = list(chosen)
         for _ in range(MAX_CONDITIONS + 1):
             p = self.compose(rule, chosen, binders)
             if p is None:

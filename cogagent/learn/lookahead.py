@@ -27,6 +27,19 @@ ids, positions and receptacle types left out, since none of them says what a rec
 holds that has not been explored). Exploring any unexplored receptacle is then as good as
 exploring the right one, and the induced find rule is not specialised to the fork's
 cabinet (`is_a(<r>, Drawer)`).
+
+A goal that says only what must not be (clearing: no countertop unexplored, none holding
+a thing that can be picked up) is often beyond the bounds: five put-aways and the
+countertops' exploration deep. Then a shortest sequence that undoes one of its
+violations (violations: the bindings that make a NOT false), adding none among things
+known before, is the answer: a subgoal reached. Such a sequence, and the goal itself,
+must leave the gripper as it found it (a thing held is not put anywhere, and the done
+rule would end the task there). A task about receptacles only (clearing names the
+countertops, no object and no other receptacle) is made of put-aways, which name what
+it does not: `pick and place a/an <object> in/on a/an <receptacle>` is offered filled
+with the types of things lying on its receptacles and the known receptacle types it does
+not name (puts_away), as the family's description says (to a receptacle that is not a
+countertop).
 """
 
 from __future__ import annotations
@@ -69,12 +82,17 @@ class _Node:
     """The first sequence found to it."""
 
 
-def task_words(task: str, family: str) -> tuple[set[str], set[str]]:
+def task_words(task: str, family: str, k: EnvironmentKnowledge | None = None
+               ) -> tuple[set[str], set[str]]:
     """(the ids the task names, the types it names or its family needs: tools, and the
-    types a family without slots names), types as normalize_type writes them."""
+    types a family without slots names), types as normalize_type writes them. A value
+    that is a known thing's id (in `k`) is an id though its slot takes a type word: a
+    rule may put away this very cup (`pick and place a/an Cup_1 in/on a/an cabinet`)."""
     values = task_variables(task, family)
-    ids = {v for s, v in values.items() if slot_of(family, s).by_id}
-    words = {normalize_type(v) for s, v in values.items() if not slot_of(family, s).by_id}
+    known = {i.lower() for i in [*k.receptacles, *k.objects]} if k is not None else set()
+    by_id = {s for s, v in values.items() if slot_of(family, s).by_id or v.lower() in known}
+    ids = {v for s, v in values.items() if s in by_id}
+    words = {normalize_type(v) for s, v in values.items() if s not in by_id}
     tf = task_family(family)
     words |= {normalize_type(t) for t in (tf.tools if tf else ())}
     if not values:
@@ -88,7 +106,7 @@ def candidate_ids(k: EnvironmentKnowledge, task: str, family: str, *,
     family's tools), where those lie, the thing held, what lies on a receptacle the task
     names when it names no object, and (`explore`, where the task names no receptacle)
     the unexplored receptacles."""
-    named, words = task_words(task, family)
+    named, words = task_words(task, family, k)
     lower = {i.lower(): i for i in [*k.receptacles, *k.objects]}
     ids = {lower[n.lower()] for n in named if n.lower() in lower}
     ids |= {i for i, r in k.receptacles.items() if normalize_type(r.type) in words}
@@ -118,15 +136,40 @@ def names_only(subtask: str, family: str, ids: set[str], words: set[str]) -> boo
     return bool(values) and all(v in ids or normalize_type(v) in words for v in values)
 
 
+def puts_away(subtask: str, family: str, k: EnvironmentKnowledge, words: set[str]
+              ) -> bool:
+    """Whether a filled subtask puts a thing lying on a receptacle of the task's types
+    (`words`) in/on a receptacle of a known type the task does not name: what clearing
+    the countertops is made of (`pick and place a/an apple in/on a/an cabinet`), though
+    its task names neither the apple nor the cabinet."""
+    values = task_variables(subtask, family)
+    kinds = {slot_of(family, s).kind for s in values}
+    if len(values) != 2 or kinds != {"object", "receptacle"}:
+        return False
+    lying = {normalize_type(o.type) for o in k.objects.values()
+             if o.location in k.receptacles
+             and normalize_type(k.receptacles[o.location].type) in words}
+    away = {normalize_type(r.type) for r in k.receptacles.values()} - words
+    return all(normalize_type(v) in (away if slot_of(family, s).kind == "receptacle"
+                                     else lying) for s, v in values.items())
+
+
 def signature(option: str, k: EnvironmentKnowledge, words: set[str],
-              named: set[str] = frozenset()) -> tuple:
+              named: set[str] = frozenset(), tools: set[str] = frozenset()) -> tuple:
     """The option as the agent's knowledge tells it apart from others: each thing it
     names as what is known of it (a receptacle: how far it is explored, whether it is
     known to hold a thing of the task's types, whether the robot is at it; an object:
     its type, whether it is in view or held; a type the task names: whether a thing of
     it has been seen, is in view, is held), its id, place and receptacle type left out:
     finding the knife or the apple first is alike while neither has been seen. A thing
-    the task names by id (`named`, lower case) is told apart by its id."""
+    the task names by id (`named`, lower case) is told apart by its id, and a receptacle
+    of a type the family needs (`tools`: clearing's countertops) by that: exploring a
+    countertop is a step of clearing, exploring a cabinet is not. With `tools`, a type
+    word the task does not name is told apart only by what is known of things of that
+    type: an object type by whether one lies on a receptacle of those types and whether
+    more than one is known (putting away the apple or the knife on a countertop is
+    alike), a receptacle type by whether it is one of them (into a cabinet or a drawer
+    is alike: neither is a countertop)."""
     out: list[object] = []
     for t in option.split():
         if t.lower() in named:  # the very thing the task names (explore a/an Cabinet_1)
@@ -135,15 +178,25 @@ def signature(option: str, k: EnvironmentKnowledge, words: set[str],
         r = k.receptacles.get(t)
         o = k.objects.get(t)
         if r is not None:
+            tool = normalize_type(r.type) in tools
             holds_one = any(normalize_type(k.objects[c].type) in words
+                            or (tool and k.objects[c].pickupable)
                             for c in r.contents if c in k.objects)
-            out.append(("R", r.explored, holds_one, k.location == t))
+            out.append(("R", r.explored, holds_one, k.location == t)
+                       + ((tool,) if tools else ()))
         elif o is not None:
             out.append(("O", o.type, o.visible, k.gripper == t))
         elif normalize_type(t) in words:
             of = [x for x in k.objects.values() if normalize_type(x.type) == normalize_type(t)]
             out.append(("T", bool(of), any(x.visible for x in of),
                         any(k.gripper == x.id for x in of)))
+        elif tools and (of := [x for x in k.objects.values()
+                               if normalize_type(x.type) == normalize_type(t)]):
+            out.append(("OT", any(x.location in k.receptacles and normalize_type(
+                k.receptacles[x.location].type) in tools for x in of), len(of) > 1))
+        elif tools and any(normalize_type(r.type) == normalize_type(t)
+                           for r in k.receptacles.values()):
+            out.append(("RT", normalize_type(t) in tools))
         else:
             out.append(t)
     return tuple(out)
@@ -154,6 +207,31 @@ def _revealed(before: EnvironmentKnowledge, after: EnvironmentKnowledge) -> bool
     was = {i for i, r in before.receptacles.items() if r.explored}
     return (any(r.explored and i not in was for i, r in after.receptacles.items())
             or bool(set(after.objects) - set(before.objects)))
+
+
+def family_tools(family: str) -> set[str]:
+    """The receptacle types a family needs beside its slots' (clearing's countertops),
+    as normalize_type writes them."""
+    tf = task_family(family)
+    return {normalize_type(t) for t in (tf.tools if tf else ())} & RECEPTACLE_WORDS
+
+
+def violations(goal: RuleProduction, task: str, k: EnvironmentKnowledge,
+               world: WorldKnowledge) -> set[tuple] | None:
+    """For a goal that says only what must not be (every condition a NOT: `NOT
+    (is_a(<c>, CounterTop) AND NOT explored(<c>))`), the bindings that make one of its
+    conditions false (RuleProduction.violations); None for any other goal. The goal
+    holds where there are none."""
+    return goal.violations(Situation(task, k, world))
+
+
+def progressed(before: set[tuple], after: set[tuple], known: set[str]) -> bool:
+    """Whether `after` violates the goal less than `before` (violations): a binding that
+    violated it no longer does, and no binding of things known before (`known`: their
+    ids) violates it anew. A binding of a thing first seen after (what a countertop's
+    exploration shows on it) is what the robot learned, not what it undid."""
+    return bool(before - after) and all(
+        any(x not in known for _n, x in v[1]) for v in after - before)
 
 
 def has_rules(memory: ProceduralMemory, family: str) -> bool:
@@ -204,18 +282,46 @@ class LookAhead:
         level = [root]
         budget = self.max_nodes
         tried: list[tuple[str, _Node]] = []
+        before = violations(goal, sit.task, root.knowledge, agent.world)
+        known = {*root.knowledge.receptacles, *root.knowledge.objects}
+        held = root.knowledge.gripper
+        named, words = task_words(sit.task, family, sit.env)
+        named, tools = {n.lower() for n in named}, family_tools(family)
+        pruned = before is not None
+        """Of the options at a node that the robot cannot tell apart (signature; `kinds`)
+        one is tried: the first whose simulation succeeds (one that fails, a put-away
+        its rules cannot finish from here, does not hide the others). Below the first
+        option this keeps the search small: which of them a later step uses is not the
+        robot's to know. The first options are all tried, except under a goal of what
+        must not be (`before`; `pruned`), which is met, or nearer, only by a sequence
+        that lets go of what it takes: a thing held is not yet put anywhere (picking up
+        the last thing on a countertop is not clearing it; the kitchen says so). There
+        a kind is done with once one of it undoes a violation with the gripper as it
+        was: every put-away of every thing on the countertops into every receptacle
+        type would each run a subtask, and the acceptable options are widened by
+        signature all the same (_acceptable)."""
         for _depth in range(self.max_depth):
             nxt: dict[tuple, _Node] = {}
             for node in level:
+                first = node is root and pruned
+                kinds: set[tuple] = set()
                 for option in self._options(node, sit.task, family, offered, agent,
                                             set(request.blacklisted) if node is root
                                             else set(), closing):
                     if budget <= 0:
                         break
+                    sig = signature(option, node.knowledge, words, named, tools)
+                    if (first or node is not root) and sig in kinds:
+                        continue
                     budget -= 1
-                    child = self._simulate(node, option, agent.memory, agent.world)
+                    child = self._simulate(node, option, agent.memory, agent.world,
+                                           settle=before is not None)
                     if child is None:
                         continue
+                    if not first or (child.knowledge.gripper == held and progressed(
+                            before, violations(goal, sit.task, child.knowledge,
+                                               agent.world), known)):
+                        kinds.add(sig)
                     key = child.knowledge.state_key()
                     if node is root:
                         tried.append((option, child))
@@ -227,16 +333,29 @@ class LookAhead:
                     else:
                         child.firsts, child.path = list(firsts), [*node.path, option]
                         nxt[key] = child
-            goals = [n for n in nxt.values()
-                     if holds(goal, sit.task, n.knowledge, agent.world)]
+            ended = {key for key, n in nxt.items()
+                     if holds(goal, sit.task, n.knowledge, agent.world)}
+            goals = [n for key, n in nxt.items() if key in ended
+                     and (before is None or n.knowledge.gripper == held)]
             if goals:
                 best = list(dict.fromkeys(f for n in goals for f in n.firsts))
                 plan = goals[0].path
                 why = (f"look-ahead: after {' ; '.join(plan)} the goal of {sit.task!r} "
                        f"holds ({len(plan)} option{'s' * (len(plan) > 1)})")
                 return plan[0], why, self._acceptable(best, request, family)
+            if before:  # out of reach: a shortest sequence that undoes a violation
+                ahead = [n for n in nxt.values() if n.knowledge.gripper == held
+                         and progressed(before, violations(goal, sit.task, n.knowledge,
+                                                           agent.world), known)]
+                if ahead:
+                    best = list(dict.fromkeys(f for n in ahead for f in n.firsts))
+                    plan = ahead[0].path
+                    why = (f"look-ahead: the goal of {sit.task!r} is out of reach; after "
+                           f"{' ; '.join(plan)} less of the world violates it")
+                    return plan[0], why, self._acceptable(best, request, family)
             seen.update(nxt)
-            level = list(nxt.values())
+            level = [n for key, n in nxt.items() if key not in ended]  # the done rule ends
+            # the task where its goal holds: nothing follows (a thing still held)
             if not level or budget <= 0:
                 break
         reveal = [o for o, n in tried if _revealed(root.knowledge, n.knowledge)]
@@ -275,13 +394,11 @@ class LookAhead:
     def _options(self, node: _Node, task: str, family: str, offered: list[str],
                  agent: Agent, blocked: set[str], closing: bool) -> list[str]:
         """The candidates at a node, subtasks first (a rule that attends to a learned
-        subtask serves every state the subtask's rules do). Below the first option, of
-        options the robot cannot tell apart (signature) only the first is tried: which of
-        them a later step uses is not the robot's to know, and the search stays small.
-        Closing is tried only where the goal says whether something is open (`closing`):
-        it only hides what a receptacle holds."""
+        subtask serves every state the subtask's rules do); choose tries one of each kind
+        the robot tells apart. Closing is offered only where the goal says whether
+        something is open (`closing`): it only hides what a receptacle holds."""
         k = node.knowledge
-        _named, words = task_words(task, family)
+        _named, words = task_words(task, family, k)
         sit = Situation(task, k, agent.world)
         subtasks = []
         fam_of: dict[str, str] = {}
@@ -296,32 +413,31 @@ class LookAhead:
         served = any(names_only(s, fam_of[s], ids - unexplored, words) for s in subtasks)
         if served:  # a learned subtask looks for the task's things
             ids = candidate_ids(k, task, family, explore=False)
-        out = [SUBTASK_PREFIX + s for s in subtasks if names_only(s, fam_of[s], ids, words)]
+        clearing = not task_variables(task, family) and bool(words) \
+            and not words - RECEPTACLE_WORDS  # a task about receptacles only
+        out = [SUBTASK_PREFIX + s for s in subtasks if names_only(s, fam_of[s], ids, words)
+               or (clearing and puts_away(s, fam_of[s], k, words))]
         out += [MOTOR_PREFIX + a for a in node.env.legal_actions()
                 if about(a, ids, set()) and (closing or not a.startswith("close "))]
-        out = [o for o in out if o not in blocked]
-        if node.path:  # below the first option: one of each kind the robot tells apart
-            named = {n.lower() for n in task_words(task, family)[0]}
-            kinds: set[tuple] = set()
-            kept = []
-            for o in out:
-                sig = signature(o, k, words, named)
-                if sig not in kinds:
-                    kinds.add(sig)
-                    kept.append(o)
-            out = kept
-        return out
+        return [o for o in out if o not in blocked]
 
     def _simulate(self, node: _Node, option: str, memory: ProceduralMemory,
-                  world: WorldKnowledge) -> _Node | None:
+                  world: WorldKnowledge, settle: bool = False) -> _Node | None:
         """The state after `option` on copies of the node's kitchen and knowledge; None
-        where the action fails or the subtask does not end `done`."""
+        where the action fails or the subtask does not end `done`. `settle`: a subtask
+        whose goal holds already changes nothing (the supervisor ends it at once; its
+        rules alone may take a step first: exploring an explored countertop moves to
+        it). Used for goals of what must not be, where such a step looks like progress."""
         self.simulated += 1
         env, k = self._copy_env(node.env), deepcopy(node.knowledge)
         if option.startswith(SUBTASK_PREFIX):
+            task = option[len(SUBTASK_PREFIX):]
+            goal = self.goal_of(curriculum_family(task, self.families))
+            if settle and goal is not None and holds(goal, task, k, world):
+                return _Node(env, k)  # done at once, as the supervisor ends it
             sub = Agent(memory, world, source=None, learn_utilities=False)
             sub.env_knowledge = k
-            result = sub.run(env, option[len(SUBTASK_PREFIX):], max_steps=self.subtask_steps)
+            result = sub.run(env, task, max_steps=self.subtask_steps)
             if result.ended_by != "done":
                 return None
         else:
@@ -336,11 +452,13 @@ class LookAhead:
         """`best` and every option on offer the agent cannot tell apart from one of them
         (the same signature in its knowledge), in the order offered."""
         k = request.situation.env
-        named, words = task_words(request.situation.task, family)
+        named, words = task_words(request.situation.task, family, k)
         named = {n.lower() for n in named}
+        tools = family_tools(family)
         offered = list(dict.fromkeys([*best, *self._offered(request)]))
-        sigs = {signature(b, k, words, named) for b in best}
-        return [o for o in offered if o in best or signature(o, k, words, named) in sigs]
+        sigs = {signature(b, k, words, named, tools) for b in best}
+        return [o for o in offered
+                if o in best or signature(o, k, words, named, tools) in sigs]
 
     def _offered(self, request: DecisionRequest) -> list[str]:
         """Every option of the decision, subtasks filled as the model is offered them."""

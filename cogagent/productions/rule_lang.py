@@ -627,6 +627,25 @@ class RuleProduction(Production):
     def holds(self, situation: Situation) -> bool:
         return self._match(situation, False)[0]
 
+    def violations(self, situation: Situation) -> set[tuple] | None:
+        """For a rule whose every condition is a NOT (a goal of what must not be), the
+        bindings that make one of them false, as (the condition's index, its bindings
+        less the task's); None for any other rule. A look-ahead measures progress by
+        them (learn.lookahead): the conditions hold where there are none."""
+        conds = self.rule.conditions
+        if not conds or not all(c.negated for c in conds):
+            return None
+        start_vars = self.match_task(situation.task)
+        if start_vars is None:
+            return None
+        ids = _id_index(situation)
+        start = {n: ids.get(v.lower(), v) for n, v in start_vars.items()}
+        out: set[tuple] = set()
+        for i, c in enumerate(conds):
+            for b in self._holds(situation, c.group or self._positive[id(c)], dict(start)):
+                out.add((i, frozenset((n, v) for n, v in b.items() if n not in start)))
+        return out
+
     def _match(self, situation: Situation, reason: bool) -> tuple[bool, str]:
         self.unknown_statements = []
         matches = situation.__dict__.setdefault("_task_match", {})
