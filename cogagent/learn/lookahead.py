@@ -338,21 +338,18 @@ class LookAhead:
             goals = [n for key, n in nxt.items() if key in ended
                      and (before is None or n.knowledge.gripper == held)]
             if goals:
-                best = list(dict.fromkeys(f for n in goals for f in n.firsts))
                 plan = goals[0].path
-                why = (f"look-ahead: after {' ; '.join(plan)} the goal of {sit.task!r} "
-                       f"holds ({len(plan)} option{'s' * (len(plan) > 1)})")
-                return plan[0], why, self._acceptable(best, request, family)
+                return self._answer(goals, f"look-ahead: after {' ; '.join(plan)} the goal "
+                                    f"of {sit.task!r} holds ({len(plan)} option"
+                                    f"{'s' * (len(plan) > 1)})", request, family)
             if before:  # out of reach: a shortest sequence that undoes a violation
                 ahead = [n for n in nxt.values() if n.knowledge.gripper == held
                          and progressed(before, violations(goal, sit.task, n.knowledge,
                                                            agent.world), known)]
                 if ahead:
-                    best = list(dict.fromkeys(f for n in ahead for f in n.firsts))
-                    plan = ahead[0].path
-                    why = (f"look-ahead: the goal of {sit.task!r} is out of reach; after "
-                           f"{' ; '.join(plan)} less of the world violates it")
-                    return plan[0], why, self._acceptable(best, request, family)
+                    return self._answer(ahead, f"look-ahead: the goal of {sit.task!r} is out "
+                                        f"of reach; after {' ; '.join(ahead[0].path)} less "
+                                        "of the world violates it", request, family)
             seen.update(nxt)
             level = [n for key, n in nxt.items() if key not in ended]  # the done rule ends
             # the task where its goal holds: nothing follows (a thing still held)
@@ -364,6 +361,13 @@ class LookAhead:
         why = (f"look-ahead: no sequence of {self.max_depth} options reaches the goal of "
                f"{sit.task!r}; {reveal[0]} shows what the robot has not seen")
         return reveal[0], why, self._acceptable(reveal, request, family)
+
+    def _answer(self, reached: list[_Node], why: str, request: DecisionRequest,
+                family: str) -> tuple[str, str, list[str]]:
+        """The first option of the first of the shortest sequences that reach `reached`,
+        and the first options of them all as acceptable (_acceptable)."""
+        best = list(dict.fromkeys(f for n in reached for f in n.firsts))
+        return reached[0].path[0], why, self._acceptable(best, request, family)
 
     def _before(self, family: str) -> list[str]:
         """The families taught before `family`: the skills its steps may use (a family
