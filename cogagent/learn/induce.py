@@ -372,17 +372,16 @@ class Inducer:
             cands = [f for f in cands if not robot_centred(f)]
         by_key = {f.key: f for f in cands}
         chosen = [by_key[k] for k in start if k in by_key]
-        own = [f"<{t.value}>" for t in rule.terms if t.kind in ("var", "tvar")]
-        own_things = [f for f in cands if f not in chosen and f.rank <= OWN_RANK
-                      and any(v in f.key for v in own)]
-        p = self.compose(rule, chosen, binders)
-        if p is not None and (chosen or binders) and not self._wrong(p, rule, decisions):
-            return self._prune(rule, chosen, binders, decisions, p)
-        for size in range(1, OWN_PAIRS + 1 if self.own_first else 1):  # own things first
-            for extra in combinations(own_things, size):
-                q = self.compose(rule, [*chosen, *extra], binders)
-                if q is not None and not self._wrong(q, rule, decisions):
-                    return self._prune(rule, [*chosen, *extra], binders, decisions, q)
+        if self.own_first:  # every choice of a few conditions about its own things first
+            own = [f"<{t.value}>" for t in rule.terms if t.kind in ("var", "tvar")]
+            own_things = [f for f in cands if f not in chosen and f.rank <= OWN_RANK
+                          and any(v in f.key for v in own)]
+            for size in range(OWN_PAIRS + 1):
+                for extra in combinations(own_things, size):
+                    q = self.compose(rule, [*chosen, *extra], binders)
+                    if q is not None and (chosen or binders or extra) \
+                            and not self._wrong(q, rule, decisions):
+                        return self._prune(rule, [*chosen, *extra], binders, decisions, q)
         return self._greedy(rule, cands, chosen, binders, history, decisions)
 
     def _greedy(self, rule: InducedRule, cands: list[Feature], chosen: list[Feature],

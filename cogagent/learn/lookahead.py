@@ -304,23 +304,26 @@ class LookAhead:
             nxt: dict[tuple, _Node] = {}
             for node in level:
                 first = node is root and pruned
+                one_of_a_kind = first or node is not root
                 kinds: set[tuple] = set()
                 for option in self._options(node, sit.task, family, offered, agent,
                                             set(request.blacklisted) if node is root
                                             else set(), closing):
                     if budget <= 0:
                         break
-                    sig = signature(option, node.knowledge, words, named, tools)
-                    if (first or node is not root) and sig in kinds:
+                    sig = signature(option, node.knowledge, words, named, tools) \
+                        if one_of_a_kind else ()
+                    if sig in kinds:
                         continue
                     budget -= 1
                     child = self._simulate(node, option, agent.memory, agent.world,
                                            settle=before is not None)
                     if child is None:
                         continue
-                    if not first or (child.knowledge.gripper == held and progressed(
-                            before, violations(goal, sit.task, child.knowledge,
-                                               agent.world), known)):
+                    if one_of_a_kind and (not first or (
+                            child.knowledge.gripper == held and progressed(
+                                before, violations(goal, sit.task, child.knowledge,
+                                                   agent.world), known))):
                         kinds.add(sig)
                     key = child.knowledge.state_key()
                     if node is root:
