@@ -579,6 +579,54 @@ def test_kept_up_to_date_listing_equals_a_listing_from_scratch(scene: str) -> No
         assert env.legal_actions() == env._compute_legal_actions()
     assert verbs == {"move", "open", "close", "pick", "put", "slice", "toggle"}
 
+
+@pytest.mark.parametrize("scene", ["test_kitchen", "train_kitchen", "home_kitchen", "crowded"])
+def test_kept_observation_equals_an_observation_from_scratch(scene: str) -> None:
+    """observe() keeps each object's view until a step changes it (its own state, what
+    lies in it, where it lies) and remakes the distances a move changes; after every step
+    of random walks through every shipped kitchen (nested objects and twins included)
+    and a crowded one, failed steps, repeated observations, look-ahead copies and
+    listings asked or not included, it equals an observation made from scratch. The
+    knowledge taken in from it (which skips the views it took in last time) is the
+    knowledge taken in from the observations made from scratch."""
+    import random
+
+    from cogagent.knowledge.environment import EnvironmentKnowledge, knowledge_to_dict
+
+    verbs = set()
+    for seed in (1, 2, 3):
+        rng = random.Random(seed)
+        env = KitchenSim()
+        if scene == "crowded":  # no shuffle: the apples stay on the countertops
+            obs = env.reset(_crowded_kitchen())
+        else:
+            obs = env.reset(scene, seed, options={"nesting": True, "twins": 1})
+        kept, fresh = EnvironmentKnowledge(), EnvironmentKnowledge()
+        for _ in range(300):
+            assert obs == env._compute_observation()
+            kept.update(obs)
+            fresh._applied, fresh._shown = {}, None  # as if new: all hidden, every view taken in
+            fresh.update(env._compute_observation())
+            assert knowledge_to_dict(kept) == knowledge_to_dict(fresh)
+            assert {o.id for o in kept.objects.values() if o.visible} == {
+                v.id for v in obs.objects}
+            if rng.random() < 0.2:
+                assert env.observe() == obs
+            if rng.random() < 0.05:
+                env, kept = copy.deepcopy(env), copy.deepcopy(kept)
+            legal = env.legal_actions() if rng.random() < 0.5 else env._compute_legal_actions()
+            if rng.random() < 0.1:  # one that fails: the state stays, the observation too
+                action = rng.choice(_all_candidates(env))
+            else:  # moves are most of the legal actions: take the others more often
+                others = [a for a in legal if not a.startswith("move to ")]
+                action = rng.choice(others if others and rng.random() < 0.6 else legal)
+            res = env.step(action)
+            obs = res.observation
+            if res.success:
+                verbs.add(action.split()[0])
+        assert obs == env._compute_observation()
+    assert verbs == {"move", "open", "close", "pick", "put", "slice", "toggle"}
+
 # ------------------------------------------------------------------ seeded shuffle
 def _placement(scene: str, seed: int | None, **kw: int) -> dict[str, str]:
     env = KitchenSim()

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..sim.types import GRIPPER, Observation, Position, distance
+from ..sim.types import GRIPPER, ObjectView, Observation, Position, distance
 
 UNEXPLORED, EXPLORED, FULLY_EXPLORED = 0, 1, 2
 _LEVEL_TEXT = {UNEXPLORED: "has not been explored", EXPLORED: "has been explored",
@@ -54,8 +54,23 @@ class EnvironmentKnowledge:
         self.location: str | None = None
         self.position: Position = (0.0, 0.0, 0.0)
         self.gripper: str | None = None
+        self._applied: dict[str, ObjectView] = {}
+        """Per object, the view it was last updated from, while its knowledge (place and
+        attributes) still says what that view said."""
+        self._shown: set[str] | None = None
+        """The objects the last update saw; None before the first (or after
+        knowledge_from_dict): any object's `visible` may then be stale."""
 
     def update(self, obs: Observation) -> None:
+        """Take in an observation. A view that is the very object an object's knowledge
+        was last updated from (the kitchen keeps each object's view until a step changes
+        it) is skipped: what it set is still there, so with ~5,000 things in view a step
+        costs what it changed, not a pass over every view's attributes."""
+        shown = {v.id for v in obs.objects}
+        hidden = self.objects.keys() if self._shown is None else self._shown - shown
+        for oid in hidden:
+            if (o := self.objects.get(oid)) is not None:
+                o.visible = False
         self.location = obs.location
         self.position = obs.position
         self.gripper = obs.gripper
@@ -71,9 +86,10 @@ class EnvironmentKnowledge:
                 k.contents = set(r.contents)
                 level = FULLY_EXPLORED if obs.location == r.id else EXPLORED
                 k.explored = max(k.explored, level)
-        for o in self.objects.values():
-            o.visible = False
+        applied = self._applied
         for v in obs.objects:
+            if applied.get(v.id) is v:
+                continue
             k2 = self.objects.get(v.id)
             if k2 is None:
                 k2 = self.objects[v.id] = ObjectKnowledge(v.id, v.type, v.parent)
@@ -81,20 +97,29 @@ class EnvironmentKnowledge:
             for name in ("pickupable", "receptacle", "openable", "is_open", "sliceable",
                          "is_sliced", "toggleable", "is_toggled", "distance"):
                 setattr(k2, name, getattr(v, name))
-            k2.visible = True
+            applied[v.id] = v
             if v.receptacle:
                 self._forget_missing(v.id, {o.id for o in self.objects.values()
                                             if o.location == v.id}, set(v.contents))
+        for oid in shown if self._shown is None else shown - self._shown:
+            self.objects[oid].visible = True
+        self._shown = shown
         if self.gripper is None:
             for o in self.objects.values():
                 if o.location == GRIPPER:
-                    o.location = None
+                    self._forget(o.id)
 
     def _forget_missing(self, holder: str, before: set[str], now: set[str]) -> None:
         for oid in before - now:
             o = self.objects.get(oid)
             if o is not None and o.location == holder:
-                o.location = None
+                self._forget(oid)
+
+    def _forget(self, oid: str) -> None:
+        """The object is somewhere unknown: its place no longer says what its last view
+        did, so that view is taken in again if seen again."""
+        self.objects[oid].location = None
+        self._applied.pop(oid, None)
 
     # --------------------------------------------------------------- queries
     def distance_to(self, ident: str) -> float:

@@ -12,8 +12,10 @@ from __future__ import annotations
 import hashlib
 import random
 from bisect import bisect_left, bisect_right, insort
+from collections.abc import Callable
 from dataclasses import dataclass
-from itertools import chain
+from itertools import chain, compress, count
+from operator import not_
 
 from . import action_checks as checks
 from . import catalog
@@ -100,7 +102,20 @@ class KitchenSim(Environment):
         self._dirty: set[str] = set()
         """Objects whose state or place changed since the last listing."""
         self._recs_dirty = False
-        """The robot moved or a receptacle opened or closed since the last listing."""
+        """The robot moved or a receptacle opened or closed since the last refresh."""
+        self._unlisted: set[str] = set()
+        """Objects that changed, or came into or out of view, since the last listing."""
+        # What observe() is made from, kept up to date the same way: a step changes a few
+        # of the ~5,000 things in view, and building one ObjectView each cost ~20 ms.
+        self._views: dict[str, ObjectView] = {}
+        """Each object's last view, until a step changes the object, what lies in it or
+        what it lies in; exact for every visible object after each observe()."""
+        self._unviewed: set[str] = set()
+        """Objects that changed, or came into or out of view, since the last observe()."""
+        self._viewed_from: Position | None = None
+        """Where the robot stood at the last observe(): the views' distances are from there."""
+        self._contents_of: dict[str, tuple[str, ...]] = {}
+        """_kept_contents: what lies in each holder, while nothing is put in or taken out."""
 
     # ----------------------------------------------------------------- episode
     def reset(
@@ -253,7 +268,73 @@ class KitchenSim(Environment):
         every object for each receptacle in view)."""
         return tuple(sorted(self._children.get(ident, ())))
 
+    def _kept_contents(self, ident: str) -> tuple[str, ...]:
+        """_contents, remembered until something is put into or taken out of `ident`."""
+        got = self._contents_of.get(ident)
+        if got is None:
+            got = self._contents_of[ident] = self._contents(ident)
+        return got
+
     def observe(self) -> Observation:
+        """What the robot perceives now. The object views are kept from one observation
+        to the next and only those a step changed are made anew (a move changes the
+        distance to everything in view, found per receptacle); the same observation as
+        _compute_observation, which makes every view anew."""
+        self._refresh_index()
+        views = self._views
+        if self.position != self._viewed_from:
+            for r, shown in self._shown_recs.items():
+                if shown:
+                    self._forget_if_farther(r, self._distance_to(r))
+            self._viewed_from = self.position
+        else:
+            for oid in self._unviewed & self._vis:
+                v = views.get(oid)
+                if v is not None and v.distance != self._distance_to(oid):
+                    del views[oid]
+        self._unviewed = set()
+        objs = list(map(views.get, self._vis_sorted))
+        if not all(objs):  # a view to make (None); the places found in C (not_(None))
+            for i in compress(count(), map(not_, objs)):
+                oid = self._vis_sorted[i]
+                objs[i] = views[oid] = self._object_view(oid, self._kept_contents)
+        return Observation(location=self.location, position=self.position,
+                           gripper=self.gripper,
+                           receptacles=self._receptacle_views(self._kept_contents),
+                           objects=tuple(objs))
+
+    def _forget_if_farther(self, holder: str, d: float) -> None:
+        """Forget the views of what lies in `holder`, and in them, whose distance is not
+        `d` (that of the receptacle they lie in, from where the robot stands now)."""
+        for oid in self._children.get(holder, ()):
+            v = self._views.get(oid)
+            if v is not None and v.distance != d:
+                del self._views[oid]
+            if oid in self._children:
+                self._forget_if_farther(oid, d)
+
+    def _compute_observation(self) -> Observation:
+        """observe() from scratch: every visible object asked for and viewed anew. The
+        reference the kept observation must equal (tests compare the two after random
+        steps)."""
+        self._rec_seen = {r: self._rec_visible(r) and self._rec_accessible(r)
+                          for r in self._rec_type}  # each receptacle asked once, not per object
+        try:
+            shown = [oid for oid in sorted(self._objs) if self._obj_visible(oid)]
+        finally:
+            self._rec_seen = None
+        return Observation(location=self.location, position=self.position,
+                           gripper=self.gripper,
+                           receptacles=self._receptacle_views(self._contents),
+                           objects=tuple(self._object_view(oid, self._contents)
+                                         for oid in shown))
+
+    def _distance_to(self, ident: str) -> float:
+        """The distance an observation gives for a receptacle or an object."""
+        return round(distance(self.position, self._pos_of(ident)), 2)
+
+    def _receptacle_views(self, contents: Callable[[str], tuple[str, ...]]
+                          ) -> tuple[ReceptacleView, ...]:
         recs = []
         for rid in sorted(self._rec_type):
             rtype = self._rec_type[rid]
@@ -264,46 +345,33 @@ class KitchenSim(Environment):
                     id=rid,
                     type=rtype,
                     position=self._rec_pos[rid],
-                    distance=round(distance(self.position, self._rec_pos[rid]), 2),
+                    distance=self._distance_to(rid),
                     openable=openable,
                     visible=vis,
                     is_open=(self._rec_open[rid] if openable else None) if vis else None,
-                    contents=self._contents(rid) if vis and self._rec_accessible(rid) else None,
+                    contents=contents(rid) if vis and self._rec_accessible(rid) else None,
                 )
             )
-        objs = []
-        self._rec_seen = {r: self._rec_visible(r) and self._rec_accessible(r)
-                          for r in self._rec_type}  # each receptacle asked once, not per object
-        try:
-            shown = [oid for oid in sorted(self._objs) if self._obj_visible(oid)]
-        finally:
-            self._rec_seen = None
-        for oid in shown:
-            o = self._objs[oid]
-            p = o.props
-            objs.append(
-                ObjectView(
-                    id=oid,
-                    type=o.type,
-                    parent=o.parent,
-                    distance=round(distance(self.position, self._pos_of(oid)), 2),
-                    pickupable=p.pickupable and not o.is_sliced,
-                    receptacle=p.receptacle,
-                    openable=p.openable,
-                    is_open=o.is_open,
-                    sliceable=p.sliceable,
-                    is_sliced=o.is_sliced,
-                    toggleable=p.toggleable,
-                    is_toggled=o.is_toggled,
-                    contents=self._contents(oid) if p.receptacle else (),
-                )
-            )
-        return Observation(
-            location=self.location,
-            position=self.position,
-            gripper=self.gripper,
-            receptacles=tuple(recs),
-            objects=tuple(objs),
+        return tuple(recs)
+
+    def _object_view(self, oid: str, contents: Callable[[str], tuple[str, ...]]
+                     ) -> ObjectView:
+        o = self._objs[oid]
+        p = o.props
+        return ObjectView(
+            id=oid,
+            type=o.type,
+            parent=o.parent,
+            distance=self._distance_to(oid),
+            pickupable=p.pickupable and not o.is_sliced,
+            receptacle=p.receptacle,
+            openable=p.openable,
+            is_open=o.is_open,
+            sliceable=p.sliceable,
+            is_sliced=o.is_sliced,
+            toggleable=p.toggleable,
+            is_toggled=o.is_toggled,
+            contents=contents(oid) if p.receptacle else (),
         )
 
     # ---------------------------------------------------------------- actions
@@ -433,7 +501,8 @@ class KitchenSim(Environment):
         if self.scene is None:
             return []
         if self._legal is None:
-            changed = self._refresh_index()
+            self._refresh_index()
+            changed, self._unlisted = self._unlisted, set()
             self._legal = self._listing(
                 self._vis, self._vis_sorted,
                 [o for o in self._openable_objs if o in self._vis],
@@ -567,19 +636,39 @@ class KitchenSim(Environment):
         self._bodies = {}
         self._dirty = set()
         self._recs_dirty = False
+        self._unlisted = set()
+        self._views = {}
+        self._unviewed = set()
+        self._viewed_from = None
+        self._contents_of = {}
 
     def _reparent(self, oid: str, parent: str) -> None:
-        """Move an object (with what it holds) into `parent`, in the children index too."""
+        """Move an object (with what it holds) into `parent`, in the children index too.
+        The views of both holders (their contents) and of what it holds (their
+        distance) are forgotten; its own goes with the other changed objects'."""
         o = self._objs[oid]
         self._children[o.parent].discard(oid)
         self._children.setdefault(parent, set()).add(oid)
+        self._holds_other(o.parent)
+        self._holds_other(parent)
+        below = list(self._children.get(oid, ()))
+        while below:
+            kid = below.pop()
+            self._views.pop(kid, None)
+            below += self._children.get(kid, ())
         o.parent = parent
         self._dirty.add(oid)
+
+    def _holds_other(self, holder: str) -> None:
+        """What lies in `holder` changed: forget its contents and its view."""
+        self._contents_of.pop(holder, None)
+        self._views.pop(holder, None)
 
     def _index_new(self, oid: str) -> None:
         """A new object (a slice) enters the index."""
         o = self._objs[oid]
         self._children.setdefault(o.parent, set()).add(oid)
+        self._holds_other(o.parent)
         insort(self._ids_sorted, oid)
         if o.props.openable:
             insort(self._openable_objs, oid)
@@ -593,12 +682,13 @@ class KitchenSim(Environment):
         o = self._objs[oid]
         return not (o.props.openable and o.props.receptacle) or o.is_open
 
-    def _refresh_index(self) -> set[str]:
+    def _refresh_index(self) -> None:
         """Bring the visible objects up to date with what the steps since the last listing
         changed: the receptacles whose contents came into or went out of view (the robot
         moved, one opened or closed) and the objects that changed (moved, sliced,
         toggled, opened), each with what lies in it. Those changed objects' own actions
-        are forgotten. Returns them and the objects that came into or out of view."""
+        are forgotten. They and the objects that came into or out of view are noted for
+        the next listing (_unlisted) and the next observe() (_unviewed)."""
         changed: set[str] = set(self._dirty)
         flipped: list[str] = []
         if self._recs_dirty:
@@ -613,6 +703,7 @@ class KitchenSim(Environment):
             for oid in self._dirty:
                 for frags in self._frags.values():
                     frags.pop(oid, None)
+                self._views.pop(oid, None)
                 seen = self._obj_visible(oid)
                 self._show({oid}, seen, changed)
                 self._show_below(oid, seen and self._opens_up(oid), changed)
@@ -620,9 +711,11 @@ class KitchenSim(Environment):
             self._rec_seen = None
         self._dirty.clear()
         self._recs_dirty = False
+        self._unlisted |= changed
+        self._unviewed |= changed
         if len(changed) > 32:  # many: one pass (in C) over every object, in id order
             self._vis_sorted = list(filter(self._vis.__contains__, self._ids_sorted))
-            return changed
+            return
         for oid in changed:  # a few: insert or remove each in place
             i = bisect_left(self._vis_sorted, oid)
             there = i < len(self._vis_sorted) and self._vis_sorted[i] == oid
@@ -630,7 +723,6 @@ class KitchenSim(Environment):
                 self._vis_sorted.insert(i, oid)
             elif oid not in self._vis and there:
                 del self._vis_sorted[i]
-        return changed
 
     def _show(self, ids: set[str], shown: bool, changed: set[str]) -> None:
         """Mark `ids` visible or not, noting in `changed` those that were not already."""

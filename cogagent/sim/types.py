@@ -57,6 +57,11 @@ class ObjectView:
     is_toggled: bool = False
     contents: tuple[str, ...] = ()
 
+    def __deepcopy__(self, memo: dict) -> ObjectView:
+        """Immutable, so a copy is itself: a look-ahead's copies of the kitchen and of the
+        knowledge share the views they keep, and the knowledge still knows them."""
+        return self
+
 
 @dataclass(frozen=True)
 class Observation:
