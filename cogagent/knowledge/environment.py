@@ -82,8 +82,9 @@ class EnvironmentKnowledge:
             if r.is_open is not None:
                 k.is_open = r.is_open
             if r.contents is not None:
-                self._forget_missing(r.id, k.contents, set(r.contents))
-                k.contents = set(r.contents)
+                now = set(r.contents)
+                self._forget_missing(r.id, k.contents, now)
+                k.contents = now
                 level = FULLY_EXPLORED if obs.location == r.id else EXPLORED
                 k.explored = max(k.explored, level)
         applied = self._applied

@@ -63,6 +63,17 @@ def _visible(s: Situation, a: tuple[str, ...]) -> bool:
     return a[0] in s.env.receptacles and s.env.distance_to(a[0]) <= VISIBILITY_M
 
 
+def _location_known(s: Situation, a: tuple[str, ...]) -> bool:
+    o = _obj(s, a[0])
+    return bool(o and o.location)
+
+
+def _in_gripper_or_view(s: Situation, a: tuple[str, ...]) -> bool:
+    """Tested on every known thing when a rule keeps what is out of view (one lookup)."""
+    o = _obj(s, a[0])
+    return bool(o and (o.visible or o.location == GRIPPER))
+
+
 def _is_open(s: Situation, a: tuple[str, ...]) -> bool:
     r = _rec(s, a[0])
     if r is not None:
@@ -138,11 +149,9 @@ PREDICATES: dict[str, Predicate] = {p.name: p for p in (
               "the robot's gripper is empty"),
     Predicate("located_in", ("O", "E"), _located_in,
               "<object> was last seen in/on <thing> (a receptacle or a container object)"),
-    Predicate("location_known", ("O",), lambda s, a: bool(_obj(s, a[0]) and
-                                                           _obj(s, a[0]).location),
+    Predicate("location_known", ("O",), _location_known,
               "the robot knows where <object> is (including its own gripper)"),
-    Predicate("in_gripper_or_view", ("O",), lambda s, a: bool(_obj(s, a[0]) and (
-        _obj(s, a[0]).visible or _obj(s, a[0]).location == GRIPPER)),
+    Predicate("in_gripper_or_view", ("O",), _in_gripper_or_view,
               "<object> is in the robot's field of view or gripper"),
     Predicate("visible", ("E",), _visible, "<thing> is in the robot's field of view now"),
     Predicate("near", ("E",), lambda s, a: s.env.distance_to(a[0]) <= VISIBILITY_M,

@@ -14,8 +14,7 @@ import random
 from bisect import bisect_left, bisect_right, insort
 from collections.abc import Callable
 from dataclasses import dataclass
-from itertools import chain, compress, count
-from operator import not_
+from itertools import chain
 
 from . import action_checks as checks
 from . import catalog
@@ -294,8 +293,8 @@ class KitchenSim(Environment):
                     del views[oid]
         self._unviewed = set()
         objs = list(map(views.get, self._vis_sorted))
-        if not all(objs):  # a view to make (None); the places found in C (not_(None))
-            for i in compress(count(), map(not_, objs)):
+        if not all(objs):  # a view to make (None; `None in` would call each view's __eq__)
+            for i in [i for i, v in enumerate(objs) if v is None]:
                 oid = self._vis_sorted[i]
                 objs[i] = views[oid] = self._object_view(oid, self._kept_contents)
         return Observation(location=self.location, position=self.position,
