@@ -95,9 +95,10 @@ class EnvironmentKnowledge:
             if k2 is None:
                 k2 = self.objects[v.id] = ObjectKnowledge(v.id, v.type, v.parent)
             k2.location = v.parent
-            for name in ("pickupable", "receptacle", "openable", "is_open", "sliceable",
-                         "is_sliced", "toggleable", "is_toggled", "distance"):
-                setattr(k2, name, getattr(v, name))
+            k2.pickupable, k2.receptacle, k2.openable = v.pickupable, v.receptacle, v.openable
+            k2.is_open, k2.sliceable, k2.is_sliced = v.is_open, v.sliceable, v.is_sliced
+            k2.toggleable, k2.is_toggled = v.toggleable, v.is_toggled
+            k2.distance = v.distance
             applied[v.id] = v
             if v.receptacle:
                 self._forget_missing(v.id, {o.id for o in self.objects.values()

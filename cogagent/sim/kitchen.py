@@ -276,21 +276,22 @@ class KitchenSim(Environment):
 
     def observe(self) -> Observation:
         """What the robot perceives now. The object views are kept from one observation
-        to the next and only those a step changed are made anew (a move changes the
-        distance to everything in view, found per receptacle); the same observation as
-        _compute_observation, which makes every view anew."""
+        to the next and only those a step changed are made anew (a move changes only
+        the distance of what it leaves in view: those views are copied with the new one,
+        per receptacle); the same observation as _compute_observation, which makes every
+        view anew."""
         self._refresh_index()
         views = self._views
         if self.position != self._viewed_from:
             for r, shown in self._shown_recs.items():
                 if shown:
-                    self._forget_if_farther(r, self._distance_to(r))
+                    self._views_at_distance(r, self._distance_to(r))
             self._viewed_from = self.position
         else:
             for oid in self._unviewed & self._vis:
                 v = views.get(oid)
-                if v is not None and v.distance != self._distance_to(oid):
-                    del views[oid]
+                if v is not None and v.distance != (d := self._distance_to(oid)):
+                    views[oid] = _at_distance(v, d)
         self._unviewed = set()
         objs = list(map(views.get, self._vis_sorted))
         if not all(objs):  # a view to make (None; `None in` would call each view's __eq__)
@@ -302,15 +303,15 @@ class KitchenSim(Environment):
                            receptacles=self._receptacle_views(self._kept_contents),
                            objects=tuple(objs))
 
-    def _forget_if_farther(self, holder: str, d: float) -> None:
-        """Forget the views of what lies in `holder`, and in them, whose distance is not
-        `d` (that of the receptacle they lie in, from where the robot stands now)."""
+    def _views_at_distance(self, holder: str, d: float) -> None:
+        """Give the views of what lies in `holder`, and in them, distance `d` (that of
+        the receptacle they lie in, from where the robot stands now)."""
         for oid in self._children.get(holder, ()):
             v = self._views.get(oid)
             if v is not None and v.distance != d:
-                del self._views[oid]
+                self._views[oid] = _at_distance(v, d)
             if oid in self._children:
-                self._forget_if_farther(oid, d)
+                self._views_at_distance(oid, d)
 
     def _compute_observation(self) -> Observation:
         """observe() from scratch: every visible object asked for and viewed anew. The
@@ -760,6 +761,15 @@ class KitchenSim(Environment):
             location=self.location,
             open=frozenset(r for r, is_open in self._rec_open.items() if is_open),
         )
+
+
+def _at_distance(view: ObjectView, d: float) -> ObjectView:
+    """The view at another distance, all else the same: a move changes the distance of
+    everything in view, and copying a view's fields costs a third of making it anew
+    (ObjectView is frozen, so the copy is filled in before anyone sees it)."""
+    moved = object.__new__(ObjectView)
+    moved.__dict__.update(view.__dict__, distance=d)
+    return moved
 
 
 def _last_word(action: str) -> str:
