@@ -185,6 +185,20 @@ def test_softmax_prefers_utility_and_is_seeded():
     assert picks[:50] == [agent2.select([(a, "x"), (b, "y")])[0].name for _ in range(50)]
 
 
+def test_a_goal_rules_done_is_taken_over_step_rules_of_higher_utility():
+    step, goal, other_done = Named("pick_up"), Named("t_goal"), Named("induced_done")
+    step.utility, goal.utility, other_done.utility = 1.0, 0.2, 0.2
+    goal.provenance = {"source": "goal"}
+    agent = Agent(ProceduralMemory([step, goal, other_done]), seed=0, temperature=0.1)
+    picks = {agent.select([(step, "motor action: pick up x"), (goal, DONE)])[0].name
+             for _ in range(200)}
+    assert picks == {"t_goal"}
+    # a done from any other rule has no such priority: the softmax over utilities
+    picks = [agent.select([(step, "motor action: pick up x"), (other_done, DONE)])[0].name
+             for _ in range(200)]
+    assert picks.count("pick_up") > 150
+
+
 def test_world_knowledge_is_tristate_normalised_and_persisted(tmp_path):
     wk = WorldKnowledge.load(tmp_path / "wk.json")
     assert wk.get("Egg is commonly stored in Fridge") is None

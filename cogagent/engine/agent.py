@@ -153,7 +153,15 @@ class Agent:
         return opts + [DONE, QUIT]
 
     def select(self, applicable: list[tuple[Production, str]]) -> tuple[Production, str]:
-        """Softmax over utilities, P ∝ exp(U/T), from the seeded generator."""
+        """Softmax over utilities, P ∝ exp(U/T), from the seeded generator; except that a
+        goal rule's `done` that applies (an accepted goal condition, provenance source
+        "goal") is taken: the task is achieved, and no step rule was checked against the
+        states where it is (a look-ahead bootstrap ends the task there), so a step rule
+        that also fires (pick the placed thing up again) is no alternative to it."""
+        achieved = [(p, a) for p, a in applicable
+                    if a == DONE and p.provenance.get("source") == "goal"]
+        if achieved:
+            return achieved[0]
         top = max(p.utility for p, _ in applicable)
         weights = [math.exp((p.utility - top) / self.temperature) for p, _ in applicable]
         return self.rng.choices(applicable, weights=weights, k=1)[0]
