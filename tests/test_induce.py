@@ -207,3 +207,34 @@ def test_a_decision_made_again_in_a_state_on_record_marks_the_record():
     assert h.add(first) and not h.add(again)
     h.mark_failed(again)  # its later episode missed its goal
     assert first.failed and again.failed and h.records == [first]
+
+
+def test_with_own_first_a_rule_may_say_its_receptacle_holds_a_thing_of_the_tasks_type():
+    """Go back to where the apple lies: which receptacle the robot moves to is told by what
+    it is known to hold (Inducer.own_first offers `is_a(<q>, <object>) AND
+    located_in(<q>, <a1>)`), not by anything else about it."""
+    def state(apple_in: str, fork_in: str) -> EnvironmentKnowledge:
+        recs = [(rid, rtype, x, True, True, 2, [a for a, loc in (
+                    ("Apple_dddddddd", apple_in), ("Fork_eeeeeeee", fork_in)) if loc == rid])
+                for rid, rtype, x in (("Cabinet_aaaaaaaa", "Cabinet", 1),
+                                      ("Drawer_bbbbbbbb", "Drawer", 2))]
+        return knowledge("Fridge_cccccccc", [*recs, FRIDGE],
+                         [("Apple_dddddddd", "Apple", apple_in, False),
+                          ("Fork_eeeeeeee", "Fork", fork_in, False)])
+    decisions = [decision(FIND, "find a/an apple", f"{MOTOR_PREFIX}move to {to}",
+                          state(to, other))
+                 for to, other in (("Drawer_bbbbbbbb", "Cabinet_aaaaaaaa"),
+                                   ("Cabinet_aaaaaaaa", "Drawer_bbbbbbbb"))]
+    memory = ProceduralMemory()
+    ind = Inducer(memory, FAMILIES, own_first=True)
+    hist = DecisionHistory()
+    for d in decisions:
+        hist.add(d)
+        ind.learn(d, hist.records)
+    (rule,) = memory
+    text = rule.source_text()
+    assert re.search(r"located_in\(<q\d*>, <a1>\)", text) and "is_a(<q" in text, text
+    assert not ID_RE.search(text)
+    for d in decisions:
+        ok, _ = rule.precondition(ind._sit(d))
+        assert ok and rule.apply() == d.action

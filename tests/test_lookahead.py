@@ -127,6 +127,49 @@ def test_find_is_an_explore_subtask_and_every_unexplored_receptacle_is_acceptabl
     assert f"{SUBTASK_PREFIX}explore a/an {EMPTY}" in acceptable
 
 
+def test_a_subtask_that_shows_nothing_new_is_answered_with_the_move_it_amounts_to(tmp_path):
+    """Under a goal of exploring that asks for the contents seen from in front (Qwen's
+    `fully_explored`), exploring a countertop seen from the one beside it is moving to
+    it: the same state after either. The answer is the move (a rule for it still takes
+    the robot back to the apple once that countertop counts as explored, where exploring
+    it again does nothing); the explore stays acceptable."""
+    near, beside, far = "CounterTop_0000000e", "CounterTop_0000000f", "Cabinet_00000010"
+    scene = {"name": "beside", "description": "two countertops side by side",
+             "robot_start": [4.5, 0.9, 3.0],
+             "receptacles": [{"id": near, "type": "CounterTop", "position": [0.0, 0.9, 0.0]},
+                             {"id": beside, "type": "CounterTop", "position": [1.0, 0.9, 0.0]},
+                             {"id": far, "type": "Cabinet", "position": [6.0, 0.9, -0.3]}],
+             "objects": [{"id": "Knife_0000002a", "type": "Knife", "in": near},
+                         {"id": "Apple_0000002b", "type": "Apple", "in": beside}],
+             "open": []}
+    path = tmp_path / "beside.json"
+    path.write_text(json.dumps(scene), encoding="utf-8")
+    env = KitchenSim()
+    env.reset(load_scene_file(path))
+    mem = ProceduralMemory()
+    for family, cond in ((EXPLORE, "IF fully_explored(<receptacle>)"), (SLICE, GOALS[SLICE])):
+        rule = goal_rule(cond, family, family.split()[0] + "_goal")
+        rule.provenance = {"source": "goal"}
+        mem.add(rule)
+    for p in ProceduralMemory.load(ruleset_path("handwritten")):
+        if p.family == EXPLORE:
+            mem.add(p)
+    la = decider(env, mem)
+    agent = Agent(mem, learn_utilities=False)
+    agent.env_knowledge.update(env.observe())
+    for step in (f"move to {near}", "pick up Knife_0000002a", f"move to {far}"):
+        result = env.step(step)
+        assert result.success
+        agent.env_knowledge.update(result.observation)
+    agent.stack = TaskStack()
+    agent.stack.push("slice a/an apple", agent.state())
+    req = DecisionRequest(agent.situation(), agent.options(env), [], "no_rule", agent)
+    assert req.situation.env.receptacles[beside].explored == 1  # seen from beside it
+    option, why, acceptable = la.choose(req)
+    assert option == f"{MOTOR_PREFIX}move to {beside}", why
+    assert f"{SUBTASK_PREFIX}explore a/an {beside}" in acceptable
+
+
 def test_a_target_the_kitchen_lacks_is_looked_for_where_the_robot_has_not_looked(kitchen):
     mem = memory([EXPLORE, FIND], steps=(EXPLORE,))
     option, why, acceptable = decider(kitchen, mem).choose(
@@ -153,7 +196,7 @@ CLEAR_GOAL = ("IF NOT (is_a(<c>, CounterTop) AND NOT explored(<c>))\n"
 
 def test_clearing_out_of_reach_answers_with_what_undoes_a_violation(kitchen):
     """Clearing's goal says what must not be; beyond the bound, a shortest sequence that
-    leaves less of it violated is the answer: explore the countertop, then put the knife
+    leaves less of it violated is the answer: go to the countertop, then put the knife
     it shows away in/on a receptacle of a type the task does not name."""
     mem = memory([EXPLORE, FIND], steps=(EXPLORE, FIND))
     for p in ProceduralMemory.load(ruleset_path("handwritten")):
@@ -167,7 +210,9 @@ def test_clearing_out_of_reach_answers_with_what_undoes_a_violation(kitchen):
     start = violations(goal, CLEAR, req.situation.env, req.agent.world)
     assert start == {(0, frozenset({("c", COUNTER)}))}  # the one countertop, unexplored
     option, why, acceptable = la.choose(req)
-    assert option == f"{SUBTASK_PREFIX}explore a/an {COUNTER}" and "out of reach" in why
+    # exploring the countertop is moving to it (the same state after either)
+    assert option == f"{MOTOR_PREFIX}move to {COUNTER}" and "out of reach" in why
+    assert f"{SUBTASK_PREFIX}explore a/an {COUNTER}" in acceptable
     # exploring a cabinet is told apart (its type is not the one clearing needs)
     assert not any(CABINET in o or DRAWER in o for o in acceptable), acceptable
     kitchen.step(f"move to {COUNTER}")
@@ -336,15 +381,21 @@ def test_a_bootstrap_learns_every_family_and_its_rules_clear_the_testing_kitchen
     slices = [e for e in state["episodes"] if e["family"] == families[3]]
     assert all(e["success"] for e in slices)
     clears = [e for e in state["episodes"] if e["family"] == CLEAR]
-    assert sum(e["success"] for e in clears) >= 4  # its goal is beyond the search's bound
-    # clearing's rules say what their own things are like (Inducer.own_first)
-    (explore,) = [p for p in ProceduralMemory.load(tmp_path)
-                  if p.family == CLEAR and p.rule.action.startswith(SUBTASK_PREFIX + "explore")]
-    assert {"is_a(<a1>, CounterTop)", "NOT explored(<a1>)"} <= {
-        line.split(" ", 1)[1] for line in explore.source_text().splitlines()
-        if line.startswith(("IF ", "AND "))}
+    assert sum(e["success"] for e in clears) >= 5  # 6 / 6 measured; 0 / 6 before the
+    # look-ahead's clearing work
+    # clearing's rules say what their own things are like (Inducer.own_first): it goes to
+    # countertops (exploring one is moving to it) and puts away what lies where it stands
+    (move,) = [p for p in ProceduralMemory.load(tmp_path)
+               if p.family == CLEAR and p.rule.action.startswith(MOTOR_PREFIX + "move to")]
+    assert "is_a(<a1>, CounterTop)" in move.source_text()
+    (away,) = [p for p in ProceduralMemory.load(tmp_path) if p.family == CLEAR
+               and p.rule.action.startswith(SUBTASK_PREFIX + "pick and place")]
+    assert "located_in(<a1>, <a1_in>)" in away.source_text()
     results = evaluate(EvalRequest(out=tmp_path / "eval", rules=str(tmp_path)),
                        progress=lambda *a: None)["results"]
     got = {r["task"]: (r["success"], r["trials"]) for r in results}
     assert got["find a/an <object>"] == (15, 15), got
-    assert got[CLEAR][0] >= 9, got  # of 15 objects on its countertops (10 measured, 0 before)
+    assert got["slice a/an <object>"][0] >= 14, got  # 15 measured (12 before a receptacle's
+    # contents were a condition and a one-step subtask its step)
+    assert got[CLEAR][0] >= 13, got  # of 15 objects (15 measured; 10 before the goal rule's
+    # done came first, 0 before the clearing work)

@@ -63,12 +63,15 @@ def _ok_const(t: str) -> bool:
 
 
 def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str, str],
-                       vocab: Iterable[str], tools: Iterable[str] = ()) -> list[Feature]:
+                       vocab: Iterable[str], tools: Iterable[str] = (),
+                       contents: bool = False) -> list[Feature]:
     """Every candidate condition about a decision's things, both polarities (the caller
     keeps those true in the state). `anchors`: variable -> id of the task's and the
     option's things; `words`: slots whose value is a type word (`<object>` = apple);
     `tools`: the types the family needs beside its slots' (clearing's countertops,
-    slicing's knife), ranked as a slot's type is, not as any type of the kitchen's."""
+    slicing's knife), ranked as a slot's type is, not as any type of the kitchen's;
+    `contents`: also whether a receptacle of the decision holds a thing of a slot's type
+    (go back to where the apple lies)."""
     env = sit.env
     fs: list[Feature] = []
     needed = {normalize_type(t) for t in tools}
@@ -91,6 +94,9 @@ def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str,
         for s in words:
             add(1, f"is_a(<{v}>, <{s}>)")
             add(1, f"NOT is_a(<{v}>, <{s}>)")
+            if contents and k == "R":
+                add(2, f"is_a(<q>, <{s}>)", f"located_in(<q>, <{v}>)")
+                add(2, f"NOT (is_a(<q>, <{s}>) AND located_in(<q>, <{v}>))")
         t = env.type_of(ident)
         if t and _ok_const(t):
             add(rank_of(t, 6), f"is_a(<{v}>, {t})")

@@ -259,7 +259,8 @@ class Inducer:
                     theta[f"{v}_in"] = o.location
             out = {}
             tf = task_family(rule.family) if self.own_first else None
-            for f in candidate_features(anchors, sit, words, vocab, tf.tools if tf else ()):
+            for f in candidate_features(anchors, sit, words, vocab, tf.tools if tf else (),
+                                        contents=self.own_first):
                 if self._holds(rule.family, f, sit, theta):
                     out[f.key] = f
         self._feats[ck] = out

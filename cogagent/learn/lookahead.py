@@ -344,7 +344,7 @@ class LookAhead:
                 plan = goals[0].path
                 return self._answer(goals, f"look-ahead: after {' ; '.join(plan)} the goal "
                                     f"of {sit.task!r} holds ({len(plan)} option"
-                                    f"{'s' * (len(plan) > 1)})", request, family)
+                                    f"{'s' * (len(plan) > 1)})", request, family, tried)
             if before:  # out of reach: a shortest sequence that undoes a violation
                 ahead = [n for n in nxt.values() if n.knowledge.gripper == held
                          and progressed(before, violations(goal, sit.task, n.knowledge,
@@ -352,7 +352,7 @@ class LookAhead:
                 if ahead:
                     return self._answer(ahead, f"look-ahead: the goal of {sit.task!r} is out "
                                         f"of reach; after {' ; '.join(ahead[0].path)} less "
-                                        "of the world violates it", request, family)
+                                        "of the world violates it", request, family, tried)
             seen.update(nxt)
             level = [n for key, n in nxt.items() if key not in ended]  # the done rule ends
             # the task where its goal holds: nothing follows (a thing still held)
@@ -366,11 +366,23 @@ class LookAhead:
         return reveal[0], why, self._acceptable(reveal, request, family)
 
     def _answer(self, reached: list[_Node], why: str, request: DecisionRequest,
-                family: str) -> tuple[str, str, list[str]]:
+                family: str, tried: list[tuple[str, _Node]]
+                ) -> tuple[str, str, list[str]]:
         """The first option of the first of the shortest sequences that reach `reached`,
-        and the first options of them all as acceptable (_acceptable)."""
+        and the first options of them all as acceptable (_acceptable). Where that option
+        is a subtask and a motor option of them leads to the very state it does (`tried`:
+        the first options simulated, and where each led), the motor option: the subtask
+        amounted to that step (exploring a receptacle explored from afar is moving to
+        it), and a rule for the step does not hang on what the subtask's goal says of the
+        state (exploring it again once it is fully explored does nothing; moving to it
+        still takes the robot back to what lies there)."""
         best = list(dict.fromkeys(f for n in reached for f in n.firsts))
-        return reached[0].path[0], why, self._acceptable(best, request, family)
+        answer = reached[0].path[0]
+        after = {o: n.knowledge.state_key() for o, n in tried}
+        if answer.startswith(SUBTASK_PREFIX) and answer in after:
+            answer = next((o for o in best if o.startswith(MOTOR_PREFIX)
+                           and after.get(o) == after[answer]), answer)
+        return answer, why, self._acceptable(best, request, family)
 
     def _before(self, family: str) -> list[str]:
         """The families taught before `family`: the skills its steps may use (a family
