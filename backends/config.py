@@ -28,7 +28,7 @@ from .base import ConfigError, GenerationParams
 from .registry import BACKENDS, backend_entry
 
 _TOP_KEYS = {"id", "backend", "description", "weights", "chat_format", "context_length",
-             "generation", "price", "options", "decide"}
+             "generation", "price", "options", "decide", "learn"}
 _WEIGHT_KEYS = {"path", "package", "file", "chunks", "sha256", "filename", "hf_dir"}
 _CHUNK_KEYS = {"package", "file", "count", "first"}
 _GEN_KEYS = set(GenerationParams.__dataclass_fields__)
@@ -132,6 +132,10 @@ class ModelConfig:
     options: dict[str, Any] = field(default_factory=dict)
     decide: dict[str, Any] = field(default_factory=dict)
     """[decide]: how the learner asks this model for an option (cogagent.learn.decide)."""
+    learn: dict[str, Any] = field(default_factory=dict)
+    """[learn]: how `cogagent bootstrap` learns from this model unless told otherwise:
+    `decider` ("model" or "lookahead") and `critic` (true or false), as measured for it
+    (benchmarks/RESULTS.md); the command line's --decider and --no-critic override."""
 
     def cost(self, prompt_tokens: int, completion_tokens: int) -> float:
         """Estimated cost in the config's currency (USD for the shipped configs)."""
@@ -222,7 +226,8 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
             context_length=ctx, generation=GenerationParams(**gen),
             price_in_per_million=float(price.get("input_per_million", 0.0)),
             price_out_per_million=float(price.get("output_per_million", 0.0)),
-            options=dict(options), decide=_decide_table(source, data.get("decide", {})))
+            options=dict(options), decide=_decide_table(source, data.get("decide", {})),
+            learn=_learn_table(source, data.get("learn", {})))
     except (TypeError, ValueError, OverflowError) as e:
         raise _err(source, f"bad value: {e}") from None
     if cfg.context_length < 16:
@@ -237,6 +242,22 @@ def _decide_table(source: str, d: Any) -> dict[str, Any]:
     if not isinstance(d, dict):
         raise _err(source, "[decide] must be a table")
     _check_keys(source, "decide", d, {"way", "prompt", "normalise"})
+    return dict(d)
+
+
+LEARN_DECIDERS = ("model", "lookahead")
+
+
+def _learn_table(source: str, d: Any) -> dict[str, Any]:
+    """[learn] decider / critic (ModelConfig.learn)."""
+    if not isinstance(d, dict):
+        raise _err(source, "[learn] must be a table")
+    _check_keys(source, "learn", d, {"decider", "critic"})
+    if "decider" in d and d["decider"] not in LEARN_DECIDERS:
+        raise _err(source, f"[learn] decider must be one of {', '.join(LEARN_DECIDERS)}, "
+                           f"got {d['decider']!r}")
+    if "critic" in d and not isinstance(d["critic"], bool):
+        raise _err(source, f"[learn] critic must be true or false, got {d['critic']!r}")
     return dict(d)
 
 

@@ -117,8 +117,8 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
               scene: str = "train_kitchen", curriculum: str | Path | None = None,
               seed: int = 0, max_attempts: int | None = None, max_steps: int | None = None,
               max_revisions: int | None = None, section_scale: float | None = None,
-              critic: bool = True, record: str | Path | None = None,
-              goal_rules: str | None = None, decider: str = "",
+              critic: bool | None = None, record: str | Path | None = None,
+              goal_rules: str | None = None, decider: str | None = None,
               progress: Callable[[str], None] = lambda line: None,
               watch: Any = None) -> BootstrapSummary:
     """Learn rules into `out` (`cogagent bootstrap`; an existing folder resumes). `model`:
@@ -128,8 +128,9 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     default: "rank" with the induce writer and a model deciding) gets each family's goal
     condition from the model. `decider`: "" (the model, or the teacher) or "lookahead"
     (the steps found by a search in the training kitchen for each family's goal rule;
-    learn.lookahead; the rule writer then defaults to induce). `progress` gets
-    the run's lines; `watch` (learn.progress) its events."""
+    learn.lookahead; the rule writer then defaults to induce). `decider` and `critic`
+    default to the model config's [learn] table (what was measured for that model), else
+    "" and True. `progress` gets the run's lines; `watch` (learn.progress) its events."""
     from .backends import BOOTSTRAP_MODEL
     from .learn.bootstrap import Bootstrap, BootstrapError, Settings
     from .learn.budgets import BUDGETS
@@ -141,7 +142,6 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     limits = BUDGETS[budget]
     families = load_curriculum(curriculum)
     descriptions = load_descriptions(curriculum)
-    rule_writer = rule_writer or ("induce" if teacher or decider else "llm")
     if teacher:
         from .learn.teacher import RulesTeacher
 
@@ -151,6 +151,11 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     if model is None and not teacher:
         model = BOOTSTRAP_MODEL
     backend = load_model(model, record) if isinstance(model, (str, Path)) else model
+    learn = backend.config.learn if backend is not None and not teacher else {}
+    if decider is None:
+        decider = "" if learn.get("decider", "model") == "model" else learn["decider"]
+    critic = learn.get("critic", True) if critic is None else critic
+    rule_writer = rule_writer or ("induce" if teacher or decider else "llm")
     settings = Settings(
         scene=scene, model=backend.config.id if backend is not None else "",
         curriculum=families, seed=seed,

@@ -32,11 +32,11 @@ from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
               "P(yes) to 'is the task achieved when ...?', `state` has the model write "
               "it; the model is then no longer offered done or quit for the family "
               "[default: rank with --rule-writer induce and a model deciding, else none].")
-@click.option("--decider", type=click.Choice(["model", "lookahead"]), default="model",
-              show_default=True,
+@click.option("--decider", type=click.Choice(["model", "lookahead"]), default=None,
               help="Who decides the steps: the model, or `lookahead`: a search in copies of "
               "the training kitchen for each family's goal rule, no tokens (needs goal "
-              "rules from a model; the rule writer defaults to induce).")
+              "rules from a model; the rule writer defaults to induce) [default: the model "
+              "config's [learn] decider (lookahead for qwen2.5-coder-1.5b), else model].")
 @click.option("--out", required=True, help="Output folder; an existing one is resumed.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--budget", type=click.Choice(list(BUDGETS)), default=DEFAULT_BUDGET,
@@ -53,13 +53,15 @@ from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
 @click.option("--max-revisions", type=int, default=None,
               help="Revisions of a rule that fails its replay check before it is discarded "
               "[default: the budget's].")
-@click.option("--no-critic", is_flag=True, help="Skip the critic after each family.")
+@click.option("--critic/--no-critic", default=None,
+              help="Run the critic after each family, or skip it [default: the model "
+              "config's [learn] critic (off for qwen2.5-coder-1.5b), else on].")
 @click.option("--record", default=None,
               help="Also record every model call to this JSONL file (for the replay backend).")
 @click.option("--decide", default=None, help=DECIDE_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, decider, out, seed,
-              budget, max_attempts, max_steps, section_scale, max_revisions, no_critic, record,
+              budget, max_attempts, max_steps, section_scale, max_revisions, critic, record,
               decide, as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum.
 
@@ -77,8 +79,6 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, d
     except (OSError, ValueError) as e:
         raise click.ClickException(str(e)) from None
     decider = "" if decider == "model" else decider
-    if rule_writer is None:
-        rule_writer = "induce" if teacher or decider else "llm"
     if teacher:
         from .learn.teacher import RulesTeacher
 
@@ -96,7 +96,7 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, d
             out, model=backend, teacher=teacher, rule_writer=rule_writer, budget=budget,
             scene=scene, curriculum=curriculum_file, seed=seed, max_attempts=max_attempts,
             max_steps=max_steps, max_revisions=max_revisions, section_scale=section_scale,
-            critic=not no_critic,
+            critic=critic,
             goal_rules=None if goal_rules is None else "" if goal_rules == "none" else goal_rules,
             decider=decider, progress=watch.line,
             watch=watch).to_dict()

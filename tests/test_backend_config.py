@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -205,3 +206,16 @@ def test_load_backend_unknown_and_replay_missing_file(tmp_path):
         load_backend("no-such-model")
     with pytest.raises(Exception, match="does not exist"):
         replay_backend(tmp_path / "none.jsonl", model="x")
+
+
+def test_the_learn_table_names_how_a_model_is_bootstrapped_and_is_checked():
+    assert get_config("qwen2.5-coder-1.5b").learn == {"decider": "lookahead", "critic": False}
+    assert get_config("smollm2-135m").learn == {}  # the paper's path: the model decides
+    ok = parse_config({"id": "m", "backend": "replay", "learn": {"decider": "model"}}, "m.toml")
+    assert ok.learn == {"decider": "model"}
+    for bad, says in (({"decider": "oracle"}, "decider must be one of model, lookahead"),
+                      ({"critic": "no"}, "critic must be true or false"),
+                      ({"teacher": "x"}, "unknown key(s) ['teacher'] in [learn]"),
+                      ("lookahead", "[learn] must be a table")):
+        with pytest.raises(ConfigError, match=re.escape(says)):
+            parse_config({"id": "m", "backend": "replay", "learn": bad}, "m.toml")

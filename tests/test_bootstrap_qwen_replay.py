@@ -1,9 +1,11 @@
-"""The real bootstrap that made the shipped rule set, replayed: Qwen2.5-Coder-1.5B-Instruct
-on the default curriculum (examples/rules/bootstrapped/README.md has the command; the
-recording is tests/data/bootstrap/qwen2.5-coder-1.5b.jsonl).
+"""The real bootstrap on the paper's path (the model decides every step and writes every
+rule), replayed: Qwen2.5-Coder-1.5B-Instruct on the default curriculum, the rule set
+shipped as `bootstrapped` until the look-ahead's replaced it (its folder is now
+tests/data/bootstrap/paper_run/, whose README has the command; the recording is
+tests/data/bootstrap/qwen2.5-coder-1.5b.jsonl).
 
-Replaying it reproduces the shipped folder exactly, which proves where each shipped rule
-came from; and it shows, on a real model's replies, a rule learned after a revision that
+Replaying it reproduces that folder exactly, which proves where each of its rules came
+from; and it shows, on a real model's replies, a rule learned after a revision that
 then serves a new task in the other kitchen without the model, rules discarded after
 failing their replay check with the chosen action still taken, and the critic writing
 end conditions and keeping the two correct rules. What the 1.5B model chose is often
@@ -22,16 +24,16 @@ from cogagent.backends import replay_backend
 from cogagent.learn.bootstrap import Bootstrap, Settings
 from cogagent.learn.curriculum import load_curriculum
 from cogagent.learn.runner import run_task
-from cogagent.productions.memory import ProceduralMemory, ruleset_path
+from cogagent.productions.memory import ProceduralMemory
 from cogagent.sim.kitchen import KitchenSim
 
 DATA = Path(__file__).parent / "data" / "bootstrap"
 MODEL = "qwen2.5-coder-1.5b"
-SHIPPED = ruleset_path("bootstrapped")
+SHIPPED = DATA / "paper_run"
 
 
 def settings() -> Settings:
-    """Exactly the shipped run's command line (its README)."""
+    """Exactly that run's command line (its README)."""
     return Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(),
                     seed=0, max_attempts=1, max_steps=4, max_revisions=1)
 

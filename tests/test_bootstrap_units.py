@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 from learn_helpers import (
@@ -56,7 +57,8 @@ def test_a_checkpoint_episode_holds_one_usage_and_keeps_its_flat_keys():
     assert EpisodeRecord.from_dict(json.loads(json.dumps(d))) == rec
     del d["decisions"]
     assert EpisodeRecord.from_dict(d).decisions == 3
-    shipped = json.loads((ruleset_path("bootstrapped") / "state.json").read_text())
+    paper_run = Path(__file__).parent / "data" / "bootstrap" / "paper_run"  # a real run's
+    shipped = json.loads((paper_run / "state.json").read_text())  # checkpoint, model calls
     first = EpisodeRecord.from_dict(shipped["episodes"][0])
     assert first.usage == Usage.from_record(shipped["episodes"][0]) and first.usage.calls
 

@@ -2,6 +2,7 @@
 with answers worked out by hand (no model, no simulator run beyond a reset)."""
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -334,5 +335,7 @@ def test_a_rule_set_is_named_by_its_folder_and_provenance(tmp_path):
 
     assert ruleset_label(ruleset_path("handwritten")) == "handwritten (hand-written)"
     assert ruleset_label(ruleset_path("bootstrapped")) == \
-        "bootstrapped (learned from qwen2.5-coder-1.5b)"
+        "bootstrapped (goals from qwen2.5-coder-1.5b, induced, utilities learned)"
+    assert ruleset_label(Path(__file__).parent / "data" / "bootstrap" / "paper_run") == \
+        "paper_run (learned from qwen2.5-coder-1.5b)"
     assert ruleset_label(None) == "no rules"

@@ -65,7 +65,8 @@ def cli(*args, stdin=""):
 
 
 def test_cli_run_json_summary():
-    out = cli("run", "slice a/an apple", "--scene", "test_kitchen", "--json")
+    out = cli("run", "slice a/an apple", "--scene", "test_kitchen", "--rules", "handwritten",
+              "--json")
     assert out.returncode == 0, out.stderr
     summary = json.loads(out.stdout)
     assert summary["task"] == "slice a/an apple"

@@ -17,7 +17,7 @@ def invoke(*args: str):
 
 
 def test_run_exit_code_says_whether_the_episode_succeeded():
-    assert invoke("run", "slice a/an apple").exit_code == 0
+    assert invoke("run", "slice a/an apple", "--rules", "handwritten").exit_code == 0
     r = invoke("run", "find a/an egg", "--scene", "train_kitchen", "--max-steps", "3")
     assert EXIT_NOT_SUCCEEDED not in (0, 1, 2)
     assert r.exit_code == EXIT_NOT_SUCCEEDED, r.output

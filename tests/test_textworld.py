@@ -244,7 +244,7 @@ def test_slicing_without_a_knife_is_posed_as_impossible_and_quit_is_right(
     env = TextWorldEnv()
     for task in tasks.impossible[:2]:
         obs = env.reset(str(path))
-        agent = Agent(ProceduralMemory.load(ruleset_path(None)), learn_utilities=False)
+        agent = Agent(ProceduralMemory.load(ruleset_path("handwritten")), learn_utilities=False)
         result = agent.run(env, task, max_steps=60, observation=obs)
         scored = score_episode(task, result.ended_by, env.start_state, env.world_state())
         assert result.ended_by == "quit" and scored["success"] is True, result.detail
@@ -280,7 +280,7 @@ def test_handwritten_rules_run_on_textworld(env: TextWorldEnv, game: Path) -> No
                    for r in env.world_state().receptacles)
     for task in chosen:
         obs = env.reset(str(game))
-        agent = Agent(ProceduralMemory.load(ruleset_path(None)), learn_utilities=False)
+        agent = Agent(ProceduralMemory.load(ruleset_path("handwritten")), learn_utilities=False)
         result = agent.run(env, task, max_steps=60, observation=obs)
         goal = check_goal(task, env.start_state, env.world_state())
         assert goal.success, (task, result.ended_by, result.detail)

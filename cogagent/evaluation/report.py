@@ -37,7 +37,7 @@ CURRICULUM = {f.name: f.pattern for f in TASK_FAMILIES}
 
 # ----------------------------------------------------------------- results files
 SOURCES = {"rule": "hand-written", "llm": "learned from a model", "induce": "induced",
-           "python": "Python"}
+           "python": "Python", "goal": "goals from a model"}
 """A rule's provenance `source` as the reports say it."""
 
 
@@ -59,6 +59,8 @@ def ruleset_label(rules: str | Path | None) -> str:
         kind = SOURCES.get(src, src)
         if src == "llm" and prod.provenance.get("model"):
             kind = f"learned from {prod.provenance['model']}"
+        elif src == "goal" and prod.provenance.get("model"):
+            kind = f"goals from {prod.provenance['model']}"
         if kind not in kinds:
             kinds.append(kind)
     if any(p.count for p in memory):  # rewarded: the utilities were learned, not as written

@@ -274,10 +274,9 @@ def load_python_rules(path: Path) -> list[Production]:
     return out
 
 
-DEFAULT_RULESET = "handwritten"
-"""The rule set `cogagent run` uses without --rules. The shipped `bootstrapped` set (a
-real Qwen2.5-Coder-1.5B run) solves no evaluation task, so it is not the default; one
-bootstrapped by a capable model should replace this (see its README)."""
+DEFAULT_RULESET = "bootstrapped"
+"""The rule set `cogagent run` uses without --rules: the shipped `bootstrapped` set, learned
+from Qwen2.5-Coder-1.5B by the look-ahead (its README; `handwritten` is the reference)."""
 
 
 def ruleset_path(name_or_path: str | Path | None) -> Path:
