@@ -165,14 +165,14 @@ def test_budgets_set_the_limits_and_options_override_them(tmp_path):
                                   "--out", str(tmp_path / "q2")])
     assert r.exit_code == 0 and "attempt 2/2: " in r.output
     help_text = " ".join(CliRunner().invoke(main, ["bootstrap", "--help"]).output.split())
-    assert "quick: 1 attempt of 4 steps, 1 revision, 51 min, measured" in help_text
-    assert "default: 6 attempts of 60 steps, 2 revisions, not measured" in help_text
+    assert "quick: 1 attempt of 4 steps, 1 revision, 47 s, measured" in help_text
+    assert "default: 6 attempts of 60 steps, 2 revisions, 2 min 42 s, measured" in help_text
 
 
 def test_the_paper_budget_is_the_papers_loop_capped_past_its_1400_steps(tmp_path):
     """`--budget paper`: an attempt as long as an evaluation episode, and enough attempts
-    that one family alone may take the paper's whole bootstrap (~1400 steps); never run
-    here, and --help says so."""
+    that one family alone may take the paper's whole bootstrap (~1400 steps); its wall
+    time on the default model's path is in --help."""
     from cogagent.evaluation.api import EvalRequest
     from cogagent.learn.budgets import PAPER_BOOTSTRAP_STEPS
     from cogagent.learn.rulegen import DEFAULT_MAX_REVISIONS
@@ -190,4 +190,4 @@ def test_the_paper_budget_is_the_papers_loop_capped_past_its_1400_steps(tmp_path
     assert "attempt 1/1: explore a/an " in r.output
     assert "time left: at most " in r.output and "(150 steps of budget" in r.output
     help_text = " ".join(CliRunner().invoke(main, ["bootstrap", "--help"]).output.split())
-    assert "paper: 10 attempts of 150 steps, 2 revisions, not run to its end here" in help_text
+    assert "paper: 10 attempts of 150 steps, 2 revisions, 4 min 51 s, measured" in help_text

@@ -16,7 +16,8 @@ class Budget:
     max_revisions: int
     measured: str
     """Wall time of the whole default curriculum on qwen2.5-coder-1.5b, 2 CPU cores, as
-    measured (benchmarks/RESULTS.md), or what is known of it."""
+    measured (benchmarks/RESULTS.md) on its default path (the look-ahead: its config's
+    [learn]), and what is known of the paper's path."""
 
 
 PAPER_BOOTSTRAP_STEPS = 1400
@@ -24,16 +25,16 @@ PAPER_BOOTSTRAP_STEPS = 1400
 "the bootstrapping process contains multiple steps (~1400 steps)"), its one number."""
 
 BUDGETS = {
-    "quick": Budget(1, 4, 1, "51 min, measured (81 model calls; the shipped bootstrapped "
-                    "rule set, examples/rules/bootstrapped/README.md)"),
+    "quick": Budget(1, 4, 1, "47 s, measured (30 model calls; its 11 rules solve none of the "
+                    "protocol; the paper's path, --decider model: 51 min, 81 calls)"),
     "default": Budget(6, 60, DEFAULT_MAX_REVISIONS,
-                      "not measured to its end: its first 60-step episode reached step "
-                      "24 in 55 min (about 2.3 h an episode, up to 30 episodes: days)"),
+                      "2 min 42 s, measured (30 model calls: the shipped bootstrapped set; "
+                      "the paper's path, --decider model: days, its first 60-step "
+                      "episode reached step 24 in 55 min)"),
     "paper": Budget(10, 150, DEFAULT_MAX_REVISIONS,
-                    "not run to its end here (not started): at the 2.3 min a step the "
-                    "default budget measured, the paper's ~1400 steps would take about 2 "
-                    "days, and the cap (10 x 150 steps for each of the 5 families) at "
-                    "most 12 days"),
+                    "4 min 51 s, measured (30 model calls; the paper's path, --decider "
+                    "model, not run: at its 2.3 min a step the paper's ~1400 steps would "
+                    "take about 2 days, the cap at most 12 days)"),
 }
 """`paper` follows the paper as far as it says: each family is attempted again until an
 instance runs on the rules alone (every budget stops there), with no attempt or step limit
