@@ -135,7 +135,7 @@ class ModelConfig:
     learn: dict[str, Any] = field(default_factory=dict)
     """[learn]: how `cogagent bootstrap` learns from this model unless told otherwise:
     `decider` ("model" or "lookahead") and `critic` (true or false), as measured for it
-    (benchmarks/RESULTS.md); the command line's --decider and --no-critic override."""
+    (benchmarks/RESULTS.md); the command line's --decider and --critic/--no-critic override."""
 
     def cost(self, prompt_tokens: int, completion_tokens: int) -> float:
         """Estimated cost in the config's currency (USD for the shipped configs)."""
