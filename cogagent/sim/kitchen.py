@@ -313,16 +313,21 @@ class KitchenSim(Environment):
             if oid in self._children:
                 self._views_at_distance(oid, d)
 
+    def _visible_from_scratch(self) -> list[str]:
+        """Every visible object, in id order, each asked anew (each receptacle asked once,
+        not per object): the from-scratch references below share it."""
+        self._rec_seen = {r: self._rec_visible(r) and self._rec_accessible(r)
+                          for r in self._rec_type}
+        try:
+            return [oid for oid in sorted(self._objs) if self._obj_visible(oid)]
+        finally:
+            self._rec_seen = None
+
     def _compute_observation(self) -> Observation:
         """observe() from scratch: every visible object asked for and viewed anew. The
         reference the kept observation must equal (tests compare the two after random
         steps)."""
-        self._rec_seen = {r: self._rec_visible(r) and self._rec_accessible(r)
-                          for r in self._rec_type}  # each receptacle asked once, not per object
-        try:
-            shown = [oid for oid in sorted(self._objs) if self._obj_visible(oid)]
-        finally:
-            self._rec_seen = None
+        shown = self._visible_from_scratch()
         return Observation(location=self.location, position=self.position,
                            gripper=self.gripper,
                            receptacles=self._receptacle_views(self._contents),
@@ -514,12 +519,7 @@ class KitchenSim(Environment):
         """legal_actions() from scratch: every object asked whether it is visible and
         for its actions. The reference the kept-up-to-date listing must equal (tests
         compare the two after random steps)."""
-        self._rec_seen = {r: self._rec_visible(r) and self._rec_accessible(r)
-                          for r in self._rec_type}  # each receptacle asked once, not per object
-        try:
-            objs = [o for o in sorted(self._objs) if self._obj_visible(o)]
-        finally:
-            self._rec_seen = None
+        objs = self._visible_from_scratch()
         seen = frozenset(objs)
         self._seen = seen
         try:
