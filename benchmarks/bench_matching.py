@@ -27,9 +27,11 @@ view comes into view again); or it picks up the apple it found and puts it back 
 gripper's change turns every `pick up` on and off). The decision then pays for what the
 kitchen does to list its legal actions after a step. "Whole step" times the second step
 of each pair as the agent takes it: the kitchen's step with its observation, the
-knowledge's update from it and the next decision (the first step of the pair is a whole
-step too, untimed); the engine's state key of the knowledge, which it takes twice a step,
-is timed apart.
+knowledge's update from it, the engine's state key of the knowledge (taken twice a step;
+also shown alone) and the next decision (the first step of the pair is a whole step too,
+untimed); the pairs: the move to the farthest receptacle and back, the pick up and put
+back, and the move to the nearest receptacle and back (from there half the apples stay in
+view: moving back changes the distance of everything in view, ~5,000 views).
 Clearing: the hand-written rules' `clear the countertops` in the testing kitchen, and in
 it with 10,000 more apples on the countertops, at the first decision where
 `clear_put_away` fires (every countertop explored in the big kitchen: ~10,000 things
@@ -144,20 +146,24 @@ Pair = tuple[str, Callable[[], str]]
 """A step, then the one that undoes it (found after the first)."""
 
 
-def step_pairs(env: KitchenSim) -> tuple[Pair, Pair]:
-    """Two pairs of steps that leave the kitchen as it was: move to the farthest
-    receptacle and back; pick up the apple in view and put it back."""
+def step_pairs(env: KitchenSim) -> tuple[Pair, Pair, Pair]:
+    """Three pairs of steps that leave the kitchen as it was: move to the farthest
+    receptacle and back; pick up the apple in view and put it back; move to the
+    nearest receptacle and back (what stays in view is seen from elsewhere: every
+    distance in view changes)."""
     here = env.location
     assert here is not None
     obs = env.observe()
     far = max(obs.receptacles, key=lambda r: r.distance).id
+    near = min((r for r in obs.receptacles if r.id != here), key=lambda r: (r.distance, r.id))
     apple = next(o for o in obs.objects if o.type == "Apple" and o.pickupable)
 
     def put_back() -> str:
         return next(a for a in env.legal_actions()
                     if a.startswith(f"put {apple.id} ") and a.endswith(" " + apple.parent))
 
-    return (f"move to {far}", lambda: f"move to {here}"), (f"pick up {apple.id}", put_back)
+    return ((f"move to {far}", lambda: f"move to {here}"), (f"pick up {apple.id}", put_back),
+            (f"move to {near.id}", lambda: f"move to {here}"))
 
 
 def taking(env: KitchenSim, pair: Pair) -> Callable[[], None]:
@@ -174,9 +180,9 @@ def taking(env: KitchenSim, pair: Pair) -> Callable[[], None]:
 def time_whole_step(agent: Agent, env: KitchenSim, reps: int, pair: Pair
                     ) -> tuple[list[float], list[float]]:
     """Seconds per whole agent step, the second of the pair: the kitchen's step (its
-    observation included), the knowledge's update from that observation and the next
-    decision (matching and selection); and, apart, the engine's state key of that
-    knowledge, which it takes twice a step (the transition's, the next decision's).
+    observation included), the knowledge's update from that observation, the engine's
+    state key of that knowledge, which it takes twice a step (the transition's, the next
+    decision's), and the next decision (matching and selection); and the two keys alone.
     The first step, untimed, is a whole step too."""
     def step(action: str) -> tuple[float, float]:
         t0 = time.perf_counter()
@@ -192,7 +198,7 @@ def time_whole_step(agent: Agent, env: KitchenSim, reps: int, pair: Pair
         if applicable:
             agent.select(applicable)
         t3 = time.perf_counter()
-        return t1 - t0 + t3 - t2, t2 - t1
+        return t3 - t0, t2 - t1
 
     whole, keys = [], []
     first, then = pair
@@ -207,9 +213,9 @@ def time_whole_step(agent: Agent, env: KitchenSim, reps: int, pair: Pair
 def kitchen_rows(reps: int) -> list[tuple]:
     """(label, objects in the kitchen, objects the robot knows, median ms, max ms,
     matching alone median ms, first decision median ms after a move back, after a pick
-    up and put back, whole step median ms: the move back, the put back; the engine's two
-    state keys of a put back, median ms) for the testing kitchen and for it with 10,000
-    more apples."""
+    up and put back, whole step median ms: the move back, the put back, the move back
+    from the nearest receptacle; the engine's two state keys of a put back, median ms)
+    for the testing kitchen and for it with 10,000 more apples."""
     rows = []
     with tempfile.TemporaryDirectory() as d:
         for extra, on_counters in ((0, True), (10_000, False), (10_000, True)):
@@ -222,17 +228,18 @@ def kitchen_rows(reps: int) -> list[tuple]:
             t = time_decision(agent, env, reps)
             m = time_decision(agent, env, reps, possible=False)
             known_count = len(agent.situation().env.objects)
-            move, pick = step_pairs(env)
+            move, pick, side = step_pairs(env)
             before = env.legal_actions()
             time_decision(agent, env, 2, steps=taking(env, pick))  # warm up
             f = time_decision(agent, env, reps, steps=taking(env, move))
             g = time_decision(agent, env, reps, steps=taking(env, pick))
             assert env.legal_actions() == before  # the same state again
-            for pair in (move, pick):  # warm up; the robot now knows the far receptacle
+            for pair in (move, pick, side):  # warm up; the robot now knows them all
                 time_whole_step(agent, env, 2, pair)
             known = agent.state()
             w_move, _ = time_whole_step(agent, env, reps, move)
             w_pick, keys = time_whole_step(agent, env, reps, pick)
+            w_side, _ = time_whole_step(agent, env, reps, side)
             assert env.legal_actions() == before and agent.state() == known
             where = " on the countertops" if on_counters else " where it does not look"
             rows.append((f"+{extra:,} apples" + (where if extra else ""),
@@ -240,7 +247,7 @@ def kitchen_rows(reps: int) -> list[tuple]:
                          max(t) * 1e3, statistics.median(m) * 1e3,
                          statistics.median(f) * 1e3, statistics.median(g) * 1e3,
                          statistics.median(w_move) * 1e3, statistics.median(w_pick) * 1e3,
-                         statistics.median(keys) * 1e3))
+                         statistics.median(w_side) * 1e3, statistics.median(keys) * 1e3))
     return rows
 
 
@@ -338,13 +345,14 @@ def kitchen_table(reps: int) -> None:
     print("| kitchen | objects in it | objects known | median ms/step | max ms | vs the "
           "testing kitchen | matching alone, median ms | first decision in a state, "
           "median ms: after a move back | after a pick up and put back | whole step "
-          "(env.step + update + decision), median ms: the move back | the put back | "
-          "the engine's 2 state keys a step, median ms |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for label, n, known, med, mx, alone, first, second, w_move, w_pick, keys in rows:
+          "(env.step + update + 2 state keys + decision), median ms: the move back | the "
+          "put back | the move back from the nearest receptacle | the engine's 2 state "
+          "keys alone, in the put back, median ms |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for label, n, known, med, mx, alone, first, second, w_move, w_pick, w_side, keys in rows:
         print(f"| {label} | {n} | {known} | {med:.3f} | {mx:.3f} | {med / rows[0][3]:.1f}x "
               f"| {alone:.3f} | {first:.3f} | {second:.3f} | {w_move:.3f} | {w_pick:.3f} "
-              f"| {keys:.3f} |")
+              f"| {w_side:.3f} | {keys:.3f} |")
 
 
 if __name__ == "__main__":

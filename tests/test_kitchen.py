@@ -580,6 +580,29 @@ def test_kept_up_to_date_listing_equals_a_listing_from_scratch(scene: str) -> No
     assert verbs == {"move", "open", "close", "pick", "put", "slice", "toggle"}
 
 
+def _assert_indexes_as_from_scratch(k) -> None:
+    """What the knowledge keeps up to date step by step (objects by place and type, the
+    state key's parts) and what a decision reads from it (objects nearest first, of a
+    type) equal what is computed anew."""
+    from cogagent.knowledge.environment import _Index
+    from cogagent.knowledge.world import WorldKnowledge
+    from cogagent.productions.base import Situation
+    from cogagent.sim.catalog import normalize_type
+
+    assert k.state_key() == k.state_key_from_scratch()
+    assert k._indexed() == _Index.of(k)
+    s = Situation("t", k, WorldKnowledge())
+
+    def far(o: str) -> float:
+        place = k.objects[o].location
+        return round(k.distance_to(o if place in (None, GRIPPER) else place), 3)
+    nearest = sorted(k.objects, key=lambda o: (far(o), o))
+    assert s.objects_by_distance == nearest
+    for t in {normalize_type(o.type) for o in k.objects.values()}:
+        assert s.objects_of_type(t) == [
+            o for o in nearest if normalize_type(k.objects[o].type) == t]
+
+
 @pytest.mark.parametrize("scene", ["test_kitchen", "train_kitchen", "home_kitchen", "crowded"])
 def test_kept_observation_equals_an_observation_from_scratch(scene: str) -> None:
     """observe() keeps each object's view until a step changes it (its own state, what
@@ -610,6 +633,8 @@ def test_kept_observation_equals_an_observation_from_scratch(scene: str) -> None
             assert knowledge_to_dict(kept) == knowledge_to_dict(fresh)
             assert {o.id for o in kept.objects.values() if o.visible} == {
                 v.id for v in obs.objects}
+            for k in (kept, fresh):
+                _assert_indexes_as_from_scratch(k)
             if rng.random() < 0.2:
                 assert env.observe() == obs
             if rng.random() < 0.05:

@@ -6,11 +6,13 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import chain, groupby
 from typing import Any
 
 from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
 from ..sim.actions import MOTOR_PREFIX, ActionParseError, MotorAction, parse_action
+from ..sim.catalog import normalize_type
 from ..sim.types import GRIPPER
 
 DONE = "special action: 'done'"
@@ -64,18 +66,39 @@ class Situation:
 
     @cached_property
     def objects_by_distance(self) -> list[str]:
-        # distance_to(o) is that of o's place: computed once per place, not per object
-        env, by_place = self.env, {}
+        """Nearest first, ties in id order (an object is as far as its place)."""
+        return self._nearest_first(self.env.at_place())
 
-        def key(o: str) -> tuple[float, str]:
-            place = env.objects[o].location
-            if o in env.receptacles or place is None or place == GRIPPER:
-                return round(env.distance_to(o), 3), o
-            d = by_place.get(place)
-            if d is None:
-                d = by_place[place] = round(env.distance_to(place), 3)
-            return d, o
-        return sorted(env.objects, key=key)
+    def objects_of_type(self, normal: str) -> list[str]:
+        """The known objects whose type normalises to `normal`, as objects_by_distance
+        orders them (kept for the step)."""
+        cache = self.__dict__.setdefault("_objects_of_type", {})
+        got = cache.get(normal)
+        if got is None:
+            groups: dict[str | None, list[str]] = {}
+            for t, by_place in self.env.typed_at_place().items():
+                if normalize_type(t) == normal:
+                    for place, ids in by_place.items():
+                        groups[place] = sorted(groups[place] + ids) if place in groups else ids
+            got = cache[normal] = self._nearest_first(groups)
+        return got
+
+    def _nearest_first(self, by_place: dict[str | None, list[str]]) -> list[str]:
+        """The objects of `by_place` (each place's in id order) ordered by their place's
+        distance, then id: one distance per place, not a sort of every object. (No id is
+        both a receptacle's and an object's: no adapter's observation gives one.)"""
+        env = self.env
+        far = {place: (float("inf") if place is None else 0.0 if place == GRIPPER
+                       else round(env.distance_to(place), 3)) for place in by_place}
+        out: list[str] = []
+        for _, tied in groupby(sorted(by_place, key=lambda p: (far[p], p or "")),
+                               key=far.__getitem__):
+            places = list(tied)
+            if len(places) == 1:
+                out += by_place[places[0]]
+            else:  # presorted runs: a merge
+                out += sorted(chain.from_iterable(by_place[p] for p in places))
+        return out
 
     @cached_property
     def things_by_distance(self) -> list[str]:

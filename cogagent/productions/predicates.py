@@ -31,6 +31,9 @@ class Predicate:
     kinds: tuple[str, ...]
     test: Test
     doc: str
+    holds_of: Callable[[Situation], set[str]] | None = None
+    """For a one-argument predicate: every known thing it holds of, where that is read
+    from the knowledge rather than tested thing by thing (~5,000 known in a big kitchen)."""
 
     @property
     def signature(self) -> str:
@@ -72,6 +75,10 @@ def _in_gripper_or_view(s: Situation, a: tuple[str, ...]) -> bool:
     """Tested on every known thing when a rule keeps what is out of view (one lookup)."""
     o = _obj(s, a[0])
     return bool(o and (o.visible or o.location == GRIPPER))
+
+
+def _all_in_gripper_or_view(s: Situation) -> set[str]:
+    return s.env.visible_objects() | set(s.env.at_place().get(GRIPPER, ()))
 
 
 def _is_open(s: Situation, a: tuple[str, ...]) -> bool:
@@ -152,7 +159,7 @@ PREDICATES: dict[str, Predicate] = {p.name: p for p in (
     Predicate("location_known", ("O",), _location_known,
               "the robot knows where <object> is (including its own gripper)"),
     Predicate("in_gripper_or_view", ("O",), _in_gripper_or_view,
-              "<object> is in the robot's field of view or gripper"),
+              "<object> is in the robot's field of view or gripper", _all_in_gripper_or_view),
     Predicate("visible", ("E",), _visible, "<thing> is in the robot's field of view now"),
     Predicate("near", ("E",), lambda s, a: s.env.distance_to(a[0]) <= VISIBILITY_M,
               "<thing> is within 1.6 meters of the robot"),

@@ -23,6 +23,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
+from itertools import compress, filterfalse
 from typing import Any
 
 from ..knowledge.environment import EnvironmentKnowledge
@@ -286,11 +287,11 @@ def _indexed(s: Situation, predicate: str, i: int, values: list[Any]) -> list[st
         loc = o.location if o is not None else None
         return [loc] if loc in env.receptacles or loc in env.objects else []
     if predicate == "located_in" and i == 0 and values[1] is not _UNBOUND:
-        return _by_location(s).get(values[1], [])
+        return env.at_place().get(values[1], [])  # one place: one distance, id order
     if predicate == "is_a" and i == 0 and values[1] is not _UNBOUND:
         if values[1] in env.receptacles or values[1] in env.objects:
             return [values[1]]  # a task naming the very thing by its id (see _is_a)
-        return _by_type(s).get(normalize_type(values[1]), [])
+        return _of_type(s, normalize_type(values[1]))
     if predicate == "holding":
         return [env.gripper] if env.gripper in env.objects else []
     if predicate == "at":
@@ -308,19 +309,23 @@ def _truth(s: Situation, p, k: int, values: tuple[Any, ...]) -> set[str]:
     got = cache.get(key)
     if got is None:
         env = s.env
-        known = env.receptacles.keys() | env.objects.keys()
+
+        def known(x: Any) -> set[str]:
+            return {x} if x in env.receptacles or x in env.objects else set()
         if p.name == "is_a" and k == 0:
-            got = set(_by_type(s).get(normalize_type(values[1]), []))
-            got |= {values[1]} & known
+            got = set(_of_type(s, normalize_type(values[1]))) | known(values[1])
         elif p.name == "located_in" and k == 0:
-            got = set(_by_location(s).get(values[1], []))
+            got = set(env.at_place().get(values[1], []))
         elif p.name == "located_in":
             o = env.objects.get(values[0])
-            got = {o.location} & known if o is not None else set()
+            got = known(o.location) if o is not None else set()
         elif p.name in ("holding", "at"):
-            got = {env.gripper if p.name == "holding" else env.location} & known
+            got = known(env.gripper if p.name == "holding" else env.location)
+        elif p.holds_of is not None and len(values) == 1:
+            got = p.holds_of(s)
         else:  # an R argument holds only of a receptacle (predicates.py)
-            things = env.receptacles.keys() if p.kinds[k] == "R" else known
+            things = (env.receptacles.keys() if p.kinds[k] == "R"
+                      else env.receptacles.keys() | env.objects.keys())
             test = p.test
             got = ({x for x in things if test(s, (x,))} if len(values) == 1 else
                    {x for x in things if test(s, values[:k] + (x,) + values[k + 1:])})
@@ -352,43 +357,22 @@ class _Solutions:
             i += 1
 
 
-def _by_location(s: Situation) -> dict[str | None, list[str]]:
-    """Known objects by where they were last seen, nearest first; built once per step."""
-    cache = s.__dict__.get("_by_location")
-    if cache is None:
-        cache = s.__dict__["_by_location"] = {}
-        objects = s.env.objects
-        for x in s.objects_by_distance:
-            cache.setdefault(objects[x].location, []).append(x)
-    return cache
-
-
-def _by_type(s: Situation) -> dict[str, list[str]]:
-    """Known things by normalised type, nearest first (receptacles, then objects)."""
-    cache = s.__dict__.get("_by_type")
-    if cache is None:
-        cache = s.__dict__["_by_type"] = {}
-        normal: dict[str, str] = {}
-        type_of = s.env.type_of
-        for x in s.things_by_distance:
-            t = type_of(x) or ""
-            n = normal.get(t)
-            if n is None:
-                n = normal[t] = normalize_type(t)
-            cache.setdefault(n, []).append(x)
-    return cache
+def _of_type(s: Situation, normal: str) -> list[str]:
+    """Known things of the normalised type, nearest first (receptacles, then objects)."""
+    cache: dict = s.__dict__.setdefault("_of_type", {})
+    got = cache.get(normal)
+    if got is None:
+        recs = s.env.receptacles
+        got = cache[normal] = [r for r in s.receptacles_by_distance
+                               if normalize_type(recs[r].type) == normal
+                               ] + s.objects_of_type(normal)
+    return got
 
 
 def _places(s: Situation) -> dict[str, str]:
     """Each known object's place where that is a known thing (what `located_in(<o>,
-    <place>)` binds); built once per step."""
-    got = s.__dict__.get("_places")
-    if got is None:
-        env = s.env
-        got = s.__dict__["_places"] = {
-            x: o.location for x, o in env.objects.items()
-            if o.location in env.receptacles or o.location in env.objects}
-    return got
+    <place>)` binds)."""
+    return s.env.places()
 
 
 def _place(places: dict[str, str], x: str | None, hops: int) -> str | None:
@@ -654,8 +638,7 @@ class RuleProduction(Production):
         task_vars = matches[self.family]
         if task_vars is None:
             return False, f"the current task is not '{self.family}'"
-        ids = situation.__dict__.get("_id_index") or situation.__dict__.setdefault(
-            "_id_index", _id_index(situation))
+        ids = _id_index(situation)
         start = {k: ids.get(v.lower(), v) for k, v in task_vars.items()}
         self._start = start
         furthest = [0]
@@ -937,9 +920,9 @@ class RuleProduction(Production):
                     pruned.add(n)
                 rest = kept
                 continue
-            up = [x if h == 1 else _place(places, x, h - 1) for x in rest] if h else rest
+            up = [_place(places, x, h - 1) for x in rest] if h > 1 else rest
             if kind == "place":
-                kept = [x for x, u in zip(rest, up, strict=True) if u in places]
+                kept = list(compress(rest, map(places.__contains__, up)))
             elif kind == "type":
                 type_of, get = s.env.type_of, places.get
                 kept = [x for x, u in zip(rest, up, strict=True)
@@ -950,10 +933,10 @@ class RuleProduction(Production):
                 if h:
                     get = places.get
                     kept = [x for x, u in zip(rest, up, strict=True)
-                            if (y := get(u)) is not None and (y in t) != neg]  # type: ignore[arg-type]
+                            if (y := get(u)) is not None and y not in t] if neg else list(
+                        compress(rest, map(t.__contains__, map(get, up))))  # None is in no t
                 else:
-                    kept = [x for x in rest if x not in t] if neg else [
-                        x for x in rest if x in t]
+                    kept = list((filterfalse if neg else filter)(t.__contains__, rest))
             if n >= 0 and len(kept) < len(rest):
                 pruned.add(n)
             rest = kept
@@ -1134,9 +1117,7 @@ def _cost(c: Condition, bound: set[str]) -> int:
 
 def _id_index(s: Situation) -> dict[str, str]:
     """Task values that name a known entity become that entity's id (case ignored)."""
-    idx = {k.lower(): k for k in s.env.receptacles}
-    idx.update({k.lower(): k for k in s.env.objects})
-    return idx
+    return s.env.ids_by_lower()
 
 
 def compile_rules(text: str, source: str = "") -> list[RuleProduction]:

@@ -15,6 +15,7 @@ from bisect import bisect_left, bisect_right, insort
 from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import chain
+from operator import attrgetter
 
 from . import action_checks as checks
 from . import catalog
@@ -306,12 +307,15 @@ class KitchenSim(Environment):
     def _views_at_distance(self, holder: str, d: float) -> None:
         """Give the views of what lies in `holder`, and in them, distance `d` (that of
         the receptacle they lie in, from where the robot stands now)."""
-        for oid in self._children.get(holder, ()):
-            v = self._views.get(oid)
-            if v is not None and v.distance != d:
-                self._views[oid] = _at_distance(v, d)
-            if oid in self._children:
-                self._views_at_distance(oid, d)
+        kids = self._children.get(holder, set())
+        views = self._views
+        if not all(map(d.__eq__, map(_DISTANCE, filter(None, map(views.get, kids))))):
+            for oid in kids:  # (a check in C first: back where it was, none changes)
+                v = views.get(oid)
+                if v is not None and v.distance != d:
+                    views[oid] = _at_distance(v, d)
+        for oid in kids & self._children.keys():
+            self._views_at_distance(oid, d)
 
     def _visible_from_scratch(self) -> list[str]:
         """Every visible object, in id order, each asked anew (each receptacle asked once,
@@ -610,8 +614,9 @@ class KitchenSim(Environment):
         if held not in self._bodies:
             frags = self._frags.setdefault(held, {})
             parts = list(map(frags.get, self._vis_sorted))
-            for i in [i for i, f in enumerate(parts) if f is None]:
-                parts[i] = self._frag(held, self._vis_sorted[i])
+            if None in parts:  # an object's actions to list (a tuple's == is quick)
+                for i in [i for i, f in enumerate(parts) if f is None]:
+                    parts[i] = self._frag(held, self._vis_sorted[i])
             self._bodies[held] = list(chain.from_iterable(parts))
         return self._bodies[held]
 
@@ -763,12 +768,17 @@ class KitchenSim(Environment):
         )
 
 
+_DISTANCE = attrgetter("distance")
+
+
 def _at_distance(view: ObjectView, d: float) -> ObjectView:
     """The view at another distance, all else the same: a move changes the distance of
     everything in view, and copying a view's fields costs a third of making it anew
     (ObjectView is frozen, so the copy is filled in before anyone sees it)."""
     moved = object.__new__(ObjectView)
-    moved.__dict__.update(view.__dict__, distance=d)
+    fields = view.__dict__.copy()
+    fields["distance"] = d
+    object.__setattr__(moved, "__dict__", fields)
     return moved
 
 
