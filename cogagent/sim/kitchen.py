@@ -112,6 +112,10 @@ class KitchenSim(Environment):
         what it lies in; exact for every visible object after each observe()."""
         self._unviewed: set[str] = set()
         """Objects that changed, or came into or out of view, since the last observe()."""
+        self._views_at: dict[str, float] = {}
+        """Holders whose kept views (of what lies in them, down) all have this distance,
+        until a view is made or dropped elsewhere: moving back to where they were seen
+        changes none of them, and checking ~2,500 views a holder cost ~1 ms."""
         self._viewed_from: Position | None = None
         """Where the robot stood at the last observe(): the views' distances are from there."""
         self._contents_of: dict[str, tuple[str, ...]] = {}
@@ -293,12 +297,14 @@ class KitchenSim(Environment):
                 v = views.get(oid)
                 if v is not None and v.distance != (d := self._distance_to(oid)):
                     views[oid] = _at_distance(v, d)
+                    self._views_at.clear()
         self._unviewed = set()
         objs = list(map(views.get, self._vis_sorted))
         if not all(objs):  # a view to make (None; `None in` would call each view's __eq__)
             for i in [i for i, v in enumerate(objs) if v is None]:
                 oid = self._vis_sorted[i]
                 objs[i] = views[oid] = self._object_view(oid, self._kept_contents)
+            self._views_at.clear()
         return Observation(location=self.location, position=self.position,
                            gripper=self.gripper,
                            receptacles=self._receptacle_views(self._kept_contents),
@@ -307,6 +313,8 @@ class KitchenSim(Environment):
     def _views_at_distance(self, holder: str, d: float) -> None:
         """Give the views of what lies in `holder`, and in them, distance `d` (that of
         the receptacle they lie in, from where the robot stands now)."""
+        if self._views_at.get(holder) == d:
+            return
         kids = self._children.get(holder, set())
         views = self._views
         if not all(map(d.__eq__, map(_DISTANCE, filter(None, map(views.get, kids))))):
@@ -316,6 +324,7 @@ class KitchenSim(Environment):
                     views[oid] = _at_distance(v, d)
         for oid in kids & self._children.keys():
             self._views_at_distance(oid, d)
+        self._views_at[holder] = d
 
     def _visible_from_scratch(self) -> list[str]:
         """Every visible object, in id order, each asked anew (each receptacle asked once,
@@ -643,6 +652,7 @@ class KitchenSim(Environment):
         self._recs_dirty = False
         self._unlisted = set()
         self._views = {}
+        self._views_at = {}
         self._unviewed = set()
         self._viewed_from = None
         self._contents_of = {}
@@ -661,6 +671,7 @@ class KitchenSim(Environment):
             kid = below.pop()
             self._views.pop(kid, None)
             below += self._children.get(kid, ())
+        self._views_at.clear()
         o.parent = parent
         self._dirty.add(oid)
 
@@ -668,6 +679,7 @@ class KitchenSim(Environment):
         """What lies in `holder` changed: forget its contents and its view."""
         self._contents_of.pop(holder, None)
         self._views.pop(holder, None)
+        self._views_at.clear()
 
     def _index_new(self, oid: str) -> None:
         """A new object (a slice) enters the index."""
@@ -709,6 +721,7 @@ class KitchenSim(Environment):
                 for frags in self._frags.values():
                     frags.pop(oid, None)
                 self._views.pop(oid, None)
+                self._views_at.clear()
                 seen = self._obj_visible(oid)
                 self._show({oid}, seen, changed)
                 self._show_below(oid, seen and self._opens_up(oid), changed)
