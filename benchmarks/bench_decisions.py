@@ -11,6 +11,7 @@ tokens.
     python benchmarks/bench_decisions.py --models qwen2.5-coder-1.5b --ways option:compact
     python benchmarks/bench_decisions.py --quick --record rec.jsonl --json out.json
     python benchmarks/bench_decisions.py --quick --replay rec.jsonl --model-id smollm2-135m
+    python benchmarks/bench_decisions.py --sizes --models qwen2.5-coder-1.5b --limit 88
 
 A way is `sections`, `option[:PROMPT]` or `score:NORMALISE[:PROMPT]` (PROMPT: paper or
 compact; NORMALISE: sum, mean or pmi). `--replay` serves a recording made with
@@ -163,6 +164,28 @@ def run_shared(backend: Any, ways: list[DecideConfig], items: list[dict]
     return [{"way": r["way"].label(), "rows": r["rows"], "wall_seconds": wall} for r in runs]
 
 
+def prompt_sizes(backend: Any, items: list[dict]) -> str:
+    """Per prompt form and scene, the new prompt tokens of a decision (the user turn after
+    the shared, cached system prompt) in the model's tokenizer: mean and largest."""
+    descriptions = load_descriptions()
+    lines = ["| prompt | scene | items | new prompt tokens, mean | largest |",
+             "|---|---|---|---|---|"]
+    for prompt in ("compact", "paper"):
+        sizes: dict[str, list[int]] = defaultdict(list)
+        for it in items:
+            req = item_request(it, MEMORY)
+            history = [(r.action, r.purpose) for r in req.agent.history]
+            msgs = messages_for(req, history, build_options(req, {}), descriptions, prompt)
+            n = backend.count_tokens(msgs) - backend.count_tokens(msgs[:1])
+            for scene in (it["scene"], "all"):
+                sizes[scene].append(n)
+        for scene in sorted(sizes, key=lambda k: (k == "all", k)):
+            v = sizes[scene]
+            lines.append(f"| {prompt} | {scene} | {len(v)} | {sum(v) / len(v):.0f} | "
+                         f"{max(v)} |")
+    return "\n".join(lines)
+
+
 def req_legal(req) -> list[str]:
     return build_options(req, {}).legal
 
@@ -228,6 +251,8 @@ def main(argv: list[str] | None = None) -> int:
                    "run_shared; the seconds are still each decision's own)")
     p.add_argument("--threads", type=int, default=0, help="llama.cpp threads (default: "
                    "the model config's)")
+    p.add_argument("--sizes", action="store_true", help="only the prompts' sizes in the "
+                   "first model's tokens (no generation)")
     args = p.parse_args(argv)
     items = load_items(args.set, quick=args.quick)
     if args.families:
@@ -240,6 +265,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.limit and len(items) > args.limit:
         step = len(items) / args.limit
         items = [items[int(k * step)] for k in range(args.limit)]
+    if args.sizes:
+        print(prompt_sizes(open_backend(args.models.split(",")[0], None, None), items))
+        return 0
     ways = [parse_way(w) for w in (args.ways or QUICK_WAYS).split(",")]
     summaries, results = [], []
     for model in args.models.split(","):

@@ -13,9 +13,12 @@ from cogagent.backends.config import parse_config
 from cogagent.learn.caller import ModelCaller
 from cogagent.learn.decide import (
     CONTENT_FREE,
+    HASHED_ID,
     DecideConfig,
     Scorer,
+    ShortIds,
     choose_action,
+    messages_for,
     option_kind,
 )
 from cogagent.learn.decision_set import item_request, load_items
@@ -159,7 +162,8 @@ def test_a_backend_that_cannot_score_is_asked_for_the_option(items, capsys):
     choice = choose_action(ModelCaller(backend), req, [], {}, {},
                            DecideConfig("score", "compact", "mean"))
     assert choice.option == legal[-1]
-    assert backend.asked[0].options == legal  # a Choice over the legal options
+    short = ShortIds(req.situation.env)
+    assert backend.asked[0].options == [short(o) for o in legal]  # a Choice over them
     assert "cannot score" in choice.purpose and "option" in choice.purpose
     assert "cannot score options" in capsys.readouterr().err
 
@@ -244,3 +248,47 @@ def test_the_yesno_way_asks_of_every_kind_and_takes_the_likeliest_yes(items):
     assert len(questions) == len(kinds)
     assert "Should the robot now explore a receptacle? Answer yes or no." in questions
     assert all(q.startswith("Should the robot now ") for q in questions)
+
+
+def test_the_compact_prompt_names_things_short_and_reads_the_reply_back(items):
+    """`Cabinet_49f2f3c4` is ~10 tokens, `Cabinet_2` three: the compact prompt, its
+    options and candidates carry short names, and a reply in them is the legal option
+    with the real ids; the paper-sized prompt keeps the ids."""
+    it = next(i for i in items if i["family"] == "slice" and len(item_request(i)
+                                                                  .situation.env.objects) > 2)
+    req = item_request(it)
+    legal = build_options(req, {}).legal
+    env = req.situation.env
+    short = ShortIds(env)
+    assert set(short.short) == set(env.receptacles) | set(env.objects)
+    assert len(set(short.short.values())) == len(short.short)
+    compact = messages_for(req, [], build_options(req, {}), {}, "compact")[-1].content
+    paper = messages_for(req, [], build_options(req, {}), {}, "paper")[-1].content
+    assert not HASHED_ID.search(compact) and HASHED_ID.search(paper)
+    moves = [o for o in legal if o.startswith("motor action: move to ")]
+    assert moves and all(short(o) != o for o in moves)
+
+    class Replies(Backend):
+        asked = []
+
+        def generate_once(self, messages, constraint, params):
+            self.asked.append(constraint)
+            return Completion(short(moves[-1]), 10, 3, None, 0.1, "stop", "m")
+    cfg = parse_config({"id": "m", "backend": "replay", "options": {"path": "x"}}, "m")
+    backend = Replies(cfg)
+    choice = choose_action(ModelCaller(backend), req, [], {}, {}, DecideConfig("option",
+                                                                                "compact"))
+    assert choice.option == moves[-1]
+    assert short(moves[-1]) in backend.asked[0].options
+    assert moves[-1] not in backend.asked[0].options
+
+
+def test_short_names_give_way_to_a_thing_whose_id_is_one():
+    from cogagent.knowledge.environment import EnvironmentKnowledge, ObjectKnowledge
+
+    k = EnvironmentKnowledge()
+    for oid in ("Apple_0123abcd", "Apple_1"):
+        k.objects[oid] = ObjectKnowledge(oid, "Apple", None)
+    assert ShortIds(k)("pick up Apple_0123abcd") == "pick up Apple_0123abcd"
+    del k.objects["Apple_1"]
+    assert ShortIds(k)("pick up Apple_0123abcd") == "pick up Apple_1"

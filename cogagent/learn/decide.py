@@ -55,7 +55,7 @@ CONTENT_FREE = "Choose one option for the robot."
 THINGS_SHOWN = 4
 """Objects listed in the compact prompt: the task's first, then others in view."""
 UNEXPLORED_SHOWN = 2
-RECEPTACLES_SHOWN = 6
+RECEPTACLES_SHOWN = 5
 """Receptacles listed: the current one, the task's that are unexplored or hold things,
 the nearest unexplored, the task's others; the rest are counted."""
 CONTENTS_SHOWN = 3
@@ -140,6 +140,40 @@ def option_kind(option: str, request: DecisionRequest) -> tuple[str, list[str]]:
 
 
 SLOT = re.compile(r"<[a-z_][a-z0-9_]*>")
+HASHED_ID = re.compile(r"\b([A-Z][A-Za-z]*)_[0-9a-f]{8}(?:[0-9a-f]{8})?\b")
+"""The ids the kitchen and TextWorld give (`Cabinet_49f2f3c4`: a type and 8 or 16 hex)."""
+
+
+class ShortIds:
+    """Short names for the compact prompt: `Cabinet_49f2f3c4` costs ~10 of Qwen's tokens
+    (one per hex digit), `Cabinet_2` three. Each type's things are numbered in the order
+    the robot came to know them (so a name stays through an episode); the prompt, the
+    options and the candidates a model reads carry the short names, and its reply is
+    read back through them. Ids of another form (AI2THOR's) are left as they are."""
+
+    def __init__(self, env: Any):
+        count: dict[str, int] = {}
+        self.short: dict[str, str] = {}
+        for ident in [*env.receptacles, *env.objects]:
+            m = HASHED_ID.fullmatch(ident)
+            if m is not None:
+                n = count[m.group(1)] = count.get(m.group(1), 0) + 1
+                self.short[ident] = f"{m.group(1)}_{n}"
+        if set(self.short.values()) & (env.receptacles.keys() | env.objects.keys()):
+            self.short = {}  # a short name that is some thing's id: keep the ids
+
+    def __call__(self, text: str) -> str:
+        return HASHED_ID.sub(lambda m: self.short.get(m.group(0), m.group(0)), text)
+
+
+def same(text: str) -> str:
+    """The paper-sized prompt keeps the ids."""
+    return text
+
+
+def namer(request: DecisionRequest, prompt: str) -> Any:
+    """How the options and ids read in `prompt` (compact: ShortIds)."""
+    return ShortIds(request.situation.env) if prompt == "compact" else same
 
 
 def split_template(template: str) -> list[str]:
@@ -177,7 +211,7 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], shown
         if r.openable and r.is_open is not None:
             place += " (open)" if r.is_open else " (closed)"
     held = env.gripper
-    gripper = f"{held}({env.type_of(held)})" if held else "nothing"
+    gripper = held or "nothing"  # an id begins with its type
     task_things, in_view = [], []
     for o in sorted(env.objects.values(), key=lambda o: (env.distance_to(o.id), o.id)):
         text = (f" * {o.id} {where(o)}" + (", in view" if o.visible else "")
@@ -244,8 +278,8 @@ def messages_for(request: DecisionRequest, history: list[tuple[str, str]], optio
                  descriptions: dict[str, str], prompt: str) -> list[Message]:
     """System prompt (shared by every call) and the user message of a one-option reply."""
     if prompt == "compact":
-        user = compact_user(request, history, kinds_shown(request, options.legal),
-                            descriptions)
+        user = ShortIds(request.situation.env)(compact_user(
+            request, history, kinds_shown(request, options.legal), descriptions))
     else:
         fields = knowledge_fields(request.situation, history,
                                   describe_task(request.situation.task, descriptions))
@@ -366,12 +400,14 @@ def ask_kind(scorer: Scorer, purpose: str, task: str, messages: list[Message],
 
 
 def score_option(scorer: Scorer, request: DecisionRequest, legal: list[str],
-                 messages: list[Message], purpose: str) -> str:
+                 messages: list[Message], purpose: str, name: Any = same) -> str:
     """The kind first (its template as the reply, or by yes/no with `yesno`), then each
-    slot's value in turn."""
+    slot's value in turn; the candidates read as `name` gives them (ShortIds)."""
     task = request.situation.task
     kinds, names, shown = grouped(request, legal)
-    scorer.prefetch(purpose, task, messages, first_asks(kinds, names, shown))
+    shown = list(map(name, shown))
+    scorer.prefetch(purpose, task, messages, [(name(p), list(map(name, cs))) for p, cs in
+                                              first_asks(kinds, names, shown)])
     pick = (ask_kind(scorer, purpose, task, messages, shown) if scorer.normalise == "yesno"
             else scorer.choose(purpose, task, messages, "", shown))
     members = kinds[names[pick]]
@@ -383,7 +419,8 @@ def score_option(scorer: Scorer, request: DecisionRequest, legal: list[str],
         left = [m for m in members if m[1][:i] == chosen]
         values = list(dict.fromkeys(m[1][i] for m in left))
         prefix = "".join(p + v for p, v in zip(pieces, chosen, strict=False)) + pieces[i]
-        chosen.append(values[scorer.choose(purpose, task, messages, prefix, values)])
+        chosen.append(values[scorer.choose(purpose, task, messages, name(prefix),
+                                           list(map(name, values)))])
     for o, v in members:
         if v == chosen:
             return o
@@ -412,16 +449,18 @@ def choose_action(call: ModelCaller, request: DecisionRequest, history: list[tup
     if not options.legal:
         return None
     messages = messages_for(request, history, options, descriptions, decide.prompt)
+    name = namer(request, decide.prompt)
     if decide.way == "score" and call.backend.can_score:
         scorer = scorer if scorer is not None else Scorer(call, decide.normalise)
-        option = score_option(scorer, request, options.legal, messages, purpose)
-        return ActionChoice(option, "", [*messages, Message("assistant", option)])
+        option = score_option(scorer, request, options.legal, messages, purpose, name)
+        return ActionChoice(option, "", [*messages, Message("assistant", name(option))])
     note = fallback_note(call) if decide.way == "score" else ""
-    c = call(purpose, request.situation.task, messages, Choice(options.legal),
+    read = {name(o): o for o in options.legal}
+    c = call(purpose, request.situation.task, messages, Choice(list(read)),
              OPTION_REPLY_TOKENS)
     if c is None:
         return None
-    return ActionChoice(c.parsed, note, [*messages, Message("assistant", c.text)])
+    return ActionChoice(read[c.parsed], note, [*messages, Message("assistant", c.text)])
 
 
 def entropy(values: list[float]) -> float:
