@@ -275,11 +275,14 @@ def kinds_shown(request: DecisionRequest, legal: list[str]) -> list[str]:
 
 
 def messages_for(request: DecisionRequest, history: list[tuple[str, str]], options: Options,
-                 descriptions: dict[str, str], prompt: str) -> list[Message]:
-    """System prompt (shared by every call) and the user message of a one-option reply."""
+                 descriptions: dict[str, str], prompt: str, name: Any = None
+                 ) -> list[Message]:
+    """System prompt (shared by every call) and the user message of a one-option reply
+    (`name`: the compact prompt's ShortIds, when the caller has them already)."""
     if prompt == "compact":
-        user = ShortIds(request.situation.env)(compact_user(
-            request, history, kinds_shown(request, options.legal), descriptions))
+        name = name or ShortIds(request.situation.env)
+        user = name(compact_user(request, history, kinds_shown(request, options.legal),
+                                 descriptions))
     else:
         fields = knowledge_fields(request.situation, history,
                                   describe_task(request.situation.task, descriptions))
@@ -448,8 +451,8 @@ def choose_action(call: ModelCaller, request: DecisionRequest, history: list[tup
     options = build_options(request, end_conditions)
     if not options.legal:
         return None
-    messages = messages_for(request, history, options, descriptions, decide.prompt)
     name = namer(request, decide.prompt)
+    messages = messages_for(request, history, options, descriptions, decide.prompt, name)
     if decide.way == "score" and call.backend.can_score:
         scorer = scorer if scorer is not None else Scorer(call, decide.normalise)
         option = score_option(scorer, request, options.legal, messages, purpose, name)
