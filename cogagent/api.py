@@ -126,7 +126,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     rules folder that decides instead). `budget` names the limits (learn.budgets.BUDGETS);
     `max_*` override one. `goal_rules` ("state", "rank" or "" for none; learn.ending;
     default: "rank" with the induce writer and a model deciding) gets each family's goal
-    condition from the model. `decider`: "" (the model, or the teacher) or "lookahead"
+    condition from the model. `decider`: "" or "model" (the model, or the teacher) or "lookahead"
     (the steps found by a search in the training kitchen for each family's goal rule;
     learn.lookahead; the rule writer then defaults to induce). `decider` and `critic`
     default to the model config's [learn] table (what was measured for that model), else
@@ -153,7 +153,8 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     backend = load_model(model, record) if isinstance(model, (str, Path)) else model
     learn = backend.config.learn if backend is not None and not teacher else {}
     if decider is None:
-        decider = "" if learn.get("decider", "model") == "model" else learn["decider"]
+        decider = learn.get("decider", "")
+    decider = "" if decider == "model" else decider  # the model's choice: no decider
     critic = learn.get("critic", True) if critic is None else critic
     rule_writer = rule_writer or ("induce" if teacher or decider else "llm")
     settings = Settings(

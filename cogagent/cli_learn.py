@@ -78,7 +78,6 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, d
         load_curriculum(curriculum_file)  # a bad file is said before any model loads
     except (OSError, ValueError) as e:
         raise click.ClickException(str(e)) from None
-    decider = "" if decider == "model" else decider
     if teacher:
         from .learn.teacher import RulesTeacher
 

@@ -167,6 +167,9 @@ def test_the_history_persists_and_a_decision_is_recorded_once(tmp_path):
     k = knowledge("Cabinet_aaaaaaaa", [CAB_A], [("Apple_dddddddd", "Apple",
                                                  "Cabinet_aaaaaaaa", True)])
     assert knowledge_to_dict(knowledge_from_dict(knowledge_to_dict(k))) == knowledge_to_dict(k)
+    old = knowledge_to_dict(k)  # a record made when the knowledge kept each object's distance
+    old["objects"] = [{**o, "distance": 1.25} for o in old["objects"]]
+    assert knowledge_to_dict(knowledge_from_dict(old)) == knowledge_to_dict(k)
     path = tmp_path / "decisions.jsonl"
     h = DecisionHistory(path)
     d = decision(FIND, "find a/an apple", DONE, k)

@@ -606,7 +606,7 @@ def _assert_indexes_as_from_scratch(k) -> None:
 @pytest.mark.parametrize("scene", ["test_kitchen", "train_kitchen", "home_kitchen", "crowded"])
 def test_kept_observation_equals_an_observation_from_scratch(scene: str) -> None:
     """observe() keeps each object's view until a step changes it (its own state, what
-    lies in it, where it lies) and remakes the distances a move changes; after every step
+    lies in it, where it lies); after every step
     of random walks through every shipped kitchen (nested objects and twins included)
     and a crowded one, failed steps, repeated observations, look-ahead copies and
     listings asked or not included, it equals an observation made from scratch. The
@@ -651,6 +651,34 @@ def test_kept_observation_equals_an_observation_from_scratch(scene: str) -> None
                 verbs.add(action.split()[0])
         assert obs == env._compute_observation()
     assert verbs == {"move", "open", "close", "pick", "put", "slice", "toggle"}
+
+def test_a_move_remakes_no_view() -> None:
+    """A view carries no distance, so a move leaves every view of what stays in view the
+    very view it was (with ~5,000 things in view a move re-makes and the knowledge
+    re-reads none of them), and the knowledge still gives each thing's distance from
+    where the robot now stands."""
+    from cogagent.knowledge.environment import EnvironmentKnowledge
+
+    env = KitchenSim()
+    obs = env.reset(_crowded_kitchen())
+    k = EnvironmentKnowledge()
+    k.update(obs)
+    moves = [a for a in env.legal_actions() if a.startswith("move to ")]
+    kept = 0
+    for action in moves[:8]:
+        before = {v.id: v for v in obs.objects}
+        far = {v.id: k.distance_to(v.id) for v in obs.objects}
+        obs = env.step(action).observation
+        stayed = [v for v in obs.objects if v.id in before]
+        assert all(v is before[v.id] for v in stayed)
+        k.update(obs)
+        kept += sum(k.distance_to(v.id) != far[v.id] for v in stayed)
+        for v in obs.objects:
+            if v.parent in k.receptacles:
+                assert k.distance_to(v.id) == pytest.approx(
+                    distance(obs.position, obs.receptacle(v.parent).position))
+    assert kept > 20  # views kept by moves that changed how far they are
+
 
 # ------------------------------------------------------------------ seeded shuffle
 def _placement(scene: str, seed: int | None, **kw: int) -> dict[str, str]:

@@ -175,7 +175,7 @@ def test_objects_in_a_closed_receptacle_are_not_visible() -> None:
     assert calls(fake, "PickupObject")[-1] == {"objectId": env._to_thor[apple]}
     assert obs.gripper == apple
     a = obs.object(apple)
-    assert a is not None and a.parent == GRIPPER and a.distance == 0.0
+    assert a is not None and a.parent == GRIPPER
     fridge_view = obs.receptacle(fridge)
     assert fridge_view is not None and fridge_view.contents == ()
     far = rid(env, "Bread")

@@ -48,7 +48,6 @@ class ObjectKnowledge:
     toggleable: bool = False
     is_toggled: bool = False
     visible: bool = False
-    distance: float = 0.0
 
 
 class EnvironmentKnowledge:
@@ -118,15 +117,8 @@ class EnvironmentKnowledge:
         applied, objects = self._applied, self.objects
         lasts = list(map(applied.get, ids))
         changed = map(is_not, obs.objects, lasts)  # in C: most views are the last ones
-        for v, last in compress(zip(obs.objects, lasts, strict=True), changed):
-            if last is not None:
-                fields = v.__dict__.copy()
-                fields["distance"] = last.distance
-                if fields == last.__dict__:  # all but the distance as before: a move
-                    objects[v.id].distance = v.distance
-                    applied[v.id] = v
-                    continue
-            k2 = self.objects.get(v.id)
+        for v in compress(obs.objects, changed):
+            k2 = objects.get(v.id)
             if k2 is None:
                 k2 = self.objects[v.id] = ObjectKnowledge(v.id, v.type, None)
                 if self._index is not None:
@@ -138,7 +130,6 @@ class EnvironmentKnowledge:
                 self._changed_object(v.id)
             k2.pickupable, k2.receptacle, k2.openable = v.pickupable, v.receptacle, v.openable
             k2.sliceable, k2.toggleable = v.sliceable, v.toggleable
-            k2.distance = v.distance
             applied[v.id] = v
             if v.receptacle:
                 self._forget_missing(v.id, set(self.at_place().get(v.id, ())), set(v.contents))
@@ -377,5 +368,6 @@ def knowledge_from_dict(d: dict) -> EnvironmentKnowledge:
             **{**r, "position": tuple(float(x) for x in r["position"]),
                "contents": set(r["contents"])})
     for o in d["objects"]:
+        o = {f: v for f, v in o.items() if f != "distance"}  # (older records kept a distance)
         k.objects[o["id"]] = ObjectKnowledge(**o)
     return k

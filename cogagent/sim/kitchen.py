@@ -15,7 +15,6 @@ from bisect import bisect_left, bisect_right, insort
 from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import chain
-from operator import attrgetter
 
 from . import action_checks as checks
 from . import catalog
@@ -108,16 +107,9 @@ class KitchenSim(Environment):
         # What observe() is made from, kept up to date the same way: a step changes a few
         # of the ~5,000 things in view, and building one ObjectView each cost ~20 ms.
         self._views: dict[str, ObjectView] = {}
-        """Each object's last view, until a step changes the object, what lies in it or
-        what it lies in; exact for every visible object after each observe()."""
-        self._unviewed: set[str] = set()
-        """Objects that changed, or came into or out of view, since the last observe()."""
-        self._views_at: dict[str, float] = {}
-        """Holders whose kept views (of what lies in them, down) all have this distance,
-        until a view is made or dropped elsewhere: moving back to where they were seen
-        changes none of them, and checking ~2,500 views a holder cost ~1 ms."""
-        self._viewed_from: Position | None = None
-        """Where the robot stood at the last observe(): the views' distances are from there."""
+        """Each object's last view, until a step changes the object or what lies in it
+        (a view has no distance, so a move changes none); exact for every visible object
+        after each observe()."""
         self._contents_of: dict[str, tuple[str, ...]] = {}
         """_kept_contents: what lies in each holder, while nothing is put in or taken out."""
 
@@ -281,50 +273,19 @@ class KitchenSim(Environment):
 
     def observe(self) -> Observation:
         """What the robot perceives now. The object views are kept from one observation
-        to the next and only those a step changed are made anew (a move changes only
-        the distance of what it leaves in view: those views are copied with the new one,
-        per receptacle); the same observation as _compute_observation, which makes every
-        view anew."""
+        to the next and only those a step changed are made anew (a move changes none);
+        the same observation as _compute_observation, which makes every view anew."""
         self._refresh_index()
         views = self._views
-        if self.position != self._viewed_from:
-            for r, shown in self._shown_recs.items():
-                if shown:
-                    self._views_at_distance(r, self._distance_to(r))
-            self._viewed_from = self.position
-        else:
-            for oid in self._unviewed & self._vis:
-                v = views.get(oid)
-                if v is not None and v.distance != (d := self._distance_to(oid)):
-                    views[oid] = _at_distance(v, d)
-                    self._views_at.clear()
-        self._unviewed = set()
         objs = list(map(views.get, self._vis_sorted))
         if not all(objs):  # a view to make (None; `None in` would call each view's __eq__)
             for i in [i for i, v in enumerate(objs) if v is None]:
                 oid = self._vis_sorted[i]
                 objs[i] = views[oid] = self._object_view(oid, self._kept_contents)
-            self._views_at.clear()
         return Observation(location=self.location, position=self.position,
                            gripper=self.gripper,
                            receptacles=self._receptacle_views(self._kept_contents),
                            objects=tuple(objs))
-
-    def _views_at_distance(self, holder: str, d: float) -> None:
-        """Give the views of what lies in `holder`, and in them, distance `d` (that of
-        the receptacle they lie in, from where the robot stands now)."""
-        if self._views_at.get(holder) == d:
-            return
-        kids = self._children.get(holder, set())
-        views = self._views
-        if not all(map(d.__eq__, map(_DISTANCE, filter(None, map(views.get, kids))))):
-            for oid in kids:  # (a check in C first: back where it was, none changes)
-                v = views.get(oid)
-                if v is not None and v.distance != d:
-                    views[oid] = _at_distance(v, d)
-        for oid in kids & self._children.keys():
-            self._views_at_distance(oid, d)
-        self._views_at[holder] = d
 
     def _visible_from_scratch(self) -> list[str]:
         """Every visible object, in id order, each asked anew (each receptacle asked once,
@@ -348,7 +309,7 @@ class KitchenSim(Environment):
                                          for oid in shown))
 
     def _distance_to(self, ident: str) -> float:
-        """The distance an observation gives for a receptacle or an object."""
+        """The distance an observation gives for a receptacle."""
         return round(distance(self.position, self._pos_of(ident)), 2)
 
     def _receptacle_views(self, contents: Callable[[str], tuple[str, ...]]
@@ -380,7 +341,6 @@ class KitchenSim(Environment):
             id=oid,
             type=o.type,
             parent=o.parent,
-            distance=self._distance_to(oid),
             pickupable=p.pickupable and not o.is_sliced,
             receptacle=p.receptacle,
             openable=p.openable,
@@ -652,26 +612,17 @@ class KitchenSim(Environment):
         self._recs_dirty = False
         self._unlisted = set()
         self._views = {}
-        self._views_at = {}
-        self._unviewed = set()
-        self._viewed_from = None
         self._contents_of = {}
 
     def _reparent(self, oid: str, parent: str) -> None:
         """Move an object (with what it holds) into `parent`, in the children index too.
-        The views of both holders (their contents) and of what it holds (their
-        distance) are forgotten; its own goes with the other changed objects'."""
+        The views of both holders (their contents) are forgotten; its own goes with the
+        other changed objects'."""
         o = self._objs[oid]
         self._children[o.parent].discard(oid)
         self._children.setdefault(parent, set()).add(oid)
         self._holds_other(o.parent)
         self._holds_other(parent)
-        below = list(self._children.get(oid, ()))
-        while below:
-            kid = below.pop()
-            self._views.pop(kid, None)
-            below += self._children.get(kid, ())
-        self._views_at.clear()
         o.parent = parent
         self._dirty.add(oid)
 
@@ -679,7 +630,6 @@ class KitchenSim(Environment):
         """What lies in `holder` changed: forget its contents and its view."""
         self._contents_of.pop(holder, None)
         self._views.pop(holder, None)
-        self._views_at.clear()
 
     def _index_new(self, oid: str) -> None:
         """A new object (a slice) enters the index."""
@@ -704,8 +654,8 @@ class KitchenSim(Environment):
         changed: the receptacles whose contents came into or went out of view (the robot
         moved, one opened or closed) and the objects that changed (moved, sliced,
         toggled, opened), each with what lies in it. Those changed objects' own actions
-        are forgotten. They and the objects that came into or out of view are noted for
-        the next listing (_unlisted) and the next observe() (_unviewed)."""
+        are forgotten with their views. They and the objects that came into or out of view
+        are noted for the next listing (_unlisted)."""
         changed: set[str] = set(self._dirty)
         flipped: list[str] = []
         if self._recs_dirty:
@@ -721,7 +671,6 @@ class KitchenSim(Environment):
                 for frags in self._frags.values():
                     frags.pop(oid, None)
                 self._views.pop(oid, None)
-                self._views_at.clear()
                 seen = self._obj_visible(oid)
                 self._show({oid}, seen, changed)
                 self._show_below(oid, seen and self._opens_up(oid), changed)
@@ -730,7 +679,6 @@ class KitchenSim(Environment):
         self._dirty.clear()
         self._recs_dirty = False
         self._unlisted |= changed
-        self._unviewed |= changed
         if len(changed) > 32:  # many: one pass (in C) over every object, in id order
             self._vis_sorted = list(filter(self._vis.__contains__, self._ids_sorted))
             return
@@ -779,20 +727,6 @@ class KitchenSim(Environment):
             location=self.location,
             open=frozenset(r for r, is_open in self._rec_open.items() if is_open),
         )
-
-
-_DISTANCE = attrgetter("distance")
-
-
-def _at_distance(view: ObjectView, d: float) -> ObjectView:
-    """The view at another distance, all else the same: a move changes the distance of
-    everything in view, and copying a view's fields costs a third of making it anew
-    (ObjectView is frozen, so the copy is filled in before anyone sees it)."""
-    moved = object.__new__(ObjectView)
-    fields = view.__dict__.copy()
-    fields["distance"] = d
-    object.__setattr__(moved, "__dict__", fields)
-    return moved
 
 
 def _last_word(action: str) -> str:

@@ -383,13 +383,10 @@ class TextWorldEnv(Environment):
         for name, oid in sorted(self._obj_ids.items(), key=lambda kv: kv[1]):
             if not self._visible_item(name):
                 continue
-            parent = self._parent(name)
-            where = self.position if parent == GRIPPER else self._rec_pos[parent]
             objs.append(ObjectView(
                 id=oid,
                 type=self._types[oid],
-                parent=parent,
-                distance=round(distance(self.position, where), 2),
+                parent=self._parent(name),
                 pickupable=True,
                 sliceable=name in self.facts.cuttable,
                 is_sliced=name in self.facts.cut,

@@ -324,14 +324,12 @@ class ThorEnv(Environment):
             if not self._obj_visible(cid):
                 continue
             o = self._smalls[cid]
-            held = self._parent[cid] == GRIPPER
             sliced = self._is_sliced(cid)
             objs.append(
                 ObjectView(
                     id=cid,
                     type=o["objectType"],
                     parent=self._parent[cid],
-                    distance=0.0 if held else round(float(o["distance"]), 2),
                     pickupable=bool(o["pickupable"]) and not sliced,
                     receptacle=bool(o["receptacle"]),
                     openable=bool(o["openable"]),

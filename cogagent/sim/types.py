@@ -40,13 +40,15 @@ class ReceptacleView:
 
 @dataclass(frozen=True)
 class ObjectView:
-    """An object the robot perceives now (within 1.6 m and not shut away), or holds."""
+    """An object the robot perceives now (within 1.6 m and not shut away), or holds.
+    It carries no distance: a view changes only when the object does, not when the robot
+    moves (the distance of a thing is the knowledge's `distance_to`, from positions), so
+    with ~5,000 things in view a move re-makes and re-reads none of them."""
 
     id: str
     type: str
     parent: str
     """Receptacle or object id it lies in/on, or GRIPPER."""
-    distance: float
     pickupable: bool = False
     receptacle: bool = False
     openable: bool = False
