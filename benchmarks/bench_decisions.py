@@ -13,8 +13,8 @@ tokens.
     python benchmarks/bench_decisions.py --quick --replay rec.jsonl --model-id smollm2-135m
     python benchmarks/bench_decisions.py --sizes --models qwen2.5-coder-1.5b --limit 88
 
-A way is `sections`, `option[:PROMPT]` or `score:NORMALISE[:PROMPT]` (PROMPT: paper or
-compact; NORMALISE: sum, mean or pmi). `--replay` serves a recording made with
+A way is `sections`, `option[:PROMPT]` or `score:NORMALISE[:PROMPT]` (PROMPT: paper,
+compact or listed; NORMALISE: sum, mean or pmi). `--replay` serves a recording made with
 `--record` instead of running the model (a miss is an error).
 """
 
@@ -170,7 +170,7 @@ def prompt_sizes(backend: Any, items: list[dict]) -> str:
     descriptions = load_descriptions()
     lines = ["| prompt | scene | items | new prompt tokens, mean | largest |",
              "|---|---|---|---|---|"]
-    for prompt in ("compact", "paper"):
+    for prompt in ("compact", "listed", "paper"):
         sizes: dict[str, list[int]] = defaultdict(list)
         for it in items:
             req = item_request(it, MEMORY)

@@ -8,8 +8,8 @@ from .backends import BackendError
 
 DECIDE_HELP = ("How the model is asked for an option: sections (the paper's reply), option, "
                "or score, optionally :NORMALISE (sum, mean, pmi) and :PROMPT (paper, "
-               "compact), e.g. score:pmi:compact or option:paper [default: the model config's "
-               "[decide]].")
+               "compact, listed), e.g. score:pmi:compact or option:paper [default: the model "
+               "config's [decide]].")
 
 
 def open_backend(model: str, record: str | None = None, decide: str | None = None):

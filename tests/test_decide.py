@@ -4,6 +4,7 @@ in the ledger, a backend that cannot score falls back to `option` with a note, a
 [decide] table of a model config is read and checked."""
 
 import random
+import re
 from pathlib import Path
 
 import pytest
@@ -292,3 +293,45 @@ def test_short_names_give_way_to_a_thing_whose_id_is_one():
     assert ShortIds(k)("pick up Apple_0123abcd") == "pick up Apple_0123abcd"
     del k.objects["Apple_1"]
     assert ShortIds(k)("pick up Apple_0123abcd") == "pick up Apple_1"
+
+
+def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
+    """`listed`: the compact view with the legal options filled in instead of their
+    kinds; only those whose ids the view shows (a thing, where it lies, a receptacle)
+    and whose types the task names, done and quit always. The reply may still be any
+    legal option (the grammar offers them all), and it is read back to its real ids."""
+    from cogagent.learn.decide import namer
+
+    seen = 0
+    for it in items[::7]:
+        req = item_request(it)
+        legal = build_options(req, {}).legal
+        name = namer(req, "listed")
+        text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
+        view, options = text.split("\nOptions:\n")
+        options = options.split("\nBlacklisted")[0]
+        lines = [x[3:] for x in options.splitlines() if x.startswith(" * ")]
+        short_legal = {name(o): o for o in legal}
+        assert lines and all(x in short_legal for x in lines)  # filled, and legal
+        assert DONE in lines and QUIT in lines and "<" not in options.split("\nReply")[0]
+        for x in lines:  # every (short) id an option names is in the view
+            assert all(i in view for i in re.findall(r"\b[A-Z][A-Za-z]*_\d+\b", x))
+        seen += len(legal) > len(lines)
+    assert seen > 10  # most situations have legal options it leaves out
+
+    it = next(i for i in items if i["family"] == "find")
+    req = item_request(it)
+    name = namer(req, "listed")
+    text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
+    left_out = [o for o in build_options(req, {}).legal if f" * {name(o)}\n" not in text]
+    assert left_out
+
+    class Replies(Backend):
+        def generate_once(self, messages, constraint, params):
+            assert name(left_out[0]) in constraint.options
+            return Completion(name(left_out[0]), 10, 3, None, 0.1, "stop", "m")
+    backend = Replies(parse_config({"id": "m", "backend": "replay",
+                                    "options": {"path": "x"}}, "m"))
+    choice = choose_action(ModelCaller(backend), req, [], {}, {},
+                           DecideConfig("option", "listed"))
+    assert choice.option == left_out[0]

@@ -44,7 +44,7 @@ from .prompts import bullet, knowledge_fields, render, system_prompt
 from .selection import ActionChoice, Options, build_options, select_action
 
 WAYS = ("sections", "option", "score")
-PROMPTS = ("paper", "compact")
+PROMPTS = ("paper", "compact", "listed")
 NORMALISATIONS = ("sum", "mean", "pmi", "yesno")
 """How `score` compares candidates: the reply's log-probability summed, per token, against
 a content-free prompt (PMI), or, for the kind of option, log P(yes) - log P(no) to
@@ -172,8 +172,8 @@ def same(text: str) -> str:
 
 
 def namer(request: DecisionRequest, prompt: str) -> Any:
-    """How the options and ids read in `prompt` (compact: ShortIds)."""
-    return ShortIds(request.situation.env) if prompt == "compact" else same
+    """How the options and ids read in `prompt` (compact and listed: ShortIds)."""
+    return ShortIds(request.situation.env) if prompt in ("compact", "listed") else same
 
 
 def split_template(template: str) -> list[str]:
@@ -182,11 +182,12 @@ def split_template(template: str) -> list[str]:
 
 
 # --------------------------------------------------------------------- prompts
-def compact_user(request: DecisionRequest, history: list[tuple[str, str]], shown: list[str],
-                 descriptions: dict[str, str]) -> str:
+def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal: list[str],
+                 descriptions: dict[str, str], listed: bool = False) -> str:
     """The compact, relevance-ordered view (prompts/decide_user.txt): the task's things
     and where they are, the current place and the gripper, a count of the rest with the
-    nearest unexplored receptacles, the last few actions, the option kinds."""
+    nearest unexplored receptacles, the last few actions, the option kinds (`listed`:
+    the legal options filled with what the view shows instead, listed_options)."""
     sit = request.situation
     env = sit.env
     stack = [f.task for f in request.agent.stack.frames] or [sit.task]
@@ -217,10 +218,11 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], shown
         text = (f" * {o.id} {where(o)}" + (", in view" if o.visible else "")
                 + (", sliced" if o.is_sliced else ""))
         if named(o.id, o.type):
-            task_things.append(text)
+            task_things.append((o.id, text))
         elif o.visible:
-            in_view.append(text)
-    lines = task_things[:THINGS_SHOWN] + in_view[:max(0, THINGS_SHOWN - len(task_things))]
+            in_view.append((o.id, text))
+    things = task_things[:THINGS_SHOWN] + in_view[:max(0, THINGS_SHOWN - len(task_things))]
+    lines = [text for _, text in things]
     hidden = len(task_things) + len(in_view) - len(lines)
     if hidden > 0:
         lines.append(f" * and {hidden} more in view or named by the task")
@@ -260,6 +262,11 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], shown
         hist = [f" * {a}" for a, _ in history[-HISTORY_COMPACT:]]
     prev = [f" * {t}: {'done' if ok else 'quit'}" for t, ok in sit.previous_tasks[-1:]]
     desc = describe_task(sit.task, descriptions)
+    ids = {here, held, *(r.id for r in picked)}
+    for i, _ in things:  # a thing shown, and where it lies
+        ids |= {i, env.objects[i].location}
+    shown = (listed_options(request, legal, ids, wanted) if listed
+             else kinds_shown(request, legal))
     return render("decide_user", task=sit.task + (f" ({desc})" if desc else ""),
                   stack=" > ".join(stack), place=place, gripper=gripper,
                   things=bullet(lines), receptacles=bullet(recs), rest=rest,
@@ -274,15 +281,31 @@ def kinds_shown(request: DecisionRequest, legal: list[str]) -> list[str]:
     return [f" * {k}" for k in dict.fromkeys(option_kind(o, request)[0] for o in legal)]
 
 
+def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | None],
+                   wanted: set[str]) -> list[str]:
+    """The legal options to copy rather than fill in (a small model picks among filled
+    lines more often than it fills a template right): each whose ids the view shows and
+    whose object types the task stack names (`wanted`), with done and quit. The reply
+    may still be any legal option."""
+    env = request.situation.env
+    keep = []
+    for o in legal:
+        values = option_kind(o, request)[1]  # none: done, quit, a task without slots
+        if all(v in shown if v in env.receptacles or v in env.objects
+               else normalize_type(v) in wanted for v in values):
+            keep.append(f" * {o}")
+    return keep
+
+
 def messages_for(request: DecisionRequest, history: list[tuple[str, str]], options: Options,
                  descriptions: dict[str, str], prompt: str, name: Any = None
                  ) -> list[Message]:
     """System prompt (shared by every call) and the user message of a one-option reply
     (`name`: the compact prompt's ShortIds, when the caller has them already)."""
-    if prompt == "compact":
+    if prompt in ("compact", "listed"):
         name = name or ShortIds(request.situation.env)
-        user = name(compact_user(request, history, kinds_shown(request, options.legal),
-                                 descriptions))
+        user = name(compact_user(request, history, options.legal, descriptions,
+                                 listed=prompt == "listed"))
     else:
         fields = knowledge_fields(request.situation, history,
                                   describe_task(request.situation.task, descriptions))
