@@ -335,3 +335,38 @@ def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     choice = choose_action(ModelCaller(backend), req, [], {}, {},
                            DecideConfig("option", "listed"))
     assert choice.option == left_out[0]
+
+
+def test_the_examples_prompt_is_the_listed_one_after_the_reference_worked_examples(
+        items, tmp_path):
+    """`examples`: the worked examples are earlier turns, the same in every call (so they
+    stay in the cached prefix), each a listed view answered by the option the hand-written
+    rules fired there; they are what benchmarks/make_examples.py makes from the home
+    kitchen (the reference policy's answers, not a model's; no scene of the decision set),
+    and the situation's own message is the listed prompt's."""
+    import sys
+
+    from cogagent.learn.decide import examples
+
+    sys.path.insert(0, str(DECISION_SET.parents[1]))
+    import make_examples
+
+    shipped = examples()
+    assert len(shipped) == len(make_examples.WANTED)
+    for (situation, answer), (_, start) in zip(shipped, make_examples.WANTED):
+        assert answer.startswith(start) and f" * {answer}\n" in situation
+    assert make_examples.SCENE not in {i["scene"] for i in items}
+    out = tmp_path / "examples.txt"
+    assert make_examples.main(["--out", str(out)]) == 0
+    shipped_file = Path(__file__).resolve().parents[1] / "prompts" / "decide_examples.txt"
+    assert out.read_text(encoding="utf-8") == shipped_file.read_text(encoding="utf-8")
+    for it in items[:3]:
+        req = item_request(it)
+        opts = build_options(req, {})
+        msgs = messages_for(req, [], opts, {}, "examples")
+        listed = messages_for(req, [], opts, {}, "listed")
+        assert msgs[0] == listed[0] and msgs[-1] == listed[-1]
+        turns = msgs[1:-1]
+        assert [m.role for m in turns] == ["user", "assistant"] * len(shipped)
+        assert [(u.content, a.content) for u, a in zip(turns[::2], turns[1::2])] == \
+            list(shipped)

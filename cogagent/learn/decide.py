@@ -23,6 +23,8 @@ import math
 import re
 import sys
 from dataclasses import dataclass
+from functools import cache
+from importlib import resources
 from typing import Any
 
 from ..backends import Choice, Completion, Message
@@ -44,7 +46,7 @@ from .prompts import bullet, knowledge_fields, render, system_prompt
 from .selection import ActionChoice, Options, build_options, select_action
 
 WAYS = ("sections", "option", "score")
-PROMPTS = ("paper", "compact", "listed")
+PROMPTS = ("paper", "compact", "listed", "examples")
 NORMALISATIONS = ("sum", "mean", "pmi", "yesno")
 """How `score` compares candidates: the reply's log-probability summed, per token, against
 a content-free prompt (PMI), or, for the kind of option, log P(yes) - log P(no) to
@@ -61,6 +63,11 @@ the nearest unexplored, the task's others; the rest are counted."""
 CONTENTS_SHOWN = 3
 HISTORY_COMPACT = 3
 """The user message of the PMI prior: the same system prompt, no situation."""
+EXAMPLE_SITUATION = "=== situation"
+EXAMPLE_ANSWER = "=== answer"
+"""The markers of prompts/decide_examples.txt (benchmarks/make_examples.py writes it)."""
+SHORT_PROMPTS = ("compact", "listed", "examples")
+"""The prompts that name things by ShortIds."""
 
 
 @dataclass(frozen=True)
@@ -173,7 +180,7 @@ def same(text: str) -> str:
 
 def namer(request: DecisionRequest, prompt: str) -> Any:
     """How the options and ids read in `prompt` (compact and listed: ShortIds)."""
-    return ShortIds(request.situation.env) if prompt in ("compact", "listed") else same
+    return ShortIds(request.situation.env) if prompt in SHORT_PROMPTS else same
 
 
 def split_template(template: str) -> list[str]:
@@ -193,9 +200,10 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     stack = [f.task for f in request.agent.stack.frames] or [sit.task]
     families = [o[len(SUBTASK_PREFIX):] for o in request.options
                 if o.startswith(SUBTASK_PREFIX)] + [k for k in descriptions]
-    wanted = {normalize_type(v) for t in stack for f in families
-              for v in task_variables(t, f).values()}
-    wanted |= {tool for t in stack if (f := task_family(t)) is not None for tool in f.tools}
+    named_types = {normalize_type(v) for t in stack for f in families
+                   for v in task_variables(t, f).values()}
+    wanted = named_types | {tool for t in stack if (f := task_family(t)) is not None
+                            for tool in f.tools}
 
     def named(ident: str, type_: str) -> bool:
         return normalize_type(type_) in wanted or normalize_type(ident) in wanted
@@ -265,7 +273,7 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     ids = {here, held, *(r.id for r in picked)}
     for i, _ in things:  # a thing shown, and where it lies
         ids |= {i, env.objects[i].location}
-    shown = (listed_options(request, legal, ids, wanted) if listed
+    shown = (listed_options(request, legal, ids, wanted, bool(named_types)) if listed
              else kinds_shown(request, legal))
     return render("decide_user", task=sit.task + (f" ({desc})" if desc else ""),
                   stack=" > ".join(stack), place=place, gripper=gripper,
@@ -282,17 +290,27 @@ def kinds_shown(request: DecisionRequest, legal: list[str]) -> list[str]:
 
 
 def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | None],
-                   wanted: set[str]) -> list[str]:
+                   wanted: set[str], names_types: bool = True) -> list[str]:
     """The legal options to copy rather than fill in (a small model picks among filled
     lines more often than it fills a template right): each whose ids the view shows and
-    whose object types the task stack names (`wanted`), with done and quit. The reply
-    may still be any legal option."""
+    whose object types the task stack names or uses (`wanted`; where the stack names no
+    type, `names_types` false, as in clearing, also the types of the things shown on
+    what it uses and of the receptacles shown: its pick-and-place subtasks), with done
+    and quit.
+    The reply may still be any legal option."""
     env = request.situation.env
+    types = set(wanted)
+    if not names_types:  # the things on what the task uses, and the receptacles shown
+        types |= {normalize_type(env.objects[i].type) for i in shown if i in env.objects
+                  and (r := env.receptacles.get(env.objects[i].location)) is not None
+                  and normalize_type(r.type) in wanted}
+        types |= {normalize_type(env.receptacles[i].type) for i in shown
+                  if i in env.receptacles}
     keep = []
     for o in legal:
         values = option_kind(o, request)[1]  # none: done, quit, a task without slots
         if all(v in shown if v in env.receptacles or v in env.objects
-               else normalize_type(v) in wanted for v in values):
+               else normalize_type(v) in types for v in values):
             keep.append(f" * {o}")
     return keep
 
@@ -301,11 +319,16 @@ def messages_for(request: DecisionRequest, history: list[tuple[str, str]], optio
                  descriptions: dict[str, str], prompt: str, name: Any = None
                  ) -> list[Message]:
     """System prompt (shared by every call) and the user message of a one-option reply
-    (`name`: the compact prompt's ShortIds, when the caller has them already)."""
-    if prompt in ("compact", "listed"):
+    (`name`: the compact prompt's ShortIds, when the caller has them already); the
+    `examples` prompt puts its worked examples between them as earlier turns, the same
+    for every call, so they stay in the cached prefix."""
+    if prompt in SHORT_PROMPTS:
         name = name or ShortIds(request.situation.env)
         user = name(compact_user(request, history, options.legal, descriptions,
-                                 listed=prompt == "listed"))
+                                 listed=prompt != "compact"))
+        if prompt == "examples":
+            return [Message("system", system_prompt()), *example_turns(),
+                    Message("user", user)]
     else:
         fields = knowledge_fields(request.situation, history,
                                   describe_task(request.situation.task, descriptions))
@@ -314,6 +337,24 @@ def messages_for(request: DecisionRequest, history: list[tuple[str, str]], optio
                       format="the chosen option alone, copied exactly from [Possible "
                       "Options] with every <variable> filled")
     return [Message("system", system_prompt()), Message("user", user)]
+
+
+@cache
+def examples() -> tuple[tuple[str, str], ...]:
+    """The worked examples (situation, answer) of prompts/decide_examples.txt."""
+    text = resources.files("cogagent.prompts").joinpath("decide_examples.txt").read_text(
+        encoding="utf-8")
+    body = "\n".join(line for line in text.splitlines() if not line.startswith("#"))
+    out = []
+    for block in body.split(EXAMPLE_SITUATION)[1:]:
+        situation, _, answer = block.partition(EXAMPLE_ANSWER)
+        out.append((situation.strip() + "\n", answer.strip()))
+    return tuple(out)
+
+
+def example_turns() -> list[Message]:
+    return [m for situation, answer in examples()
+            for m in (Message("user", situation), Message("assistant", answer))]
 
 
 # ----------------------------------------------------------------------- scoring
