@@ -353,7 +353,7 @@ def test_the_examples_prompt_is_the_listed_one_after_the_reference_worked_exampl
 
     shipped = examples()
     assert len(shipped) == len(make_examples.WANTED)
-    for (situation, answer), (_, start) in zip(shipped, make_examples.WANTED):
+    for (situation, answer), (_, start) in zip(shipped, make_examples.WANTED, strict=True):
         assert answer.startswith(start) and f" * {answer}\n" in situation
     assert make_examples.SCENE not in {i["scene"] for i in items}
     out = tmp_path / "examples.txt"
@@ -368,5 +368,5 @@ def test_the_examples_prompt_is_the_listed_one_after_the_reference_worked_exampl
         assert msgs[0] == listed[0] and msgs[-1] == listed[-1]
         turns = msgs[1:-1]
         assert [m.role for m in turns] == ["user", "assistant"] * len(shipped)
-        assert [(u.content, a.content) for u, a in zip(turns[::2], turns[1::2])] == \
+        assert [(u.content, a.content) for u, a in zip(turns[::2], turns[1::2], strict=True)] == \
             list(shipped)
