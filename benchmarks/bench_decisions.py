@@ -14,8 +14,8 @@ tokens.
     python benchmarks/bench_decisions.py --sizes --models qwen2.5-coder-1.5b --limit 88
 
 A way is `sections`, `option[:PROMPT]` or `score:NORMALISE[:PROMPT]` (PROMPT: paper,
-compact or listed; NORMALISE: sum, mean or pmi). `--replay` serves a recording made with
-`--record` instead of running the model (a miss is an error).
+compact, listed or examples; NORMALISE: sum, mean, pmi or yesno). `--replay` serves a
+recording made with `--record` instead of running the model (a miss is an error).
 """
 
 from __future__ import annotations
@@ -52,6 +52,8 @@ FAMILIES = ("explore", "find", "place", "slice", "clear")
 MEMORY = handwritten()
 """The reference rules an item's agent holds (its options come from their families)."""
 QUICK_WAYS = "option:compact,score:sum:compact,score:mean:compact,score:pmi:compact"
+PROGRESS_EVERY = 10
+"""Items between progress lines on standard error (one way at a time)."""
 
 
 def parse_way(text: str) -> DecideConfig:
@@ -110,6 +112,10 @@ def run_way(backend: Any, way: DecideConfig, items: list[dict], steps: bool = Fa
                      "prompt_tokens": sum(e.prompt_tokens for e in spent),
                      "completion_tokens": sum(e.completion_tokens for e in spent),
                      "calls": len(spent)})
+        if len(rows) % PROGRESS_EVERY == 0:  # a long run says where it is
+            print(f"  {way.label()}: {len(rows)}/{len(items)} items, "
+                  f"{sum(r['right'] for r in rows)} right, "
+                  f"{time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     return {"way": way.label(), "rows": rows, "wall_seconds": time.perf_counter() - t0}
 
 

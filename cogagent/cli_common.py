@@ -7,9 +7,9 @@ import click
 from .backends import BackendError
 
 DECIDE_HELP = ("How the model is asked for an option: sections (the paper's reply), option, "
-               "or score, optionally :NORMALISE (sum, mean, pmi) and :PROMPT (paper, "
-               "compact, listed), e.g. score:pmi:compact or option:paper [default: the model "
-               "config's [decide]].")
+               "or score, optionally :NORMALISE (sum, mean, pmi, yesno) and :PROMPT (paper, "
+               "compact, listed, examples), e.g. score:pmi:compact or option:paper "
+               "[default: the model config's [decide]].")
 
 
 def open_backend(model: str, record: str | None = None, decide: str | None = None):

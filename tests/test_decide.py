@@ -370,3 +370,23 @@ def test_the_examples_prompt_is_the_listed_one_after_the_reference_worked_exampl
         assert [m.role for m in turns] == ["user", "assistant"] * len(shipped)
         assert [(u.content, a.content) for u, a in zip(turns[::2], turns[1::2], strict=True)] == \
             list(shipped)
+
+
+def test_the_examples_answering_done_are_left_out_where_done_is_not_legal(items):
+    """Asked without done and quit (the learner's steps once goal rules end tasks), the
+    examples prompt shows no example answering them: an example would teach an answer
+    the grammar then refuses."""
+    import dataclasses
+
+    from cogagent.learn.decide import examples
+
+    it = next(i for i in items if DONE not in i["acceptable"])
+    req = item_request(it)
+    steps = dataclasses.replace(req, options=[o for o in req.options if o not in (DONE, QUIT)])
+    answers = [m.content for m in messages_for(steps, [], build_options(steps, {}), {},
+                                               "examples")[1:-1] if m.role == "assistant"]
+    assert DONE not in answers and QUIT not in answers
+    assert answers == [a for _, a in examples() if a not in (DONE, QUIT)] and answers
+    full = [m.content for m in messages_for(req, [], build_options(req, {}), {}, "examples")
+            if m.role == "assistant"]
+    assert DONE in full

@@ -327,7 +327,7 @@ def messages_for(request: DecisionRequest, history: list[tuple[str, str]], optio
         user = name(compact_user(request, history, options.legal, descriptions,
                                  listed=prompt != "compact"))
         if prompt == "examples":
-            return [Message("system", system_prompt()), *example_turns(),
+            return [Message("system", system_prompt()), *example_turns(options.legal),
                     Message("user", user)]
     else:
         fields = knowledge_fields(request.situation, history,
@@ -352,8 +352,11 @@ def examples() -> tuple[tuple[str, str], ...]:
     return tuple(out)
 
 
-def example_turns() -> list[Message]:
+def example_turns(legal: list[str]) -> list[Message]:
+    """The examples as chat turns; those answering done or quit only where that is legal
+    (the learner's steps, once goal rules end the tasks, are asked without them)."""
     return [m for situation, answer in examples()
+            if answer not in (DONE, QUIT) or answer in legal
             for m in (Message("user", situation), Message("assistant", answer))]
 
 
