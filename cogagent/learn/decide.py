@@ -24,7 +24,6 @@ import re
 import sys
 from dataclasses import dataclass
 from functools import cache
-from importlib import resources
 from typing import Any
 
 from ..backends import Choice, Completion, Message
@@ -42,7 +41,7 @@ from ..sim.families import task_family
 from ..usage import Usage
 from .caller import ModelCaller
 from .curriculum import describe_task
-from .prompts import bullet, knowledge_fields, render, system_prompt
+from .prompts import bullet, knowledge_fields, render, system_prompt, template
 from .selection import ActionChoice, Options, build_options, select_action
 
 WAYS = ("sections", "option", "score")
@@ -54,6 +53,7 @@ a content-free prompt (PMI), or, for the kind of option, log P(yes) - log P(no) 
 OPTION_REPLY_TOKENS = 60
 """Enough for the longest filled-in option (about 30 tokens) and the end of the turn."""
 CONTENT_FREE = "Choose one option for the robot."
+"""The user message of the PMI prior: the same system prompt, no situation."""
 THINGS_SHOWN = 4
 """Objects listed in the compact prompt: the task's first, then others in view."""
 UNEXPLORED_SHOWN = 2
@@ -62,7 +62,6 @@ RECEPTACLES_SHOWN = 5
 the nearest unexplored, the task's others; the rest are counted."""
 CONTENTS_SHOWN = 3
 HISTORY_COMPACT = 3
-"""The user message of the PMI prior: the same system prompt, no situation."""
 EXAMPLE_SITUATION = "=== situation"
 EXAMPLE_ANSWER = "=== answer"
 """The markers of prompts/decide_examples.txt (benchmarks/make_examples.py writes it)."""
@@ -179,7 +178,7 @@ def same(text: str) -> str:
 
 
 def namer(request: DecisionRequest, prompt: str) -> Any:
-    """How the options and ids read in `prompt` (compact and listed: ShortIds)."""
+    """How the options and ids read in `prompt` (SHORT_PROMPTS: ShortIds)."""
     return ShortIds(request.situation.env) if prompt in SHORT_PROMPTS else same
 
 
@@ -296,8 +295,7 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
     whose object types the task stack names or uses (`wanted`; where the stack names no
     type, `names_types` false, as in clearing, also the types of the things shown on
     what it uses and of the receptacles shown: its pick-and-place subtasks), with done
-    and quit.
-    The reply may still be any legal option."""
+    and quit. The reply may still be any legal option."""
     env = request.situation.env
     types = set(wanted)
     if not names_types:  # the things on what the task uses, and the receptacles shown
@@ -342,8 +340,7 @@ def messages_for(request: DecisionRequest, history: list[tuple[str, str]], optio
 @cache
 def examples() -> tuple[tuple[str, str], ...]:
     """The worked examples (situation, answer) of prompts/decide_examples.txt."""
-    text = resources.files("cogagent.prompts").joinpath("decide_examples.txt").read_text(
-        encoding="utf-8")
+    text = template("decide_examples").template
     body = "\n".join(line for line in text.splitlines() if not line.startswith("#"))
     out = []
     for block in body.split(EXAMPLE_SITUATION)[1:]:
