@@ -337,56 +337,67 @@ def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     assert choice.option == left_out[0]
 
 
-def test_the_examples_prompt_is_the_listed_one_after_the_reference_worked_examples(
+def test_the_examples_prompt_is_the_listed_one_after_its_familys_worked_examples(
         items, tmp_path):
-    """`examples`: the worked examples are earlier turns, the same in every call (so they
-    stay in the cached prefix), each a listed view answered by the option the hand-written
-    rules fired there; they are what benchmarks/make_examples.py makes from the home
-    kitchen (the reference policy's answers, not a model's; no scene of the decision set),
-    and the situation's own message is the listed prompt's."""
+    """`examples`: the worked examples of the current task's family are earlier turns, the
+    same in every decision of that family (so they stay in the cached prefix), each a
+    listed view answered by the option the hand-written rules fired there; they are what
+    benchmarks/make_examples.py makes from the home kitchen (the reference policy's
+    answers, not a model's; no scene of the decision set), and the situation's own
+    message is the listed prompt's."""
     import sys
 
     from cogagent.learn.decide import examples
+    from cogagent.learn.decision_set import short_family
 
     sys.path.insert(0, str(DECISION_SET.parents[1]))
     import make_examples
 
     shipped = examples()
-    assert len(shipped) == len(make_examples.WANTED)
-    for (situation, answer), (_, start) in zip(shipped, make_examples.WANTED, strict=True):
-        assert answer.startswith(start) and f" * {answer}\n" in situation
+    assert sorted(shipped) == sorted(make_examples.FAMILIES)
+    for family, pairs in shipped.items():
+        assert len(pairs) == make_examples.STEPS_PER_FAMILY + 1
+        assert [a for _, a in pairs][-1] == DONE and DONE not in [a for _, a in pairs][:-1]
+        for situation, answer in pairs:
+            assert f" * {answer}\n" in situation
+            task = situation.split("\n")[0].removeprefix("Task: ").split(" (")[0]
+            assert short_family(task) == family
     assert make_examples.SCENE not in {i["scene"] for i in items}
     out = tmp_path / "examples.txt"
     assert make_examples.main(["--out", str(out)]) == 0
     shipped_file = Path(__file__).resolve().parents[1] / "prompts" / "decide_examples.txt"
     assert out.read_text(encoding="utf-8") == shipped_file.read_text(encoding="utf-8")
-    for it in items[:3]:
+    for family in ("find", "slice"):
+        it = next(i for i in items if short_family(i["task"]) == family)
         req = item_request(it)
         opts = build_options(req, {})
         msgs = messages_for(req, [], opts, {}, "examples")
         listed = messages_for(req, [], opts, {}, "listed")
         assert msgs[0] == listed[0] and msgs[-1] == listed[-1]
         turns = msgs[1:-1]
-        assert [m.role for m in turns] == ["user", "assistant"] * len(shipped)
+        assert [m.role for m in turns] == ["user", "assistant"] * len(shipped[family])
         assert [(u.content, a.content) for u, a in zip(turns[::2], turns[1::2], strict=True)] == \
-            list(shipped)
+            list(shipped[family])
 
 
 def test_the_examples_answering_done_are_left_out_where_done_is_not_legal(items):
     """Asked without done and quit (the learner's steps once goal rules end tasks), the
-    examples prompt shows no example answering them: an example would teach an answer
-    the grammar then refuses."""
+    examples prompt shows no example answering them, and no done or quit among the
+    examples' options: an example would teach an answer the grammar then refuses."""
     import dataclasses
 
     from cogagent.learn.decide import examples
+    from cogagent.learn.decision_set import short_family
 
     it = next(i for i in items if DONE not in i["acceptable"])
     req = item_request(it)
     steps = dataclasses.replace(req, options=[o for o in req.options if o not in (DONE, QUIT)])
-    answers = [m.content for m in messages_for(steps, [], build_options(steps, {}), {},
-                                               "examples")[1:-1] if m.role == "assistant"]
+    turns = messages_for(steps, [], build_options(steps, {}), {}, "examples")[1:-1]
+    answers = [m.content for m in turns if m.role == "assistant"]
     assert DONE not in answers and QUIT not in answers
-    assert answers == [a for _, a in examples() if a not in (DONE, QUIT)] and answers
+    assert answers == [a for _, a in examples()[short_family(it["task"])]
+                       if a not in (DONE, QUIT)] and answers
+    assert not any(f" * {e}\n" in m.content for m in turns for e in (DONE, QUIT))
     full = [m.content for m in messages_for(req, [], build_options(req, {}), {}, "examples")
             if m.role == "assistant"]
     assert DONE in full

@@ -318,14 +318,16 @@ def messages_for(request: DecisionRequest, history: list[tuple[str, str]], optio
                  ) -> list[Message]:
     """System prompt (shared by every call) and the user message of a one-option reply
     (`name`: the compact prompt's ShortIds, when the caller has them already); the
-    `examples` prompt puts its worked examples between them as earlier turns, the same
-    for every call, so they stay in the cached prefix."""
+    `examples` prompt puts the worked examples of the current task's family between them
+    as earlier turns, the same for every decision of that family, so they stay in the
+    cached prefix while the agent works at one task."""
     if prompt in SHORT_PROMPTS:
         name = name or ShortIds(request.situation.env)
         user = name(compact_user(request, history, options.legal, descriptions,
                                  listed=prompt != "compact"))
         if prompt == "examples":
-            return [Message("system", system_prompt()), *example_turns(options.legal),
+            return [Message("system", system_prompt()),
+                    *example_turns(request.situation.task, options.legal),
                     Message("user", user)]
     else:
         fields = knowledge_fields(request.situation, history,
@@ -338,23 +340,36 @@ def messages_for(request: DecisionRequest, history: list[tuple[str, str]], optio
 
 
 @cache
-def examples() -> tuple[tuple[str, str], ...]:
-    """The worked examples (situation, answer) of prompts/decide_examples.txt."""
+def examples() -> dict[str, tuple[tuple[str, str], ...]]:
+    """The worked examples of prompts/decide_examples.txt, per task family: (situation,
+    answer) pairs under each `=== situation (family)` header."""
     text = template("decide_examples").template
     body = "\n".join(line for line in text.splitlines() if not line.startswith("#"))
-    out = []
+    out: dict[str, list[tuple[str, str]]] = {}
     for block in body.split(EXAMPLE_SITUATION)[1:]:
-        situation, _, answer = block.partition(EXAMPLE_ANSWER)
-        out.append((situation.strip() + "\n", answer.strip()))
-    return tuple(out)
+        head, _, rest = block.partition("\n")
+        situation, _, answer = rest.partition(EXAMPLE_ANSWER)
+        family = head.strip().strip("()")
+        out.setdefault(family, []).append((situation.strip() + "\n", answer.strip()))
+    return {f: tuple(v) for f, v in out.items()}
 
 
-def example_turns(legal: list[str]) -> list[Message]:
-    """The examples as chat turns; those answering done or quit only where that is legal
-    (the learner's steps, once goal rules end the tasks, are asked without them)."""
-    return [m for situation, answer in examples()
-            if answer not in (DONE, QUIT) or answer in legal
-            for m in (Message("user", situation), Message("assistant", answer))]
+def example_turns(task: str, legal: list[str]) -> list[Message]:
+    """The examples of the current task's family as chat turns (none for a family without
+    examples). Those answering done or quit, and the done and quit lines of the others'
+    options, only where done and quit are legal (the learner's steps, once goal rules end
+    the tasks, are asked without them: an example would teach an answer the grammar
+    refuses)."""
+    f = task_family(task)
+    ending = {e for e in (DONE, QUIT) if e not in legal}
+    out = []
+    for situation, answer in examples().get(f.name if f is not None else "", ()):
+        if answer in ending:
+            continue
+        shown = "".join(line for line in situation.splitlines(keepends=True)
+                        if line.rstrip("\n") not in {f" * {e}" for e in ending})
+        out += [Message("user", shown), Message("assistant", answer)]
+    return out
 
 
 # ----------------------------------------------------------------------- scoring
