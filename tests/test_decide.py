@@ -337,6 +337,36 @@ def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     assert choice.option == left_out[0]
 
 
+def test_the_listed_prompt_leaves_out_subtasks_achieved_already(items):
+    """A subtask the knowledge shows achieved (exploring what is explored, finding a type
+    in view or held) is legal but would end at once: `listed` does not list it, and no
+    item of the set accepts one."""
+    from cogagent.learn.decide import achieved_already, namer
+
+    kinds = set()
+    for it in items:
+        req = item_request(it)
+        env = req.situation.env
+        legal = build_options(req, {}).legal
+        assert not any(achieved_already(a, env) for a in it["acceptable"])
+        name = namer(req, "listed")
+        text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
+        for o in legal:
+            if achieved_already(o, env):
+                assert f" * {name(o)}\n" not in text
+                kinds.add(o.split(" a/an ")[0])
+    assert kinds == {"attend to subtask: explore", "attend to subtask: find"}
+    it = next(i for i in items if i["family"] == "find" and i["history"])
+    env = item_request(it).situation.env
+    explored = next(r for r in env.receptacles.values() if r.explored)
+    unexplored = next(r for r in env.receptacles.values() if not r.explored)
+    assert achieved_already(f"attend to subtask: explore a/an {explored.id}", env)
+    assert not achieved_already(f"attend to subtask: explore a/an {unexplored.id}", env)
+    seen = next(o for o in env.objects.values() if o.visible)
+    assert achieved_already(f"attend to subtask: find a/an {seen.type.lower()}", env)
+    assert not achieved_already("attend to subtask: find a/an unicorn", env)
+    assert not achieved_already(f"motor action: move to {explored.id}", env)
+
 def test_the_examples_prompt_is_the_listed_one_after_its_familys_worked_examples(
         items, tmp_path):
     """`examples`: the worked examples of the current task's family are earlier turns, the

@@ -295,7 +295,8 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
     whose object types the task stack names or uses (`wanted`; where the stack names no
     type, `names_types` false, as in clearing, also the types of the things shown on
     what it uses and of the receptacles shown: its pick-and-place subtasks), with done
-    and quit. The reply may still be any legal option."""
+    and quit, but not a subtask achieved already (achieved_already). The reply may still be
+    any legal option."""
     env = request.situation.env
     types = set(wanted)
     if not names_types:  # the things on what the task uses, and the receptacles shown
@@ -308,9 +309,31 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
     for o in legal:
         values = option_kind(o, request)[1]  # none: done, quit, a task without slots
         if all(v in shown if v in env.receptacles or v in env.objects
-               else normalize_type(v) in types for v in values):
+               else normalize_type(v) in types for v in values) \
+                and not achieved_already(o, env):
             keep.append(f" * {o}")
     return keep
+
+
+def achieved_already(option: str, env: Any) -> bool:
+    """A subtask whose task the knowledge shows achieved, as the task descriptions define
+    it: exploring a receptacle explored, finding a type one of which is in view or in the
+    gripper. Taking it would end at once; listed, a small model takes it (Qwen chose to
+    explore an explored cabinet on most of the find items it got wrong)."""
+    if not option.startswith(SUBTASK_PREFIX):
+        return False
+    task = option[len(SUBTASK_PREFIX):]
+    f = task_family(task)
+    if f is None or f.name not in ("explore", "find"):
+        return False
+    values = list(task_variables(task, f.pattern).values())
+    if len(values) != 1:
+        return False
+    if f.name == "explore":
+        r = env.receptacles.get(values[0])
+        return r is not None and r.explored
+    return any(normalize_type(o.type) == normalize_type(values[0])
+               and (o.visible or o.id == env.gripper) for o in env.objects.values())
 
 
 def messages_for(request: DecisionRequest, history: list[tuple[str, str]], options: Options,
