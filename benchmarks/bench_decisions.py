@@ -12,10 +12,15 @@ tokens.
     python benchmarks/bench_decisions.py --quick --record rec.jsonl --json out.json
     python benchmarks/bench_decisions.py --quick --replay rec.jsonl --model-id smollm2-135m
     python benchmarks/bench_decisions.py --sizes --models qwen2.5-coder-1.5b --limit 88
+    python benchmarks/bench_decisions.py --models qwen2.5-coder-1.5b --ending rank \
+        --ways option:examples     # as the learner asks: goal rules end, the model steps
 
 A way is `sections`, `option[:PROMPT]` or `score:NORMALISE[:PROMPT]` (PROMPT: paper,
 compact, listed or examples; NORMALISE: sum, mean, pmi or yesno). `--replay` serves a
 recording made with `--record` instead of running the model (a miss is an error).
+`--ending rank` asks each family's goal condition first, as the bootstrap does, and lets
+its done and quit rules end the tasks where they hold; `--steps` keeps only the items
+where neither done nor quit is right and asks them without.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import json
 import sys
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +39,7 @@ from cogagent.backends import TokenLedger, get_config, load_backend
 from cogagent.backends.replay import ReplayBackend
 
 from cogagent.learn.caller import ModelCaller
-from cogagent.learn.curriculum import load_descriptions
+from cogagent.learn.curriculum import load_curriculum, load_descriptions
 from cogagent.learn.decide import (
     DecideConfig,
     Scorer,
@@ -83,10 +89,12 @@ def open_backend(model: str, record: str | None, replay: str | None,
     return load_backend(cfg, record_to=record)
 
 
-def run_way(backend: Any, way: DecideConfig, items: list[dict], steps: bool = False
-            ) -> dict[str, Any]:
+def run_way(backend: Any, way: DecideConfig, items: list[dict], steps: bool = False,
+            ending: Callable[[Any], str | None] | None = None) -> dict[str, Any]:
     """Ask every item once; per-item outcomes and the totals. `steps`: without done and
-    quit among the options, as the learner asks once a family has its goal rules."""
+    quit among the options, as the learner asks once a family has its goal rules.
+    `ending`: those rules (goal_rules) say done or quit where they hold, at no model
+    call, and the way is asked the step without done and quit wherever they do not."""
     ledger = TokenLedger()
     call = ModelCaller(backend, ledger)
     scorer = Scorer(call, way.normalise)
@@ -95,19 +103,20 @@ def run_way(backend: Any, way: DecideConfig, items: list[dict], steps: bool = Fa
     t0 = time.perf_counter()
     for it in items:
         req = item_request(it, MEMORY)
-        if steps:
+        ended = ending(req) if ending is not None else None
+        if steps or ending is not None:
             req = dataclasses.replace(req, options=[o for o in req.options
                                                     if o not in (DONE, QUIT)])
         history = [(r.action, r.purpose) for r in req.agent.history]
         n0 = len(ledger.entries)
-        choice = choose_action(call, req, history, {}, descriptions, way, scorer=scorer,
-                               fixed_sections=True)
+        choice = None if ended else choose_action(
+            call, req, history, {}, descriptions, way, scorer=scorer, fixed_sections=True)
         call.take_usage()
         spent = ledger.entries[n0:]
-        option = choice.option if choice is not None else None
+        option = ended or (choice.option if choice is not None else None)
         rows.append({"id": it["id"], "family": it["family"], "kind": it["kind"],
                      "option": option, "right": option in it["acceptable"],
-                     "legal": option is None or option in req_legal(req),
+                     "legal": option is None or option == ended or option in req_legal(req),
                      "seconds": sum(e.seconds for e in spent),
                      "prompt_tokens": sum(e.prompt_tokens for e in spent),
                      "completion_tokens": sum(e.completion_tokens for e in spent),
@@ -117,6 +126,25 @@ def run_way(backend: Any, way: DecideConfig, items: list[dict], steps: bool = Fa
                   f"{sum(r['right'] for r in rows)} right, "
                   f"{time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     return {"way": way.label(), "rows": rows, "wall_seconds": time.perf_counter() - t0}
+
+
+def goal_rules(backend: Any, way: str) -> tuple[Callable[[Any], str | None], dict]:
+    """The ending rules the model's goal conditions make (bench_goals.ask_goals: asked
+    exactly as the bootstrap's first attempt asks them, `way` rank or state), as a
+    function of a request: done, quit, or None where neither rule holds; and what asking
+    cost per family."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # also under PYTHONSAFEPATH
+    from bench_goals import ask_goals, ends
+
+    learner, cost = ask_goals(backend, load_curriculum(), way)
+
+    def ending(req: Any) -> str | None:
+        _, done, quit_ = ends(learner, req)
+        return DONE if done else QUIT if quit_ else None
+    for family, g in learner.goals.items():
+        print(f"  {way} goal of {family}: {g.condition!r} ({cost[family]['seconds']} s)",
+              file=sys.stderr, flush=True)
+    return ending, cost
 
 
 def run_shared(backend: Any, ways: list[DecideConfig], items: list[dict]
@@ -248,6 +276,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", action="store_true",
                    help="only items where neither done nor quit is right, asked without "
                    "them among the options (the learner's steps once goal rules end tasks)")
+    p.add_argument("--ending", choices=("model", "rank", "state"), default="model",
+                   help="what ends a task: the way itself (model: done and quit among its "
+                   "options), or the goal rules made from the model's goal conditions "
+                   "(rank, state: learn.ending, asked once a family as the bootstrap asks; "
+                   "the way is then asked only the steps, as the learner with goal rules)")
     p.add_argument("--limit", type=int, default=0, help="at most N items (every k-th)")
     p.add_argument("--record", help="record every model call to this JSONL file")
     p.add_argument("--replay", help="serve a recording instead of running the model")
@@ -271,6 +304,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.limit and len(items) > args.limit:
         step = len(items) / args.limit
         items = [items[int(k * step)] for k in range(args.limit)]
+    if args.ending != "model" and (args.steps or args.shared_prompt):
+        raise SystemExit("--ending asks one way at a time on every item (no --steps, "
+                         "--shared-prompt)")
     if args.sizes:
         print(prompt_sizes(open_backend(args.models.split(",")[0], None, None), items))
         return 0
@@ -279,8 +315,14 @@ def main(argv: list[str] | None = None) -> int:
     for model in args.models.split(","):
         backend = open_backend(model, args.record, args.replay, args.threads)
         done = run_shared(backend, ways, items) if args.shared_prompt else None
+        ending, goal_cost = (goal_rules(backend, args.ending) if args.ending != "model"
+                             else (None, {}))
         for k, way in enumerate(ways):
-            res = done[k] if done is not None else run_way(backend, way, items, args.steps)
+            res = (done[k] if done is not None
+                   else run_way(backend, way, items, args.steps, ending))
+            if ending is not None:
+                res["way"] = f"{res['way']}, ends: {args.ending} goals"
+                res["goal_cost"] = goal_cost
             s = summarise(model, res)
             summaries.append(s)
             results.append({"model": model, **res})

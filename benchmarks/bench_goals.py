@@ -64,18 +64,23 @@ def ask_goals(backend, families: list[str], way: str
     return learner, cost
 
 
+def ends(learner: GoalLearner, req) -> tuple[str, bool, bool]:
+    """The request's family, and whether its done rule and its quit rule hold there."""
+    task = req.situation.task
+    family = curriculum_family(task, list(learner.goals))
+    g = learner.goals.get(family)
+    rules = [learner.memory.productions[n] for n in (g.rules if g else [])]
+    done = any(r.rule.action == DONE and holds(r, task, req.situation.env, WorldKnowledge())
+               for r in rules)
+    quit_ = any(r.rule.action == QUIT and holds(r, task, req.situation.env, WorldKnowledge())
+                for r in rules)
+    return family, done, quit_
+
+
 def judge(learner: GoalLearner, items: list[dict]) -> list[dict]:
     rows = []
     for it in items:
-        req = item_request(it)
-        task = req.situation.task
-        family = curriculum_family(task, list(learner.goals))
-        g = learner.goals.get(family)
-        rules = [learner.memory.productions[n] for n in (g.rules if g else [])]
-        done = any(r.rule.action == DONE and holds(r, task, req.situation.env, WorldKnowledge())
-                   for r in rules)
-        quit_ = any(r.rule.action == QUIT and holds(r, task, req.situation.env,
-                                                     WorldKnowledge()) for r in rules)
+        family, done, quit_ = ends(learner, item_request(it))
         want_done, want_quit = DONE in it["acceptable"], QUIT in it["acceptable"]
         rows.append({"id": it["id"], "family": family, "ending": want_done or want_quit,
                      "right": done == want_done and quit_ == want_quit,
