@@ -300,7 +300,7 @@ def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     kinds; only those whose ids the view shows (a thing, where it lies, a receptacle)
     and whose types the task names, done and quit always. The reply may still be any
     legal option (the grammar offers them all), and it is read back to its real ids."""
-    from cogagent.learn.decide import namer
+    from cogagent.learn.decide import achieved_already, namer
 
     seen = 0
     for it in items[::7]:
@@ -323,7 +323,9 @@ def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     req = item_request(it)
     name = namer(req, "listed")
     text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
-    left_out = [o for o in build_options(req, {}).legal if f" * {name(o)}\n" not in text]
+    env = req.situation.env
+    left_out = [o for o in build_options(req, {}).legal if f" * {name(o)}\n" not in text
+                and not achieved_already(o, env)]
     assert left_out
 
     class Replies(Backend):
@@ -356,6 +358,25 @@ def test_the_listed_prompt_leaves_out_subtasks_achieved_already(items):
                 assert f" * {name(o)}\n" not in text
                 kinds.add(o.split(" a/an ")[0])
     assert kinds == {"attend to subtask: explore", "attend to subtask: find"}
+    it = next(i for i in items if i["family"] == "find" and any(
+        achieved_already(o, item_request(i).situation.env)
+        for o in build_options(item_request(i), {}).legal))
+    req = item_request(it)
+    achieved = [o for o in build_options(req, {}).legal
+                if achieved_already(o, req.situation.env)]
+
+    class Replies(Backend):  # the grammar of a listed prompt does not offer them either
+        def generate_once(self, messages, constraint, params):
+            offered = set(constraint.options)
+            name = namer(req, "listed")
+            assert offered and not offered & {name(o) for o in achieved}
+            return Completion(sorted(offered)[0], 10, 3, None, 0.1, "stop", "m")
+    backend = Replies(parse_config({"id": "m", "backend": "replay",
+                                    "options": {"path": "x"}}, "m"))
+    for prompt in ("listed", "examples"):
+        choice = choose_action(ModelCaller(backend), req, [], {}, {},
+                               DecideConfig("option", prompt))
+        assert choice.option not in achieved
     it = next(i for i in items if i["family"] == "find" and i["history"])
     env = item_request(it).situation.env
     explored = next(r for r in env.receptacles.values() if r.explored)

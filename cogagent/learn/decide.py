@@ -67,6 +67,8 @@ EXAMPLE_ANSWER = "=== answer"
 """The markers of prompts/decide_examples.txt (benchmarks/make_examples.py writes it)."""
 SHORT_PROMPTS = ("compact", "listed", "examples")
 """The prompts that name things by ShortIds."""
+LISTED_PROMPTS = ("listed", "examples")
+"""The prompts that list filled options (and leave out the subtasks achieved already)."""
 
 
 @dataclass(frozen=True)
@@ -331,7 +333,7 @@ def achieved_already(option: str, env: Any) -> bool:
         return False
     if f.name == "explore":
         r = env.receptacles.get(values[0])
-        return r is not None and r.explored
+        return r is not None and bool(r.explored)
     return any(normalize_type(o.type) == normalize_type(values[0])
                and (o.visible or o.id == env.gripper) for o in env.objects.values())
 
@@ -347,7 +349,7 @@ def messages_for(request: DecisionRequest, history: list[tuple[str, str]], optio
     if prompt in SHORT_PROMPTS:
         name = name or ShortIds(request.situation.env)
         user = name(compact_user(request, history, options.legal, descriptions,
-                                 listed=prompt != "compact"))
+                                 listed=prompt in LISTED_PROMPTS))
         if prompt == "examples":
             return [Message("system", system_prompt()),
                     *example_turns(request.situation.task, options.legal),
@@ -555,17 +557,29 @@ def choose_action(call: ModelCaller, request: DecisionRequest, history: list[tup
         return None
     name = namer(request, decide.prompt)
     messages = messages_for(request, history, options, descriptions, decide.prompt, name)
+    choices = offered(request, options.legal, decide.prompt)
     if decide.way == "score" and call.backend.can_score:
         scorer = scorer if scorer is not None else Scorer(call, decide.normalise)
-        option = score_option(scorer, request, options.legal, messages, purpose, name)
+        option = score_option(scorer, request, choices, messages, purpose, name)
         return ActionChoice(option, "", [*messages, Message("assistant", name(option))])
     note = fallback_note(call) if decide.way == "score" else ""
-    read = {name(o): o for o in options.legal}
+    read = {name(o): o for o in choices}
     c = call(purpose, request.situation.task, messages, Choice(list(read)),
              OPTION_REPLY_TOKENS)
     if c is None:
         return None
     return ActionChoice(read[c.parsed], note, [*messages, Message("assistant", c.text)])
+
+
+def offered(request: DecisionRequest, legal: list[str], prompt: str) -> list[str]:
+    """The options a reply may name: every legal one, but on the listed prompts not the
+    subtasks achieved already (achieved_already: Qwen named an explored receptacle's
+    explore, which the list leaves out, on 19 of its 21 wrong find steps), unless nothing
+    else is legal."""
+    if prompt not in LISTED_PROMPTS:
+        return legal
+    env = request.situation.env
+    return [o for o in legal if not achieved_already(o, env)] or legal
 
 
 def entropy(values: list[float]) -> float:
