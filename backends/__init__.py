@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 from .base import (
     Backend,
@@ -75,11 +76,20 @@ def load_backend(model_id_or_path: str | Path | ModelConfig = DEFAULT_MODEL,
     return backend
 
 
-def replay_backend(path: str | Path, model: str) -> Backend:
-    """Serve the recording at `path`, made with model id `model`."""
-    from .config import parse_config
+def replay_backend(path: str | Path, model: str,
+                   decide: dict[str, Any] | None = None) -> Backend:
+    """Serve the recording at `path`, made with model id `model`. The learner asks it as
+    the recording was made: `decide` ([decide], how it asks for an option), by default
+    the config's of `model` where that names a known config (a run recorded through a
+    config replays through it), else the paper's way."""
+    from .config import get_config, parse_config
     from .replay import ReplayBackend
 
-    cfg = parse_config({"id": f"replay:{model}", "backend": "replay",
+    if decide is None:
+        try:
+            decide = get_config(model).decide
+        except BackendError:  # not a config's id: a scripted or renamed recording
+            decide = {}
+    cfg = parse_config({"id": f"replay:{model}", "backend": "replay", "decide": decide,
                         "options": {"path": str(path), "model": model}}, f"replay({path})")
     return ReplayBackend(cfg)

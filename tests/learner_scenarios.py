@@ -4,7 +4,8 @@ replay backend in tests (tests/test_learner_replay.py).
 Record (slow, a real model; run by hand, one model process at a time):
     python tests/learner_scenarios.py --model qwen2.5-coder-1.5b
 writes tests/data/learner/<scenario>.jsonl. Each scenario is deterministic given the
-recording, so the tests replay exactly the requests recorded here.
+recording, so the tests replay exactly the requests recorded here; they ask the paper's
+way (`sections`, PAPERS_WAY) whatever the model config's [decide] says.
 """
 
 from __future__ import annotations
@@ -114,7 +115,11 @@ SCENARIOS = {"oracle_remembered": oracle_remembered,
 
 
 def main() -> None:
+    import dataclasses
+
     from cogagent.backends import load_backend
+
+    from cogagent.learn.decide import PAPERS_WAY
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--model", default="qwen2.5-coder-1.5b")
@@ -127,7 +132,9 @@ def main() -> None:
         tmp = Path("/tmp") / f"cogagent-scenario-{name}"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
-        out = SCENARIOS[name](load_backend(args.model, record_to=rec), tmp)
+        backend = load_backend(args.model, record_to=rec)
+        backend.config = dataclasses.replace(backend.config, decide=PAPERS_WAY)  # as recorded
+        out = SCENARIOS[name](backend, tmp)
         print(name, {k: v for k, v in out.items() if k not in ("memory", "log", "world")})
 
 

@@ -191,6 +191,20 @@ def test_record_then_replay_and_loud_miss(tmp_path, scripted_backend):
         rp.complete(msgs, TriState(), GenerationParams(seed=1))
 
 
+def test_a_replay_asks_as_the_recorded_models_config_asks(tmp_path):
+    """A run recorded through a model's config replays through its [decide] (how the
+    learner asks for an option is part of every request); a recording of another way,
+    such as the paper-path fixtures, names it; an id that is no config asks the paper's."""
+    from cogagent.learn.decide import PAPERS_WAY
+
+    rec = tmp_path / "rec.jsonl"
+    rec.write_text("")
+    qwen = get_config("qwen2.5-coder-1.5b").decide
+    assert qwen and qwen != PAPERS_WAY
+    assert replay_backend(rec, "qwen2.5-coder-1.5b").config.decide == qwen
+    assert replay_backend(rec, "qwen2.5-coder-1.5b", PAPERS_WAY).config.decide == PAPERS_WAY
+    assert replay_backend(rec, "scripted").config.decide == {}
+
 def test_importing_cogagent_imports_no_heavy_library():
     code = ("import sys, cogagent, cogagent.cli, cogagent.backends; "
             "from cogagent.backends import load_backend, SectionReply; "

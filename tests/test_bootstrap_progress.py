@@ -17,6 +17,7 @@ from cogagent.learn.bootstrap import Bootstrap, Settings
 from cogagent.learn.budgets import BUDGETS
 from cogagent.learn.caller import ModelCaller
 from cogagent.learn.curriculum import load_curriculum
+from cogagent.learn.decide import PAPERS_WAY
 from cogagent.learn.progress import LineWatch, LiveWatch, duration, event_line
 
 DATA = Path(__file__).parent / "data" / "bootstrap"
@@ -38,7 +39,7 @@ def test_the_replayed_bootstrap_reports_calls_rules_and_time_left(tmp_path):
     watch = LineWatch(lines.append)
     settings = Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(),
                         seed=0, max_attempts=1, max_steps=4, max_revisions=1)
-    Bootstrap(tmp_path, replay_backend(DATA / f"{MODEL}.jsonl", MODEL), settings,
+    Bootstrap(tmp_path, replay_backend(DATA / f"{MODEL}.jsonl", MODEL, PAPERS_WAY), settings,
               progress=watch.line, watch=watch).run()
     ledger = [json.loads(x) for x in (tmp_path / "ledger.jsonl").read_text().splitlines()]
     calls = [x for x in lines if x.startswith("    model call ")]

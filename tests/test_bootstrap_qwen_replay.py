@@ -23,6 +23,7 @@ from cogagent.backends import replay_backend
 
 from cogagent.learn.bootstrap import Bootstrap, Settings
 from cogagent.learn.curriculum import load_curriculum
+from cogagent.learn.decide import PAPERS_WAY
 from cogagent.learn.runner import run_task
 from cogagent.productions.memory import ProceduralMemory
 from cogagent.sim.kitchen import KitchenSim
@@ -41,7 +42,7 @@ def settings() -> Settings:
 @pytest.fixture(scope="module")
 def replayed(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("qwen-bootstrap")
-    Bootstrap(out, replay_backend(DATA / f"{MODEL}.jsonl", MODEL), settings()).run()
+    Bootstrap(out, replay_backend(DATA / f"{MODEL}.jsonl", MODEL, PAPERS_WAY), settings()).run()
     return out
 
 

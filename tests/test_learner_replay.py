@@ -15,13 +15,14 @@ import pytest
 from cogagent.backends import replay_backend
 
 from cogagent.knowledge.world import WorldKnowledge, normalize_statement
+from cogagent.learn.decide import PAPERS_WAY
 from cogagent.productions.memory import ProceduralMemory
 
 MODEL = "qwen2.5-coder-1.5b"
 
 
 def replay(name: str):
-    return replay_backend(sc.DATA / f"{name}.jsonl", MODEL)
+    return replay_backend(sc.DATA / f"{name}.jsonl", MODEL, PAPERS_WAY)
 
 
 def events(tmp_path) -> list[dict]:

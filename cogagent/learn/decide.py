@@ -71,6 +71,11 @@ LISTED_PROMPTS = ("listed", "examples")
 """The prompts that list filled options (and leave out the subtasks achieved already)."""
 
 
+PAPERS_WAY = {"way": "sections", "prompt": "paper"}
+"""The [decide] table of the paper's path (what a config without one asks): the way the
+paper-path recordings in tests/data were made, which their replays name."""
+
+
 @dataclass(frozen=True)
 class DecideConfig:
     way: str = "sections"
@@ -298,7 +303,7 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
     type, `names_types` false, as in clearing, also the types of the things shown on
     what it uses and of the receptacles shown: its pick-and-place subtasks), with done
     and quit, but not a subtask achieved already (achieved_already). The reply may still be
-    any legal option."""
+    any option `offered`."""
     env = request.situation.env
     types = set(wanted)
     if not names_types:  # the things on what the task uses, and the receptacles shown
@@ -387,12 +392,13 @@ def example_turns(task: str, legal: list[str]) -> list[Message]:
     refuses)."""
     f = task_family(task)
     ending = {e for e in (DONE, QUIT) if e not in legal}
+    hidden = {f" * {e}" for e in ending}
     out = []
     for situation, answer in examples().get(f.name if f is not None else "", ()):
         if answer in ending:
             continue
         shown = "".join(line for line in situation.splitlines(keepends=True)
-                        if line.rstrip("\n") not in {f" * {e}" for e in ending})
+                        if line.rstrip("\n") not in hidden)
         out += [Message("user", shown), Message("assistant", answer)]
     return out
 
