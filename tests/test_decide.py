@@ -323,9 +323,8 @@ def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     req = item_request(it)
     name = namer(req, "listed")
     text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
-    env = req.situation.env
     left_out = [o for o in build_options(req, {}).legal if f" * {name(o)}\n" not in text
-                and not achieved_already(o, env)]
+                and not achieved_already(o, req.situation)]
     assert left_out
 
     class Replies(Backend):
@@ -348,22 +347,21 @@ def test_the_listed_prompt_leaves_out_subtasks_achieved_already(items):
     kinds = set()
     for it in items:
         req = item_request(it)
-        env = req.situation.env
         legal = build_options(req, {}).legal
-        assert not any(achieved_already(a, env) for a in it["acceptable"])
+        assert not any(achieved_already(a, req.situation) for a in it["acceptable"])
         name = namer(req, "listed")
         text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
         for o in legal:
-            if achieved_already(o, env):
+            if achieved_already(o, req.situation):
                 assert f" * {name(o)}\n" not in text
                 kinds.add(o.split(" a/an ")[0])
     assert kinds == {"attend to subtask: explore", "attend to subtask: find"}
     it = next(i for i in items if i["family"] == "find" and any(
-        achieved_already(o, item_request(i).situation.env)
+        achieved_already(o, item_request(i).situation)
         for o in build_options(item_request(i), {}).legal))
     req = item_request(it)
     achieved = [o for o in build_options(req, {}).legal
-                if achieved_already(o, req.situation.env)]
+                if achieved_already(o, req.situation)]
 
     class Replies(Backend):  # the grammar of a listed prompt does not offer them either
         def generate_once(self, messages, constraint, params):
@@ -378,15 +376,17 @@ def test_the_listed_prompt_leaves_out_subtasks_achieved_already(items):
                                DecideConfig("option", prompt))
         assert choice.option not in achieved
     it = next(i for i in items if i["family"] == "find" and i["history"])
-    env = item_request(it).situation.env
+    situation = item_request(it).situation
+    env = situation.env
     explored = next(r for r in env.receptacles.values() if r.explored)
     unexplored = next(r for r in env.receptacles.values() if not r.explored)
-    assert achieved_already(f"attend to subtask: explore a/an {explored.id}", env)
-    assert not achieved_already(f"attend to subtask: explore a/an {unexplored.id}", env)
+    assert achieved_already(f"attend to subtask: explore a/an {explored.id}", situation)
+    assert not achieved_already(f"attend to subtask: explore a/an {unexplored.id}", situation)
     seen = next(o for o in env.objects.values() if o.visible)
-    assert achieved_already(f"attend to subtask: find a/an {seen.type.lower()}", env)
-    assert not achieved_already("attend to subtask: find a/an unicorn", env)
-    assert not achieved_already(f"motor action: move to {explored.id}", env)
+    assert achieved_already(f"attend to subtask: find a/an {seen.type.lower()}", situation)
+    assert not achieved_already("attend to subtask: find a/an unicorn", situation)
+    assert not achieved_already(f"motor action: move to {explored.id}", situation)
+
 
 def test_the_examples_prompt_is_the_listed_one_after_its_familys_worked_examples(
         items, tmp_path):

@@ -33,9 +33,11 @@ from ..productions.base import (
     MOTOR_PREFIX,
     QUIT,
     SUBTASK_PREFIX,
+    Situation,
     family_regex,
     task_variables,
 )
+from ..productions.predicates import PREDICATES
 from ..sim.catalog import normalize_type
 from ..sim.families import task_family
 from ..usage import Usage
@@ -317,16 +319,17 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
         values = option_kind(o, request)[1]  # none: done, quit, a task without slots
         if all(v in shown if v in env.receptacles or v in env.objects
                else normalize_type(v) in types for v in values) \
-                and not achieved_already(o, env):
+                and not achieved_already(o, request.situation):
             keep.append(f" * {o}")
     return keep
 
 
-def achieved_already(option: str, env: Any) -> bool:
+def achieved_already(option: str, situation: Situation) -> bool:
     """A subtask whose task the knowledge shows achieved, as the task descriptions define
-    it: exploring a receptacle explored, finding a type one of which is in view or in the
-    gripper. Taking it would end at once; listed, a small model takes it (Qwen chose to
-    explore an explored cabinet on most of the find items it got wrong)."""
+    it and the rule language's predicates read it: exploring a receptacle `explored`,
+    finding a type one of which `is_a` it and is `in_gripper_or_view`. Taking it would
+    end at once; listed, a small model takes it (Qwen chose to explore an explored
+    cabinet on most of the find items it got wrong)."""
     if not option.startswith(SUBTASK_PREFIX):
         return False
     task = option[len(SUBTASK_PREFIX):]
@@ -337,10 +340,9 @@ def achieved_already(option: str, env: Any) -> bool:
     if len(values) != 1:
         return False
     if f.name == "explore":
-        r = env.receptacles.get(values[0])
-        return r is not None and bool(r.explored)
-    return any(normalize_type(o.type) == normalize_type(values[0])
-               and (o.visible or o.id == env.gripper) for o in env.objects.values())
+        return PREDICATES["explored"].test(situation, (values[0],))
+    seen = PREDICATES["in_gripper_or_view"].holds_of(situation)
+    return any(PREDICATES["is_a"].test(situation, (o, values[0])) for o in seen)
 
 
 def messages_for(request: DecisionRequest, history: list[tuple[str, str]], options: Options,
@@ -584,8 +586,7 @@ def offered(request: DecisionRequest, legal: list[str], prompt: str) -> list[str
     else is legal."""
     if prompt not in LISTED_PROMPTS:
         return legal
-    env = request.situation.env
-    return [o for o in legal if not achieved_already(o, env)] or legal
+    return [o for o in legal if not achieved_already(o, request.situation)] or legal
 
 
 def entropy(values: list[float]) -> float:
