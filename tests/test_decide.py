@@ -388,6 +388,84 @@ def test_the_listed_prompt_leaves_out_subtasks_achieved_already(items):
     assert not achieved_already(f"motor action: move to {explored.id}", situation)
 
 
+def _listed(req):
+    from cogagent.learn.decide import namer
+
+    name = namer(req, "listed")
+    text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
+    options = text.split("\nOptions:\n")[1].split("\n\n")[0]
+    return text, name, [x[3:] for x in options.splitlines() if x.startswith(" * ")]
+
+
+def test_the_listed_options_begin_with_what_the_current_task_is_about(items):
+    """A small model favours the first lines (Qwen moved to the first receptacle listed
+    on half the explore steps it got wrong): the listed options acting on the current
+    task's receptacle or things come first, then those on the stack's other tasks'."""
+    from cogagent.sim.catalog import normalize_type
+    from cogagent.sim.families import task_family
+
+    checked = 0
+    for it in items:
+        top = it["stack"][-1]
+        if not top.startswith("explore a/an ") or len(it["stack"]) < 2:
+            continue
+        req = item_request(it)
+        _, name, lines = _listed(req)
+        target = name(top.split()[-1])
+        about = [x for x in lines if re.search(rf"\b{target}\b", x)]
+        assert lines[:len(about)] == about
+        outer = {w.replace(" ", "") for t in it["stack"][:-1]
+                 for w in re.findall(r"a/an ([\w ]+?)(?= in/on |$)", t)
+                 + list(task_family(t).tools)}  # named, or used (slicing's knife)
+        rest = lines[len(about):]
+        read = {name(o): o for o in build_options(req, {}).legal}
+        env = req.situation.env
+        firsts = [bool(outer & {normalize_type(t) for v in option_kind(read[x], req)[1]
+                                for t in (v, getattr(env.objects.get(v) or env.receptacles
+                                                     .get(v), "type", v))}) for x in rest]
+        assert firsts == sorted(firsts, reverse=True)  # the stack's others' next
+        checked += bool(about) and any(firsts) and not all(firsts)
+    assert checked > 10
+
+
+def test_clearing_lists_the_things_on_the_countertops_and_where_most_things_go(items):
+    """Clearing names no type: its things are those on the countertops (in the view's
+    Things, their options first), and a pick-and-place subtask may name the type most
+    receptacles known are of (the cabinets; the reference puts things there, and the
+    listed view had shown only the types of the receptacles nearby)."""
+    from collections import Counter
+
+    from cogagent.sim.catalog import normalize_type
+
+    seen = 0
+    for it in items:
+        if it["stack"] != ["clear the countertops"]:
+            continue
+        req = item_request(it)
+        env = req.situation.env
+        text, name, lines = _listed(req)
+        things_view = text.split("\nThings:\n")[1].split("\n\n")[0]
+        on_tops = [o for o in env.objects.values() if o.location in env.receptacles
+                   and normalize_type(env.receptacles[o.location].type) == "countertop"]
+        if not on_tops:
+            continue
+        assert sum(f" * {name(o.id)} " in things_view for o in on_tops) \
+            == min(len(on_tops), 4)
+        most = Counter(normalize_type(r.type) for r in env.receptacles.values()
+                       ).most_common(1)[0][0]
+        placed = [x for x in lines if x.startswith(SUBTASK_PREFIX + "pick and place")
+                  and x.endswith(f" a/an {most}")]
+        assert placed
+        about = {name(o.id) for o in on_tops} | {o.type.lower() for o in on_tops}
+        first = [i for i, x in enumerate(lines) if set(x.split()) & about]
+        others = [i for i, x in enumerate(lines) if x.startswith("motor action: ")
+                  and not set(x.split()) & about]
+        assert first[0] == 0 and max(first) < min(others, default=len(lines))
+        seen += any(a in it["acceptable"] for a in
+                    [o for o in build_options(req, {}).legal if name(o) in placed])
+    assert seen > 10
+
+
 def test_the_examples_prompt_is_the_listed_one_after_its_familys_worked_examples(
         items, tmp_path):
     """`examples`: the worked examples of the current task's family are earlier turns, the

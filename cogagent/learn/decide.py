@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import re
 import sys
+from collections import Counter
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
@@ -208,13 +209,23 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     stack = [f.task for f in request.agent.stack.frames] or [sit.task]
     families = [o[len(SUBTASK_PREFIX):] for o in request.options
                 if o.startswith(SUBTASK_PREFIX)] + [k for k in descriptions]
-    named_types = {normalize_type(v) for t in stack for f in families
-                   for v in task_variables(t, f).values()}
+
+    def named_by(task: str) -> set[str]:
+        return {normalize_type(v) for f in families for v in task_variables(task, f).values()}
+    named_types = set().union(*map(named_by, stack))
     wanted = named_types | {tool for t in stack if (f := task_family(t)) is not None
                             for tool in f.tools}
 
     def named(ident: str, type_: str) -> bool:
         return normalize_type(type_) in wanted or normalize_type(ident) in wanted
+
+    def task_thing(o) -> bool:
+        """Named by the stack, or, where it names no type (clearing), lying on what
+        the task uses: the things the task is about."""
+        if named(o.id, o.type):
+            return True
+        r = env.receptacles.get(o.location) if not named_types else None
+        return r is not None and named(r.id, r.type)
 
     def where(o) -> str:
         if o.location == "RobotGripper":
@@ -233,7 +244,7 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     for o in sorted(env.objects.values(), key=lambda o: (env.distance_to(o.id), o.id)):
         text = (f" * {o.id} {where(o)}" + (", in view" if o.visible else "")
                 + (", sliced" if o.is_sliced else ""))
-        if named(o.id, o.type):
+        if task_thing(o):
             task_things.append((o.id, text))
         elif o.visible:
             in_view.append((o.id, text))
@@ -281,8 +292,11 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     ids = {here, held, *(r.id for r in picked)}
     for i, _ in things:  # a thing shown, and where it lies
         ids |= {i, env.objects[i].location}
-    shown = (listed_options(request, legal, ids, wanted, bool(named_types)) if listed
-             else kinds_shown(request, legal))
+    shown = (listed_options(request, legal, ids, wanted, bool(named_types),
+                            [focus(env, named_by(stack[-1]) | tools(stack[-1], env),
+                                   [i for i, _ in task_things] if not named_types else []),
+                             focus(env, wanted, [])])
+             if listed else kinds_shown(request, legal))
     return render("decide_user", task=sit.task + (f" ({desc})" if desc else ""),
                   stack=" > ".join(stack), place=place, gripper=gripper,
                   things=bullet(lines), receptacles=bullet(recs), rest=rest,
@@ -297,14 +311,36 @@ def kinds_shown(request: DecisionRequest, legal: list[str]) -> list[str]:
     return [f" * {k}" for k in dict.fromkeys(option_kind(o, request)[0] for o in legal)]
 
 
+def focus(env: Any, types: set[str], things: list[str]) -> set[str]:
+    """The ids and types a task is about: its named types (and object tools) and the
+    things and receptacles of those types, with `things` (the clearing's) and theirs."""
+    out = set(types) | set(things) | {normalize_type(env.objects[i].type) for i in things}
+    for x in (*env.objects.values(), *env.receptacles.values()):
+        if normalize_type(x.type) in types or normalize_type(x.id) in types:
+            out.add(x.id)
+    return out
+
+
+def tools(task: str, env: Any) -> set[str]:
+    """The object types a task's family uses (the knife of slicing; not the countertop
+    of clearing, a receptacle)."""
+    f = task_family(task)
+    kinds = {normalize_type(r.type) for r in env.receptacles.values()}
+    return set(f.tools) - kinds if f is not None else set()
+
+
 def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | None],
-                   wanted: set[str], names_types: bool = True) -> list[str]:
+                   wanted: set[str], names_types: bool = True,
+                   about: list[set[str]] = ()) -> list[str]:
     """The legal options to copy rather than fill in (a small model picks among filled
     lines more often than it fills a template right): each whose ids the view shows and
     whose object types the task stack names or uses (`wanted`; where the stack names no
     type, `names_types` false, as in clearing, also the types of the things shown on
-    what it uses and of the receptacles shown: its pick-and-place subtasks), with done
-    and quit, but not a subtask achieved already (achieved_already). The reply may still be
+    what it uses, of the receptacles shown and the type most receptacles known are of:
+    its pick-and-place subtasks), with done and quit, but not a subtask achieved already
+    (achieved_already); those acting on what the current task is about first, then on
+    what the stack's others are about (`about`, in that order: Qwen moved to the first
+    receptacle listed on half the explore steps it got wrong). The reply may still be
     any option `offered`."""
     env = request.situation.env
     types = set(wanted)
@@ -314,14 +350,18 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
                   and normalize_type(r.type) in wanted}
         types |= {normalize_type(env.receptacles[i].type) for i in shown
                   if i in env.receptacles}
+        kinds = Counter(normalize_type(r.type) for r in env.receptacles.values())
+        types |= {k for k, _ in kinds.most_common(1)}  # where most things are kept
     keep = []
     for o in legal:
         values = option_kind(o, request)[1]  # none: done, quit, a task without slots
         if all(v in shown if v in env.receptacles or v in env.objects
                else normalize_type(v) in types for v in values) \
                 and not achieved_already(o, request.situation):
-            keep.append(f" * {o}")
-    return keep
+            rank = next((k for k, ids in enumerate(about) if any(
+                v in ids or normalize_type(v) in ids for v in values)), len(about))
+            keep.append((rank, f" * {o}"))
+    return [line for _, line in sorted(keep, key=lambda k: k[0])]
 
 
 def achieved_already(option: str, situation: Situation) -> bool:
