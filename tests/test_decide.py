@@ -466,6 +466,42 @@ def test_clearing_lists_the_things_on_the_countertops_and_where_most_things_go(i
     assert seen > 10
 
 
+def test_the_listed_prompt_leaves_out_subtasks_beside_the_point(items):
+    """Exploring a receptacle the current task is not about, where it is about some
+    (clearing's countertops, placing's destination, exploring's own), and finding a type
+    a thing of which is known already are not listed; no item of the set accepts one,
+    and finding still lists every receptacle's exploring."""
+    from cogagent.learn.decide import beside_the_point
+    from cogagent.sim.catalog import normalize_type
+
+    left_out, finds = set(), 0
+    for it in items:
+        req = item_request(it)
+        legal = build_options(req, {}).legal
+        text, name, lines = _listed(req)
+        top = it["stack"][-1]
+        env = req.situation.env
+        about = {r.id for r in env.receptacles.values() if r.id in top
+                 or r.type.lower() in top.replace(" ", "").lower()}
+        explores = [o for o in legal if o.startswith(SUBTASK_PREFIX + "explore a/an ")]
+        for o in explores:
+            if about and o.split()[-1] not in about:
+                assert name(o) not in lines
+                left_out.add("explore")
+        for o in legal:
+            if o.startswith(SUBTASK_PREFIX + "find a/an ") and any(
+                    normalize_type(x.type) == normalize_type(o.split(" a/an ", 1)[1])
+                    for x in env.objects.values()):
+                assert name(o) not in lines
+                left_out.add("find")
+        assert not any(beside_the_point(a, req.situation, about) for a in it["acceptable"])
+        if top.startswith("find a/an ") and explores:
+            assert not about and not any(beside_the_point(o, req.situation, about)
+                                         for o in explores)
+            finds += 1
+    assert left_out == {"explore", "find"} and finds > 10
+
+
 def test_the_examples_prompt_is_the_listed_one_after_its_familys_worked_examples(
         items, tmp_path):
     """`examples`: the worked examples of the current task's family are earlier turns, the

@@ -292,10 +292,13 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     ids = {here, held, *(r.id for r in picked)}
     for i, _ in things:  # a thing shown, and where it lies
         ids |= {i, env.objects[i].location}
+    top = named_by(stack[-1]) | set(getattr(task_family(stack[-1]), "tools", ()))
+    places = {r.id for r in env.receptacles.values()
+              if normalize_type(r.type) in top or normalize_type(r.id) in top}
     shown = (listed_options(request, legal, ids, wanted, bool(named_types),
                             [focus(env, named_by(stack[-1]) | tools(stack[-1], env),
                                    [i for i, _ in task_things] if not named_types else []),
-                             focus(env, wanted, [])])
+                             focus(env, wanted, [])], places)
              if listed else kinds_shown(request, legal))
     return render("decide_user", task=sit.task + (f" ({desc})" if desc else ""),
                   stack=" > ".join(stack), place=place, gripper=gripper,
@@ -331,7 +334,8 @@ def tools(task: str, env: Any) -> set[str]:
 
 def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | None],
                    wanted: set[str], names_types: bool = True,
-                   about: list[set[str]] = ()) -> list[str]:
+                   about: list[set[str]] = (), places: set[str] = frozenset()
+                   ) -> list[str]:
     """The legal options to copy rather than fill in (a small model picks among filled
     lines more often than it fills a template right): each whose ids the view shows and
     whose object types the task stack names or uses (`wanted`; where the stack names no
@@ -341,7 +345,7 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
     (achieved_already); those acting on what the current task is about first, then on
     what the stack's others are about (`about`, in that order: Qwen moved to the first
     receptacle listed on half the explore steps it got wrong). The reply may still be
-    any option `offered`."""
+    any option `offered`. Nor a subtask beside the point (beside_the_point)."""
     env = request.situation.env
     types = set(wanted)
     if not names_types:  # the things on what the task uses, and the receptacles shown
@@ -357,11 +361,30 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
         values = option_kind(o, request)[1]  # none: done, quit, a task without slots
         if all(v in shown if v in env.receptacles or v in env.objects
                else normalize_type(v) in types for v in values) \
-                and not achieved_already(o, request.situation):
+                and not achieved_already(o, request.situation) \
+                and not beside_the_point(o, request.situation, places):
             rank = next((k for k, ids in enumerate(about) if any(
                 v in ids or normalize_type(v) in ids for v in values)), len(about))
             keep.append((rank, f" * {o}"))
     return [line for _, line in sorted(keep, key=lambda k: k[0])]
+
+
+def beside_the_point(option: str, situation: Situation, places: set[str]) -> bool:
+    """A subtask that does not bring the current task nearer: exploring a receptacle the
+    task is not about where it is about receptacles (`places`: the clearing's countertops,
+    a placing's destination; finding explores any), or finding a type a thing of which is
+    known already (where it lies is in the view: go there). Listed, Qwen took them on 5 of
+    the 7 clearing steps it got wrong."""
+    if not option.startswith(SUBTASK_PREFIX):
+        return False
+    task = option[len(SUBTASK_PREFIX):]
+    f = task_family(task)
+    if f is None or f.name not in ("explore", "find"):
+        return False
+    value = next(iter(task_variables(task, f.pattern).values()), None)
+    if f.name == "explore":
+        return bool(places) and value not in places
+    return any(PREDICATES["is_a"].test(situation, (o, value)) for o in situation.env.objects)
 
 
 def achieved_already(option: str, situation: Situation) -> bool:
