@@ -427,6 +427,26 @@ def test_the_listed_options_begin_with_what_the_current_task_is_about(items):
         checked += bool(about) and any(firsts) and not all(firsts)
     assert checked > 10
 
+    gets = 0  # what the task must get hold of first: slicing's knife, placing's thing
+    for it in items:
+        top = it["stack"][-1]
+        if not top.startswith(("slice a/an ", "pick and place a/an ")):
+            continue
+        req = item_request(it)
+        env = req.situation.env
+        _, name, lines = _listed(req)
+        kind = "knife" if top.startswith("slice") else normalize_type(
+            top.split(" a/an ")[1].split(" in/on")[0])
+        loose = [o for o in env.objects.values() if normalize_type(o.type) == kind
+                 and o.location != "RobotGripper"]
+        if not loose or env.gripper:
+            continue
+        marks = {name(o.id) for o in loose} | {name(o.location) for o in loose
+                                                if not o.visible}
+        assert set(lines[0].split()) & marks, (top, lines[:3])
+        gets += 1
+    assert gets > 10
+
 
 def test_clearing_lists_the_things_on_the_countertops_and_where_most_things_go(items):
     """Clearing names no type: its things are those on the countertops (in the view's

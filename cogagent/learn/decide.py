@@ -295,10 +295,13 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     top = named_by(stack[-1]) | set(getattr(task_family(stack[-1]), "tools", ()))
     places = {r.id for r in env.receptacles.values()
               if normalize_type(r.type) in top or normalize_type(r.id) in top}
-    shown = (listed_options(request, legal, ids, wanted, bool(named_types),
-                            [focus(env, named_by(stack[-1]) | tools(stack[-1], env),
-                                   [i for i, _ in task_things] if not named_types else []),
-                             focus(env, wanted, [])], places)
+    if named_types:
+        used, names = tools(stack[-1], env), named_by(stack[-1])
+        about = [to_get(env, used or names),
+                 focus(env, names | used, []) | to_get(env, names), focus(env, wanted, [])]
+    else:
+        about = [focus(env, set(), [i for i, _ in task_things]), focus(env, wanted, [])]
+    shown = (listed_options(request, legal, ids, wanted, bool(named_types), about, places)
              if listed else kinds_shown(request, legal))
     return render("decide_user", task=sit.task + (f" ({desc})" if desc else ""),
                   stack=" > ".join(stack), place=place, gripper=gripper,
@@ -321,6 +324,19 @@ def focus(env: Any, types: set[str], things: list[str]) -> set[str]:
     for x in (*env.objects.values(), *env.receptacles.values()):
         if normalize_type(x.type) in types or normalize_type(x.id) in types:
             out.add(x.id)
+    return out
+
+
+def to_get(env: Any, types: set[str]) -> set[str]:
+    """What a task must get hold of first, and where: the things of `types` (its tools
+    where it uses some, the knife before the bread; else the things it carries) that the
+    gripper does not hold, and where those out of view lie."""
+    out = set()
+    for o in env.objects.values():
+        if normalize_type(o.type) in types and o.location != "RobotGripper":
+            out.add(o.id)
+            if not o.visible and o.location:
+                out.add(o.location)
     return out
 
 
