@@ -292,15 +292,14 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     ids = {here, held, *(r.id for r in picked)}
     for i, _ in things:  # a thing shown, and where it lies
         ids |= {i, env.objects[i].location}
-    top = named_by(stack[-1]) | set(getattr(task_family(stack[-1]), "tools", ()))
-    places = {r.id for r in env.receptacles.values()
-              if normalize_type(r.type) in top or normalize_type(r.id) in top}
-    if named_types:
-        used, names = tools(stack[-1], env), named_by(stack[-1])
-        about = [to_get(env, used or names),
-                 focus(env, names | used, []) | to_get(env, names), focus(env, wanted, [])]
-    else:
-        about = [focus(env, set(), [i for i, _ in task_things]), focus(env, wanted, [])]
+    names, used = named_by(stack[-1]), tools(stack[-1], env)
+    family = task_family(stack[-1])
+    uses = names | set(family.tools if family is not None else ())
+    places = {r.id for r in env.receptacles.values()  # the receptacles it is about
+              if normalize_type(r.type) in uses or normalize_type(r.id) in uses}
+    about = ([to_get(env, used or names), focus(env, names | used) | to_get(env, names),
+              focus(env, wanted)] if named_types else
+             [focus(env, set(), [i for i, _ in task_things]), focus(env, wanted)])
     shown = (listed_options(request, legal, ids, wanted, bool(named_types), about, places)
              if listed else kinds_shown(request, legal))
     return render("decide_user", task=sit.task + (f" ({desc})" if desc else ""),
@@ -317,7 +316,7 @@ def kinds_shown(request: DecisionRequest, legal: list[str]) -> list[str]:
     return [f" * {k}" for k in dict.fromkeys(option_kind(o, request)[0] for o in legal)]
 
 
-def focus(env: Any, types: set[str], things: list[str]) -> set[str]:
+def focus(env: Any, types: set[str], things: list[str] = ()) -> set[str]:
     """The ids and types a task is about: its named types (and object tools) and the
     things and receptacles of those types, with `things` (the clearing's) and theirs."""
     out = set(types) | set(things) | {normalize_type(env.objects[i].type) for i in things}
