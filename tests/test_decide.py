@@ -451,8 +451,9 @@ def test_the_listed_options_begin_with_what_the_current_task_is_about(items):
 def test_clearing_lists_the_things_on_the_countertops_and_where_most_things_go(items):
     """Clearing names no type: its things are those on the countertops (in the view's
     Things, their options first), and a pick-and-place subtask may name the type most
-    receptacles known are of (the cabinets; the reference puts things there, and the
-    listed view had shown only the types of the receptacles nearby)."""
+    receptacles known are of, but the countertops (the cabinets; the reference puts
+    things there, and the listed view had shown only the types of the receptacles
+    nearby)."""
     from collections import Counter
 
     from cogagent.sim.catalog import normalize_type
@@ -472,7 +473,7 @@ def test_clearing_lists_the_things_on_the_countertops_and_where_most_things_go(i
         assert sum(f" * {name(o.id)} " in things_view for o in on_tops) \
             == min(len(on_tops), 4)
         most = Counter(normalize_type(r.type) for r in env.receptacles.values()
-                       ).most_common(1)[0][0]
+                       if normalize_type(r.type) != "countertop").most_common(1)[0][0]
         placed = [x for x in lines if x.startswith(SUBTASK_PREFIX + "pick and place")
                   and x.endswith(f" a/an {most}")]
         assert placed
@@ -488,10 +489,11 @@ def test_clearing_lists_the_things_on_the_countertops_and_where_most_things_go(i
 
 def test_the_listed_prompt_leaves_out_subtasks_beside_the_point(items):
     """Exploring a receptacle the current task is not about, where it is about some
-    (clearing's countertops, placing's destination, exploring's own), and finding a type
-    a thing of which is known already are not listed; no item of the set accepts one,
-    and finding still lists every receptacle's exploring."""
-    from cogagent.learn.decide import beside_the_point
+    (clearing's countertops, placing's destination, exploring's own), finding a type a
+    thing of which is known already, and picking and placing onto a type the task is
+    about are neither listed nor offered; no item of the set accepts one, and finding
+    still may explore any receptacle."""
+    from cogagent.learn.decide import beside_the_point, namer, places_of
     from cogagent.sim.catalog import normalize_type
 
     left_out, finds = set(), 0
@@ -514,12 +516,33 @@ def test_the_listed_prompt_leaves_out_subtasks_beside_the_point(items):
                     for x in env.objects.values()):
                 assert name(o) not in lines
                 left_out.add("find")
+        kinds = {normalize_type(env.receptacles[r].type) for r in about}
+        for o in legal:  # onto a type of what the task is about (clearing's countertops)
+            if o.startswith(SUBTASK_PREFIX + "pick and place ") and normalize_type(
+                    o.rsplit(" a/an ", 1)[1]) in kinds:
+                assert name(o) not in lines
+                left_out.add("place")
         assert not any(beside_the_point(a, req.situation, about) for a in it["acceptable"])
         if top.startswith("find a/an ") and explores:
             assert not about and not any(beside_the_point(o, req.situation, about)
                                          for o in explores)
             finds += 1
-    assert left_out == {"explore", "find"} and finds > 10
+    assert left_out == {"explore", "find", "place"} and finds > 10
+
+    class Replies(Backend):  # nor does the grammar of a listed prompt offer them
+        def generate_once(self, messages, constraint, params):
+            assert constraint.options and not set(constraint.options) & beside
+            return Completion(sorted(constraint.options)[0], 10, 3, None, 0.1, "stop", "m")
+    backend = Replies(parse_config({"id": "m", "backend": "replay",
+                                    "options": {"path": "x"}}, "m"))
+    it = next(i for i in items if i["stack"] == ["clear the countertops"])
+    req = item_request(it)
+    name = namer(req, "listed")
+    beside = {name(o) for o in build_options(req, {}).legal
+              if beside_the_point(o, req.situation, places_of(req))}
+    assert beside
+    for prompt in ("listed", "examples"):
+        choose_action(ModelCaller(backend), req, [], {}, {}, DecideConfig("option", prompt))
 
 
 def test_the_examples_prompt_is_the_listed_one_after_its_familys_worked_examples(

@@ -293,14 +293,10 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     for i, _ in things:  # a thing shown, and where it lies
         ids |= {i, env.objects[i].location}
     names, used = named_by(stack[-1]), tools(stack[-1], env)
-    family = task_family(stack[-1])
-    uses = names | set(family.tools if family is not None else ())
-    places = {r.id for r in env.receptacles.values()  # the receptacles it is about
-              if normalize_type(r.type) in uses or normalize_type(r.id) in uses}
     about = ([to_get(env, used or names), focus(env, names | used) | to_get(env, names),
               focus(env, wanted)] if named_types else
              [focus(env, set(), [i for i, _ in task_things]), focus(env, wanted)])
-    shown = (listed_options(request, legal, ids, wanted, bool(named_types), about, places)
+    shown = (listed_options(request, legal, ids, wanted, bool(named_types), about)
              if listed else kinds_shown(request, legal))
     return render("decide_user", task=sit.task + (f" ({desc})" if desc else ""),
                   stack=" > ".join(stack), place=place, gripper=gripper,
@@ -349,19 +345,19 @@ def tools(task: str, env: Any) -> set[str]:
 
 def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | None],
                    wanted: set[str], names_types: bool = True,
-                   about: list[set[str]] = (), places: set[str] = frozenset()
-                   ) -> list[str]:
+                   about: tuple[set[str], ...] | list[set[str]] = ()) -> list[str]:
     """The legal options to copy rather than fill in (a small model picks among filled
     lines more often than it fills a template right): each whose ids the view shows and
     whose object types the task stack names or uses (`wanted`; where the stack names no
     type, `names_types` false, as in clearing, also the types of the things shown on
-    what it uses, of the receptacles shown and the type most receptacles known are of:
-    its pick-and-place subtasks), with done and quit, but not a subtask achieved already
-    (achieved_already); those acting on what the current task is about first, then on
-    what the stack's others are about (`about`, in that order: Qwen moved to the first
-    receptacle listed on half the explore steps it got wrong). The reply may still be
-    any option `offered`. Nor a subtask beside the point (beside_the_point)."""
+    what it uses, of the receptacles shown and the type most receptacles it is not about
+    are of: its pick-and-place subtasks), with done and quit, but not a subtask achieved
+    already or beside the point (achieved_already, beside_the_point); those acting on what the
+    current task is about first, then on what the stack's others are about (`about`, in
+    that order: Qwen moved to the first receptacle listed on half the explore steps it
+    got wrong). The reply may be any option `offered`."""
     env = request.situation.env
+    places = places_of(request)
     types = set(wanted)
     if not names_types:  # the things on what the task uses, and the receptacles shown
         types |= {normalize_type(env.objects[i].type) for i in shown if i in env.objects
@@ -369,7 +365,8 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
                   and normalize_type(r.type) in wanted}
         types |= {normalize_type(env.receptacles[i].type) for i in shown
                   if i in env.receptacles}
-        kinds = Counter(normalize_type(r.type) for r in env.receptacles.values())
+        kinds = Counter(normalize_type(r.type) for r in env.receptacles.values()
+                        if r.id not in places)
         types |= {k for k, _ in kinds.most_common(1)}  # where most things are kept
     keep = []
     for o in legal:
@@ -384,22 +381,40 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
     return [line for _, line in sorted(keep, key=lambda k: k[0])]
 
 
+def places_of(request: DecisionRequest) -> set[str]:
+    """The receptacles the current task is about: those it names or uses, by id or type
+    (exploring's own, a placing's destinations, the clearing's countertops)."""
+    stack = [f.task for f in request.agent.stack.frames] or [request.situation.task]
+    f = task_family(stack[-1])
+    if f is None:
+        return set()
+    uses = {normalize_type(v) for v in task_variables(stack[-1], f.pattern).values()}
+    uses |= set(f.tools)
+    return {r.id for r in request.situation.env.receptacles.values()
+            if normalize_type(r.type) in uses or normalize_type(r.id) in uses}
+
+
 def beside_the_point(option: str, situation: Situation, places: set[str]) -> bool:
     """A subtask that does not bring the current task nearer: exploring a receptacle the
-    task is not about where it is about receptacles (`places`: the clearing's countertops,
-    a placing's destination; finding explores any), or finding a type a thing of which is
-    known already (where it lies is in the view: go there). Listed, Qwen took them on 5 of
-    the 7 clearing steps it got wrong."""
+    task is not about where it is about receptacles (`places`, places_of; finding explores
+    any), finding a type a thing of which is known already (where it lies is in the view:
+    go there), or picking and placing onto a type of what the task is about (the
+    clearing's countertops, which it empties). Listed, Qwen took them on 5 of the 7
+    clearing steps it got wrong."""
     if not option.startswith(SUBTASK_PREFIX):
         return False
     task = option[len(SUBTASK_PREFIX):]
     f = task_family(task)
-    if f is None or f.name not in ("explore", "find"):
+    if f is None or f.name not in ("explore", "find", "place"):
         return False
-    value = next(iter(task_variables(task, f.pattern).values()), None)
+    values = list(task_variables(task, f.pattern).values())
     if f.name == "explore":
-        return bool(places) and value not in places
-    return any(PREDICATES["is_a"].test(situation, (o, value)) for o in situation.env.objects)
+        return bool(places) and values[0] not in places
+    env = situation.env
+    if f.name == "place":
+        return normalize_type(values[-1]) in {normalize_type(env.receptacles[p].type)
+                                              for p in places}
+    return any(PREDICATES["is_a"].test(situation, (o, values[0])) for o in env.objects)
 
 
 def achieved_already(option: str, situation: Situation) -> bool:
@@ -659,12 +674,15 @@ def choose_action(call: ModelCaller, request: DecisionRequest, history: list[tup
 
 def offered(request: DecisionRequest, legal: list[str], prompt: str) -> list[str]:
     """The options a reply may name: every legal one, but on the listed prompts not the
-    subtasks achieved already (achieved_already: Qwen named an explored receptacle's
-    explore, which the list leaves out, on 19 of its 21 wrong find steps), unless nothing
-    else is legal."""
+    subtasks achieved already or beside the point (achieved_already: Qwen named an
+    explored receptacle's explore, which the list leaves out, on 19 of its 21 wrong find
+    steps; beside_the_point: a cabinet's explore on 5 of its 12 wrong clearing steps),
+    unless nothing else is legal."""
     if prompt not in LISTED_PROMPTS:
         return legal
-    return [o for o in legal if not achieved_already(o, request.situation)] or legal
+    places = places_of(request)
+    return [o for o in legal if not achieved_already(o, request.situation)
+            and not beside_the_point(o, request.situation, places)] or legal
 
 
 def entropy(values: list[float]) -> float:
