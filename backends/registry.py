@@ -101,6 +101,7 @@ BACKENDS: dict[str, BackendEntry] = {
     "openai": BackendEntry(".openai_backend:OpenAIBackend", "openai", ("openai",),
                            check=_servers),
     "replay": BackendEntry(".replay:ReplayBackend"),
+    "baseline": BackendEntry(".baseline:BaselineBackend"),
 }
 
 

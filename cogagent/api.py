@@ -18,7 +18,7 @@ EvalError, UserFileError, each with a message for a person.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -119,54 +119,68 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
               max_revisions: int | None = None, section_scale: float | None = None,
               critic: bool | None = None, record: str | Path | None = None,
               goal_rules: str | None = None, decider: str | None = None,
+              decide: str | None = None,
               progress: Callable[[str], None] = lambda line: None,
               watch: Any = None) -> BootstrapSummary:
     """Learn rules into `out` (`cogagent bootstrap`; an existing folder resumes). `model`:
     an id or a loaded backend (default: the bootstrap model; none with a `teacher`, a
     rules folder that decides instead). `budget` names the limits (learn.budgets.BUDGETS);
-    `max_*` override one. `goal_rules` ("state", "rank" or "" for none; learn.ending;
-    default: "rank" with the induce writer and a model deciding) gets each family's goal
-    condition from the model. `decider`: "" or "model" (the model, or the teacher) or "lookahead"
-    (the steps found by a search in the training kitchen for each family's goal rule;
-    learn.lookahead; the rule writer then defaults to induce). `decider` and `critic`
-    default to the model config's [learn] table (what was measured for that model), else
-    "" and True. `progress` gets the run's lines; `watch` (learn.progress) its events."""
-    from .backends import BOOTSTRAP_MODEL
-    from .learn.bootstrap import Bootstrap, BootstrapError, Settings
+    `max_*` override one. The seams and their defaults are learn.config.LearnerConfig's:
+    `goal_rules` ("state", "rank" or "" for none), `decider` ("model" or "lookahead"),
+    `rule_writer` ("llm" or "induce"), `critic`; None leaves each to its default (the
+    model config's [learn] table, what was measured for that model). `decide` replaces
+    the model config's [decide] (learn.decide.DecideConfig.parse). The settings are
+    checked before any model loads (a BootstrapError). `progress` gets the run's lines;
+    `watch` (learn.progress) its events."""
+    from .backends import BOOTSTRAP_MODEL, get_config
+    from .learn.bootstrap import Bootstrap, BootstrapError
     from .learn.budgets import BUDGETS
+    from .learn.config import LearnerConfig
     from .learn.curriculum import load_curriculum, load_descriptions
+    from .learn.decide import DecideConfig
     from .learn.selection import DEFAULT_SCALE
 
     if budget not in BUDGETS:
         raise BootstrapError(f"unknown budget {budget!r}; choose one of {', '.join(BUDGETS)}")
     limits = BUDGETS[budget]
-    families = load_curriculum(curriculum)
-    descriptions = load_descriptions(curriculum)
+    try:
+        families = load_curriculum(curriculum)
+        descriptions = load_descriptions(curriculum)
+    except (OSError, ValueError) as e:
+        raise BootstrapError(str(e)) from None
     if teacher:
         from .learn.teacher import RulesTeacher
 
-        RulesTeacher(teacher)  # a bad folder is said now, before any model loads
-    if teacher and model is None and rule_writer == "llm":
-        raise BootstrapError("the llm rule writer needs a model")
-    if model is None and not teacher:
-        model = BOOTSTRAP_MODEL
-    backend = load_model(model, record) if isinstance(model, (str, Path)) else model
-    learn = backend.config.learn if backend is not None and not teacher else {}
-    if decider is None:
-        decider = learn.get("decider", "")
-    decider = "" if decider == "model" else decider  # the model's choice: no decider
-    critic = learn.get("critic", True) if critic is None else critic
-    rule_writer = rule_writer or ("induce" if teacher or decider else "llm")
-    settings = Settings(
-        scene=scene, model=backend.config.id if backend is not None else "",
-        curriculum=families, seed=seed,
+        try:
+            RulesTeacher(teacher)  # a bad folder is said now, before any model loads
+        except (OSError, ValueError) as e:
+            raise BootstrapError(f"--teacher: {e}") from None
+    settings = LearnerConfig(
+        scene=scene, curriculum=families, seed=seed,
         max_attempts=limits.max_attempts if max_attempts is None else max_attempts,
         max_steps=limits.max_steps if max_steps is None else max_steps,
         max_revisions=limits.max_revisions if max_revisions is None else max_revisions,
         scale=DEFAULT_SCALE if section_scale is None else section_scale, critic=critic,
         descriptions=descriptions, rule_writer=rule_writer, teacher=teacher or "",
-        goal_rules=("rank" if rule_writer == "induce" and backend is not None and not teacher
-                    else "") if goal_rules is None else goal_rules, decider=decider)
+        goal_rules=goal_rules, decider=decider)
+    if model is None and not teacher:
+        model = BOOTSTRAP_MODEL
+    config = (get_config(model) if isinstance(model, (str, Path))
+              else model.config if model is not None else None)
+    if decide and config is None:
+        raise BootstrapError("--decide says how a model is asked; give one (--model)")
+    try:
+        way = DecideConfig.parse(config.decide, decide) if decide else None
+    except ValueError as e:
+        raise BootstrapError(f"--decide: {e}") from None
+    settings.resolved(config is not None, config.learn if config else {}).check(
+        config is not None)  # said before the model loads
+    backend = load_model(model, record) if isinstance(model, (str, Path)) else model
+    if backend is not None:
+        settings.model = backend.config.id
+        if way is not None:
+            backend.config = replace(backend.config, decide={
+                "way": way.way, "prompt": way.prompt, "normalise": way.normalise})
     s = Bootstrap(out, backend, settings, progress=progress, watch=watch).run()
     return BootstrapSummary(out=Path(s["out"]), rules=s["rules"], families=s["families"],
                             episodes=s["episodes"], llm_calls=s["llm_calls"],

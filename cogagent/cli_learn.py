@@ -8,7 +8,7 @@ import sys
 import click
 
 from .backends import BOOTSTRAP_MODEL, BackendError
-from .cli_common import DECIDE_HELP, open_backend
+from .cli_common import DECIDE_HELP
 from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
 
 
@@ -70,34 +70,18 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, d
     and a live line for the model call in progress (tokens so far, tokens/s)."""
     from . import api
     from .learn.bootstrap import BootstrapError
-    from .learn.curriculum import load_curriculum
     from .learn.progress import watch_for
     from .sim.scene_file import SceneError
 
-    try:
-        load_curriculum(curriculum_file)  # a bad file is said before any model loads
-    except (OSError, ValueError) as e:
-        raise click.ClickException(str(e)) from None
-    if teacher:
-        from .learn.teacher import RulesTeacher
-
-        try:
-            RulesTeacher(teacher)  # a bad folder is said now, before any model loads
-        except (OSError, ValueError) as e:
-            raise click.ClickException(f"--teacher: {e}") from None
-    if teacher and model is None and rule_writer == "llm":
-        raise click.UsageError("--rule-writer llm needs a model (--model)")
-    backend = (open_backend(model or BOOTSTRAP_MODEL, record, decide)
-               if model is not None or not teacher else None)
     watch = watch_for(sys.stderr, lambda s: click.echo(s, err=True))
     try:
         summary = api.bootstrap(
-            out, model=backend, teacher=teacher, rule_writer=rule_writer, budget=budget,
+            out, model=model, teacher=teacher, rule_writer=rule_writer, budget=budget,
             scene=scene, curriculum=curriculum_file, seed=seed, max_attempts=max_attempts,
             max_steps=max_steps, max_revisions=max_revisions, section_scale=section_scale,
-            critic=critic,
+            critic=critic, record=record,
             goal_rules=None if goal_rules is None else "" if goal_rules == "none" else goal_rules,
-            decider=decider, progress=watch.line,
+            decider=decider, decide=decide, progress=watch.line,
             watch=watch).to_dict()
     except (BootstrapError, SceneError, BackendError) as e:
         raise click.ClickException(str(e)) from None

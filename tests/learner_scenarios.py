@@ -20,6 +20,8 @@ from cogagent.engine.episode import run_episode
 from cogagent.knowledge.world import WorldKnowledge
 from cogagent.learn.caller import ModelCaller
 from cogagent.learn.critic import critique_family
+from cogagent.learn.curriculum import load_descriptions
+from cogagent.learn.deciders import ModelDecider
 from cogagent.learn.log import RunLog
 from cogagent.learn.oracle import llm_oracle
 from cogagent.learn.sources import LearningSource
@@ -75,7 +77,8 @@ def cycle_broken(backend: Backend, tmp: Path) -> dict:
     mem.save(tmp)
     requests = []
     call = ModelCaller(backend, TokenLedger(), RunLog(tmp / "logs"))
-    learning = LearningSource(call, FAMILIES, learn=False)
+    learning = LearningSource(ModelDecider(call, FAMILIES, descriptions=load_descriptions()),
+                              call=call)
 
     def source(req):
         requests.append((req.reason, list(req.blacklisted)))

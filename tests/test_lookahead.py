@@ -287,8 +287,10 @@ def test_no_goal_rule_no_answer(kitchen):
 
 
 def test_the_look_ahead_needs_goal_rules_and_the_induce_writer(tmp_path):
-    for s in (Settings(curriculum=FAMILIES, decider="lookahead", rule_writer="induce"),
-              Settings(curriculum=FAMILIES, decider="lookahead", goal_rules="rank"),
+    for s in (Settings(curriculum=FAMILIES, decider="lookahead", rule_writer="induce",
+                       goal_rules=""),
+              Settings(curriculum=FAMILIES, decider="lookahead", goal_rules="rank",
+                       rule_writer="llm"),
               Settings(curriculum=FAMILIES, decider="search")):
         with pytest.raises(BootstrapError):
             Bootstrap(tmp_path, RecordedGoals(), s)

@@ -17,6 +17,10 @@ from learn_helpers import (
 
 from cogagent.engine.agent import Decision, DecisionRequest
 from cogagent.engine.episode import run_episode
+from cogagent.learn.curriculum import load_descriptions
+from cogagent.learn.deciders import ModelDecider
+from cogagent.learn.history import DecisionHistory
+from cogagent.learn.log import RunLog
 from cogagent.learn.rulegen import (
     ENGLISH_SECTIONS,
 )
@@ -25,6 +29,7 @@ from cogagent.learn.selection import (
     DEFAULT_SCALE,
 )
 from cogagent.learn.sources import ActionOnlySource, LearningSource
+from cogagent.learn.writers import ModelWriter
 from cogagent.productions.base import DONE, QUIT
 from cogagent.productions.memory import ProceduralMemory, load_ruleset, ruleset_path
 from cogagent.sim.kitchen import KitchenSim
@@ -108,7 +113,11 @@ def test_learning_source_learns_a_rule_that_serves_the_next_task():
             "AND in_gripper_or_view(<o>)\nTHEN special action: 'done'\n")
     call, backend = _caller([_choose(lambda o: DONE), _free_text(ENGLISH_SECTIONS),
                              code_reply(rule)])
-    src = LearningSource(call, PAPER_CURRICULUM, scale=DEFAULT_SCALE)
+    src = LearningSource(
+        ModelDecider(call, PAPER_CURRICULUM, descriptions=load_descriptions(),
+                     scale=DEFAULT_SCALE),
+        ModelWriter(call, PAPER_CURRICULUM, DecisionHistory(), RunLog(), scale=DEFAULT_SCALE),
+        call=call, families=PAPER_CURRICULUM)
     r = run_episode(KitchenSim(), "test_kitchen", "find a/an apple", mem, source=src)
     assert (r.ended_by, r.success, r.usage.calls) == ("done", True, 3)
     assert src.outcomes == ["learned"] and "done_when_seen" in mem.productions

@@ -23,11 +23,10 @@ again, so no utility update counts twice.
 
 from __future__ import annotations
 
-import math
 import os
 import random
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -43,80 +42,27 @@ from ..sim.types import Environment
 from ..usage import Usage
 from ..userfile import read_json
 from .caller import ModelCaller
+from .config import DECIDERS, BootstrapError, LearnerConfig, Settings
 from .critic import critique_family
-from .curriculum import fill_family, load_descriptions
-from .ending import GOAL_WAYS, GoalLearner, load_goals
+from .curriculum import fill_family
+from .deciders import Decider, ModelDecider
+from .edits import MemoryEdits
+from .ending import GoalLearner, load_goals
 from .history import DecisionHistory
 from .induce import Inducer
 from .log import RunLog
 from .lookahead import LookAhead
 from .oracle import llm_oracle
 from .progress import Watch
-from .rulegen import DEFAULT_MAX_REVISIONS
-from .selection import DEFAULT_SCALE
 from .sources import LearningSource
 from .teacher import RulesTeacher
+from .writers import InductionWriter, ModelWriter, RuleWriter
 
 STATE_VERSION = 1
 LEARNED_FILES = ("utilities.json", "world_knowledge.json", "induced.json")
 """Rewritten as the learner learns, inside an episode; rolled back with the rule files."""
-DECIDERS = ("", "lookahead")
-"""Who decides the steps besides a teacher: the model (""), or the look-ahead search."""
 APPENDED_FILES = ("decisions.jsonl",)
 """Appended to inside an episode; cut back to the checkpoint's length."""
-
-
-class BootstrapError(RuntimeError):
-    """The output folder holds a different run, or the settings cannot work."""
-
-
-@dataclass
-class Settings:
-    scene: str = "train_kitchen"
-    model: str = ""
-    curriculum: list[str] = field(default_factory=list)
-    seed: int = 0
-    max_attempts: int = 6
-    max_steps: int = 60
-    scale: float = DEFAULT_SCALE
-    max_revisions: int = DEFAULT_MAX_REVISIONS
-    critic: bool = True
-    descriptions: dict[str, str] = field(default_factory=load_descriptions)
-    """Family -> what its tasks mean (the curriculum file's ` -- ` part)."""
-    rule_writer: str = "llm"
-    """`llm` (the paper's two steps) or `induce` (rules built from the decisions)."""
-    teacher: str = ""
-    """A rules folder or shipped set that decides instead of the model ("" = the model)."""
-    goal_rules: str = ""
-    """"state" or "rank" (learn.ending.GOAL_WAYS): each family's done and quit rules from
-    a goal condition the model gives, after which it is not offered done or quit for the
-    family; "" for none."""
-    decider: str = ""
-    """Who decides the steps: "" the model (or `teacher`), or "lookahead" (learn.lookahead:
-    a search in copies of the training kitchen for the family's goal rule; no tokens)."""
-
-    def check(self) -> None:
-        """A BootstrapError for budgets that cannot work: zero attempts would mark every
-        family finished, so a later valid run on the folder would do nothing."""
-        for name in ("max_attempts", "max_steps"):
-            if getattr(self, name) < 1:
-                raise BootstrapError(f"{name} must be at least 1, got {getattr(self, name)}")
-        if self.max_revisions < 0:
-            raise BootstrapError(f"max_revisions must be at least 0, got {self.max_revisions}")
-        if not (math.isfinite(self.scale) and self.scale > 0):
-            raise BootstrapError(f"the section scale must be a number > 0, got {self.scale}")
-
-    def identity(self) -> dict[str, Any]:
-        """What must match for a folder to be resumed (budgets may change)."""
-        ident = {"scene": self.scene, "model": self.model, "curriculum": self.curriculum,
-                 "seed": self.seed}
-        if self.teacher or self.rule_writer != "llm":  # folders made before keep resuming
-            ident.update(teacher=self.teacher, rule_writer=self.rule_writer)
-        if self.goal_rules:
-            ident["goal_rules"] = self.goal_rules
-        if self.decider:
-            ident["decider"] = self.decider
-        return ident
 
 
 @dataclass
@@ -193,11 +139,13 @@ def episode_seed(seed: int, family_index: int, attempt: int) -> int:
 
 
 class Bootstrap:
-    def __init__(self, out: str | Path, backend: Backend | None, settings: Settings, *,
+    def __init__(self, out: str | Path, backend: Backend | None, settings: LearnerConfig, *,
                  env: Environment | None = None,
                  progress: Callable[[str], None] = lambda s: None,
                  watch: Watch | None = None):
-        settings.check()
+        settings = settings.resolved(backend is not None,
+                                     backend.config.learn if backend is not None else {})
+        settings.check(backend is not None)
         self.out = Path(out)
         self.settings = settings
         self.progress = progress
@@ -219,42 +167,49 @@ class Bootstrap:
         self.log.listeners.append(self.watch.event)
         if self.call is not None:
             self.call.watch = self.watch
-        if self.call is None and not settings.teacher:
-            raise BootstrapError("a bootstrap needs a model or a rules teacher (--teacher)")
-        if settings.goal_rules and settings.goal_rules not in GOAL_WAYS:
-            raise BootstrapError(f"unknown goal rules way {settings.goal_rules!r}; choose "
-                                 f"one of {', '.join(GOAL_WAYS)}")
-        if self.call is None and settings.goal_rules:
-            raise BootstrapError("goal rules are stated by a model; give one (--model)")
-        if settings.decider not in DECIDERS:
-            raise BootstrapError(f"unknown decider {settings.decider!r}; choose one of "
-                                 f"{', '.join(d or 'model' for d in DECIDERS)}")
-        if settings.decider == "lookahead" and (settings.teacher or not settings.goal_rules
-                                                or settings.rule_writer != "induce"):
-            raise BootstrapError("the look-ahead decider searches for each family's goal "
-                                 "rule: it needs goal rules (--goal-rules) from a model, "
-                                 "the induce rule writer, and no teacher")
-        if self.call is None and settings.rule_writer == "llm":
-            raise BootstrapError("the llm rule writer needs a model; with a teacher and no "
-                                 "model use --rule-writer induce")
         self.memory = (ProceduralMemory.load(self.out) if (self.out / "rules").is_dir()
                        else ProceduralMemory())
         self.memory.path = self.out
+        self.edits = MemoryEdits(self.memory)
+        """Every change the learner makes to the rules goes through here (learn.edits)."""
         self._task = ""
         self.world = WorldKnowledge.load(
             self.out / "world_knowledge.json",
             oracle=llm_oracle(self.call, lambda: self._task) if self.call else None)
         self.history = DecisionHistory(self.out / "decisions.jsonl")
-        self.inducer = (Inducer(self.memory, settings.curriculum, self.out / "induced.json",
-                                own_first=settings.decider == "lookahead")
-                        if settings.rule_writer == "induce" else None)
         self.end_conditions: dict[str, str] = dict(self.state.get("end_conditions", {}))
         self.goals = (GoalLearner(self.call, self.memory, self.world, settings.descriptions,
                                   load_goals(self.state.get("goals")),
-                                  way=settings.goal_rules)
+                                  way=settings.goal_rules, edits=self.edits)
                       if settings.goal_rules and self.call is not None else None)
-        self.lookahead: LookAhead | None = None
-        """The look-ahead decider (Settings.decider), made when the run starts."""
+        self.decider = self._decider()
+        self.writer = self._writer()
+
+    def _decider(self) -> Decider:
+        """Who decides the steps (learn.deciders), as the settings say."""
+        s = self.settings
+        if s.teacher:
+            return RulesTeacher(s.teacher)
+        if s.decider == "lookahead":
+            assert self.goals is not None
+            return LookAhead(self.env, self.goals.goal, s.curriculum,
+                             subtask_steps=s.max_steps)
+        assert self.call is not None
+        return ModelDecider(self.call, s.curriculum, end_conditions=self.end_conditions,
+                            descriptions=s.descriptions, scale=s.scale,
+                            ending_families=self.goals.ending_families
+                            if self.goals is not None else set)
+
+    def _writer(self) -> RuleWriter:
+        """Who writes the rules (learn.writers), as the settings say."""
+        s = self.settings
+        if s.rule_writer == "induce":
+            inducer = Inducer(self.memory, s.curriculum, self.out / "induced.json",
+                              own_first=self.decider.chunks_contents, edits=self.edits)
+            return InductionWriter(inducer, self.history, self.log)
+        assert self.call is not None
+        return ModelWriter(self.call, s.curriculum, self.history, self.log, scale=s.scale,
+                           max_revisions=s.max_revisions)
 
     # ------------------------------------------------------------ checkpoint
     def _load_state(self) -> dict[str, Any]:
@@ -326,19 +281,8 @@ class Bootstrap:
     def run(self) -> dict[str, Any]:
         s = self.settings
         families = s.curriculum
-        teacher = RulesTeacher(s.teacher) if s.teacher else None
-        chooser, chooser_name = (teacher.choose, teacher.name) if teacher else (None, "")
-        if s.decider == "lookahead":
-            assert self.goals is not None
-            self.lookahead = LookAhead(self.env, self.goals.goal, families,
-                                       subtask_steps=s.max_steps)
-            chooser, chooser_name = self.lookahead.choose, LookAhead.name
-        source = LearningSource(self.call, families, learn=True,
-                                end_conditions=self.end_conditions, scale=s.scale,
-                                max_revisions=s.max_revisions, log=self.log,
-                                descriptions=s.descriptions, rule_writer=s.rule_writer,
-                                chooser=chooser, chooser_name=chooser_name,
-                                history=self.history, inducer=self.inducer)
+        source = LearningSource(self.decider, self.writer, call=self.call, families=families,
+                                history=self.history, log=self.log)
         self._save_state()  # the folder says what run it holds from the first moment
         if self.state["episodes"]:
             self.progress(f"resuming {self.out}: {len(self.state['episodes'])} episodes "
@@ -369,7 +313,7 @@ class Bootstrap:
         result = "learned" if any(e.decisions == 0 and e.ended_by in ("done", "quit")
                                   for e in map(EpisodeRecord.from_dict, done)) \
             else "budget"
-        free = bool(s.teacher or s.decider)  # a decider that costs no tokens
+        free = self.decider.free  # a decider that costs no tokens
         first = (s.max_attempts + 1 if result == "learned" and not free
                  else len(done) + 1)
         for attempt in range(first, s.max_attempts + 1):
@@ -383,7 +327,6 @@ class Bootstrap:
                 start = EnvironmentKnowledge()
                 start.update(obs)
                 self.goals.before_episode(family, task, start)
-                source.endings = self.goals.ending_families()
             if self.call is not None:
                 self.call.take_usage()  # an episode's token counts start from zero
             before = len(self.memory)
@@ -392,9 +335,7 @@ class Bootstrap:
             self.watch.episode(family, attempt, task)
             ep = run_episode(self.env, s.scene, task, self.memory, world=self.world,
                              source=source, seed=seed, agent_seed=seed,
-                             supervisor=(self.lookahead.supervisor(source.supervise)
-                                         if self.lookahead else
-                                         source.supervise if free else None),
+                             supervisor=source.supervisor(),
                              max_steps=s.max_steps, learn_utilities=True,
                              end_conditions=self.end_conditions,
                              on_step=lambda r, a=attempt, t=task: self._on_step(family, a, t, r))
@@ -403,7 +344,6 @@ class Bootstrap:
                 self.goals.after_episode(family, task, ep.ended_by,
                                          ep.trace[-1].production if ep.trace else None,
                                          ep.success, ep.knowledge)
-                source.endings = self.goals.ending_families()
             rec = EpisodeRecord(family=family, attempt=attempt, task=task,
                                 ended_by=ep.ended_by, steps=ep.steps, usage=ep.usage,
                                 seconds=round(ep.seconds, 2), success=ep.success,
@@ -469,3 +409,7 @@ class Bootstrap:
                 "llm_calls": totals.calls, "prompt_tokens": totals.prompt_tokens,
                 "completion_tokens": totals.completion_tokens,
                 "seconds": round(totals.seconds, 1)}
+
+
+__all__ = ["DECIDERS", "Bootstrap", "BootstrapError", "EpisodeRecord", "LearnerConfig",
+           "Settings"]

@@ -18,6 +18,7 @@ from ..productions.base import DONE
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import RuleProduction
 from .caller import ModelCaller
+from .edits import MemoryEdits
 from .log import RunLog
 from .prompts import render, section_tokens, system_prompt
 from .rulegen import (
@@ -132,9 +133,10 @@ def critique_family(call: ModelCaller, family: str, families: list[str],
         log.event("critic_failed", family=family)
         return None
     crit = parse_critique(c.text, names)
+    edits = MemoryEdits(memory)
     for name, (kind, english) in sorted(crit.verdicts.items()):
         if kind == "remove":
-            memory.remove(name)
+            edits.remove(name)
             log.event("rule_removed", family=family, rule=name, reason=english)
         elif kind == "modify":
             new = rewrite_rule(call, memory.productions[name], english, families, memory,
@@ -142,9 +144,8 @@ def critique_family(call: ModelCaller, family: str, families: list[str],
             if new is None:
                 log.event("rule_modify_failed", family=family, rule=name, english=english)
                 continue
-            memory.remove(name)
-            memory.add(new)
-            memory.save_rule(new)
+            edits.remove(name)
+            edits.add(new, new.provenance)
             log.event("rule_modified", family=family, rule=name, new=new.name,
                       english=english)
     return crit

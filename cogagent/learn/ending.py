@@ -48,6 +48,7 @@ from ..productions.rule_lang import RuleError, RuleProduction, compile_rules
 from ..sim.catalog import OBJECT_TYPES, RECEPTACLE_TYPES, normalize_type
 from ..sim.families import family_of, slot_of
 from .caller import ModelCaller
+from .edits import MemoryEdits
 from .facts import english, predicate_words
 from .prompts import predicate_reference, render, system_prompt
 
@@ -274,12 +275,13 @@ class GoalLearner:
 
     def __init__(self, call: ModelCaller, memory: ProceduralMemory, world: WorldKnowledge,
                  descriptions: dict[str, str], goals: dict[str, FamilyGoal],
-                 way: str = "state"):
+                 way: str = "state", edits: MemoryEdits | None = None):
         if way not in GOAL_WAYS:
             raise ValueError(f"unknown way of asking for goals {way!r}; choose one of "
                              f"{', '.join(GOAL_WAYS)}")
         self.call = call
         self.memory = memory
+        self.edits = edits if edits is not None else MemoryEdits(memory)
         self.world = world
         self.descriptions = descriptions
         self.goals = goals
@@ -303,8 +305,7 @@ class GoalLearner:
     def _reject(self, family: str, why: str) -> None:
         g = self.goals[family]
         for name in g.rules:
-            if name in self.memory.productions:
-                self.memory.remove(name)
+            self.edits.remove(name)
         self._refuse(family, g.condition, why)
         g.condition, g.rules = "", []
 
@@ -372,13 +373,11 @@ class GoalLearner:
             self._refuse(family, text, f"true at the start of {task!r}, before anything "
                          "was done")
             return
-        rule.provenance = {"source": "goal", "model": model, "condition": text}
-        rules = [rule, *quit_rules(rule, family, self.memory)]
-        for r in rules[1:]:
-            r.provenance = {"source": "goal", "model": model, "from": rule.name}
-        for r in rules:
-            self.memory.add(r)
-            self.memory.save_rule(r)
+        quits = quit_rules(rule, family, self.memory)
+        self.edits.add(rule, {"source": "goal", "model": model, "condition": text})
+        for r in quits:
+            self.edits.add(r, {"source": "goal", "model": model, "from": rule.name})
+        rules = [rule, *quits]
         g.condition, g.rules = text, [r.name for r in rules]
         self.call.log.event("goal_learned", family=family, condition=text, rules=g.rules)
 

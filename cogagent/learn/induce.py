@@ -55,6 +55,7 @@ from ..sim.families import task_family
 from ..sim.types import GRIPPER
 from ..userfile import UserFileError, read_json
 from .curriculum import named_by_id
+from .edits import MemoryEdits
 from .facts import Feature, candidate_features, canon_type, english, thing_kind
 from .history import DecisionRecord
 from .rulegen import same_up_to_type
@@ -155,8 +156,11 @@ class Inducer:
     """Builds and keeps the induced rules of a bootstrap, from its decision history."""
 
     def __init__(self, memory: ProceduralMemory, families: list[str],
-                 state_path: str | Path | None = None, *, own_first: bool = False):
+                 state_path: str | Path | None = None, *, own_first: bool = False,
+                 edits: MemoryEdits | None = None):
         self.memory = memory
+        self.edits = edits if edits is not None else MemoryEdits(memory)
+        """Where every change to the rules goes (learn.edits)."""
         self.own_first = own_first
         """Prefer conditions about a decision's own things (OWN_PAIRS) and rank the
         family's tool types as its slots' types: for a look-ahead's decisions, whose
@@ -491,7 +495,7 @@ class Inducer:
                                     f"counter-example: chose {d.action!r}",
                                     got[1].source_text()))
             else:
-                self.memory.remove(r.name)
+                self.edits.remove(r.name)
                 del self.rules[r.name]
                 events.append(Event("removed", r.name, fam,
                                     f"counter-example: chose {d.action!r} in {d.task!r}"))
@@ -512,8 +516,7 @@ class Inducer:
                 if p is not None:
                     p.provenance["decisions"] = len(r.support)
                 continue
-            if r.name in self.memory.productions:
-                self.memory.remove(r.name)
+            self.edits.remove(r.name)
             del self.rules[r.name]
             events.append(Event("removed", r.name, r.family, "its decisions were made in "
                                 "episodes that did not reach their goal"))
@@ -522,16 +525,10 @@ class Inducer:
 
     def _put(self, rule: InducedRule, p: RuleProduction, provenance: dict | None) -> None:
         old = self.memory.productions.get(rule.name)
-        if old is not None:
-            p.utility, p.count = old.utility, old.count
-            prov = dict(old.provenance)
-            self.memory.remove(rule.name)
-        else:
-            prov = {"source": "induce", **(provenance or {})}
+        prov = dict(old.provenance) if old is not None else {"source": "induce",
+                                                             **(provenance or {})}
         prov["decisions"] = len(rule.support)
-        p.provenance = prov
-        self.memory.add(p)
-        self.memory.save_rule(p)
+        self.edits.replace(p, prov)
         self.rules[rule.name] = rule
 
 

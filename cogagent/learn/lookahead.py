@@ -58,6 +58,7 @@ from ..sim.actions import strip_prefix
 from ..sim.catalog import RECEPTACLE_TYPES, normalize_type
 from ..sim.families import slot_of, task_family
 from ..sim.types import GRIPPER, Environment
+from .deciders import Answer, as_answer
 from .ending import _named_types, holds
 from .rulegen import curriculum_family
 from .selection import fills
@@ -241,11 +242,13 @@ def has_rules(memory: ProceduralMemory, family: str) -> bool:
 
 
 class LookAhead:
-    """The look-ahead decider (a LearningSource chooser). `env`: the training kitchen the
+    """The look-ahead teacher (a Decider, learn.deciders). `env`: the training kitchen the
     episode runs in (its current state is copied, never stepped); `goal_of`: a family's
     goal rule, or None while it has none."""
 
     name = "lookahead"
+    free = True
+    chunks_contents = True
 
     def __init__(self, env: Environment,
                  goal_of: Callable[[str], RuleProduction | None], families: list[str], *,
@@ -364,6 +367,9 @@ class LookAhead:
         why = (f"look-ahead: no sequence of {self.max_depth} options reaches the goal of "
                f"{sit.task!r}; {reveal[0]} shows what the robot has not seen")
         return reveal[0], why, self._acceptable(reveal, request, family)
+
+    def decide(self, request: DecisionRequest) -> Answer | None:
+        return as_answer(self.choose(request))
 
     def _answer(self, reached: list[_Node], why: str, request: DecisionRequest,
                 family: str, tried: list[tuple[str, _Node]]

@@ -20,6 +20,8 @@ from ..knowledge.world import WorldKnowledge
 from ..productions.memory import ProceduralMemory, load_ruleset
 from ..sim.types import Environment, ResetOptions
 from .caller import ModelCaller
+from .curriculum import load_descriptions
+from .deciders import ModelDecider
 from .log import RunLog
 from .selection import DEFAULT_SCALE
 from .sources import ActionOnlySource, LearningSource
@@ -40,8 +42,9 @@ def run_task(env: Environment, scene: str, task: str, *, agent: str = "bootstrap
     call = ModelCaller(backend, ledger, RunLog()) if backend is not None else None
     if agent == "bootstrapped":
         memory, world, ends = load_ruleset(rules_dir, python=python)
-        source = (LearningSource(call, memory.families(), learn=False, end_conditions=ends,
-                                 scale=scale) if call is not None else None)
+        source = (LearningSource(ModelDecider(call, memory.families(), end_conditions=ends,
+                                              descriptions=load_descriptions(), scale=scale),
+                                 call=call) if call is not None else None)
     else:
         if call is None:
             raise ValueError("the action-only agent needs a model (--model)")

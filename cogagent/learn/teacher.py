@@ -14,16 +14,28 @@ import random
 from dataclasses import replace
 from pathlib import Path
 
-from ..engine.agent import DecisionRequest
+from ..engine.agent import DecisionRequest, Supervisor
 from ..productions.base import MOTOR_PREFIX, SUBTASK_PREFIX, family_regex
 from ..productions.memory import load_ruleset
 from ..sim.actions import parse_action
+from .deciders import Answer, as_answer
 
 
 class RulesTeacher:
+    """A Decider (learn.deciders): free, and the checker of every rule's choice."""
+
+    free = True
+    chunks_contents = False
+
     def __init__(self, rules: str | Path):
         self.memory, self.world, _ends = load_ruleset(rules)
         self.name = f"teacher:{rules}"
+
+    def decide(self, request: DecisionRequest) -> Answer | None:
+        return as_answer(self.choose(request))
+
+    def supervisor(self, learned: Supervisor) -> Supervisor:
+        return learned
 
     def answers(self, request: DecisionRequest) -> list[tuple[str, str, float]]:
         """Every (action, the rule's English, utility) the teacher's matching rules would

@@ -1,0 +1,137 @@
+"""The learner's settings, resolved and checked once: the CLI, the API and the tests all
+build a LearnerConfig, and Bootstrap resolves its defaults (`resolved`) and refuses a
+combination that cannot work or would be ignored (`check`), each with one line.
+
+The seams it chooses (docs/ARCHITECTURE.md): who decides (`teacher`, `decider`: the
+model, a rules teacher, the look-ahead teacher), who writes the rule (`rule_writer`),
+where each family's done and quit come from (`goal_rules`), and what counts as an
+episode's reward in training (`reward`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from .curriculum import load_descriptions
+from .ending import GOAL_WAYS
+from .rulegen import DEFAULT_MAX_REVISIONS
+from .selection import DEFAULT_SCALE
+from .writers import RULE_WRITERS
+
+DECIDERS = ("", "lookahead")
+"""Who decides the steps besides a rules teacher: the model (""), or the look-ahead."""
+REWARDS = ("env",)
+"""What tells training an episode reached its goal: `env`, the training environment's
+goal checker (environment reward)."""
+
+
+class BootstrapError(RuntimeError):
+    """The output folder holds a different run, or the settings cannot work."""
+
+
+@dataclass
+class LearnerConfig:
+    """A bootstrap's settings. None means "the default", filled in by `resolved` from
+    whether a model is given and its config's [learn] table."""
+
+    scene: str = "train_kitchen"
+    model: str = ""
+    curriculum: list[str] = field(default_factory=list)
+    seed: int = 0
+    max_attempts: int = 6
+    max_steps: int = 60
+    scale: float = DEFAULT_SCALE
+    max_revisions: int = DEFAULT_MAX_REVISIONS
+    critic: bool | None = None
+    """Run the critic after each family (needs a model) [default: the model config's
+    [learn] critic, else on with a model]."""
+    descriptions: dict[str, str] = field(default_factory=load_descriptions)
+    """Family -> what its tasks mean (the curriculum file's ` -- ` part)."""
+    rule_writer: str | None = None
+    """`llm` (the paper's two steps) or `induce` (rules built from the decisions)
+    [default: induce where a teacher decides, else llm]."""
+    teacher: str = ""
+    """A rules folder or shipped set that decides instead of the model ("" = none)."""
+    goal_rules: str | None = None
+    """"state" or "rank" (learn.ending.GOAL_WAYS): each family's done and quit rules from
+    a goal condition the model gives, after which it is not offered done or quit for the
+    family; "" for none [default: rank with the induce writer and a model, else none]."""
+    decider: str | None = None
+    """Who decides the steps: "" the model (or `teacher`), or "lookahead" (learn.lookahead:
+    a search in copies of the training kitchen for the family's goal rule; no tokens)
+    [default: the model config's [learn] decider]."""
+    reward: str | None = None
+    """What tells training an episode reached its goal (REWARDS) [default: env]."""
+
+    def resolved(self, has_model: bool, learn: dict[str, Any] | None = None
+                 ) -> LearnerConfig:
+        """The settings with every default filled in: `has_model`, whether a model is
+        given; `learn`, its config's [learn] table."""
+        learn = (learn or {}) if has_model and not self.teacher else {}
+        decider = learn.get("decider", "") if self.decider is None else self.decider
+        decider = "" if decider == "model" else decider
+        critic = (learn.get("critic", True) and has_model) if self.critic is None \
+            else self.critic
+        writer = self.rule_writer or ("induce" if self.teacher or decider else "llm")
+        goals = (("rank" if writer == "induce" and has_model and not self.teacher else "")
+                 if self.goal_rules is None else self.goal_rules)
+        return replace(self, decider=decider, critic=critic, rule_writer=writer,
+                       goal_rules=goals, reward=self.reward or "env")
+
+    def check(self, has_model: bool) -> None:
+        """A BootstrapError naming what cannot work. Budgets: zero attempts would mark
+        every family finished, so a later valid run on the folder would do nothing."""
+        for name in ("max_attempts", "max_steps"):
+            if getattr(self, name) < 1:
+                raise BootstrapError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.max_revisions < 0:
+            raise BootstrapError(f"max_revisions must be at least 0, got {self.max_revisions}")
+        if not (math.isfinite(self.scale) and self.scale > 0):
+            raise BootstrapError(f"the section scale must be a number > 0, got {self.scale}")
+        for name, value, allowed, empty in (
+                ("rule writer", self.rule_writer, RULE_WRITERS, ""),
+                ("goal rules way", self.goal_rules, ("", *GOAL_WAYS), "none"),
+                ("decider", self.decider, DECIDERS, "model"),
+                ("reward", self.reward, REWARDS, "")):
+            if value not in allowed:
+                raise BootstrapError(f"unknown {name} {value!r}; choose one of "
+                                     f"{', '.join(a or empty for a in allowed)}")
+        if not has_model and not self.teacher:
+            raise BootstrapError("a bootstrap needs a model or a rules teacher (--teacher)")
+        if not has_model and self.goal_rules:
+            raise BootstrapError("goal rules are stated by a model; give one (--model)")
+        if self.decider == "lookahead" and (self.teacher or not self.goal_rules
+                                            or self.rule_writer != "induce"):
+            raise BootstrapError("the look-ahead decider searches for each family's goal "
+                                 "rule: it needs goal rules (--goal-rules) from a model, "
+                                 "the induce rule writer, and no teacher")
+        if self.rule_writer == "llm" and not has_model:
+            raise BootstrapError("the llm rule writer needs a model; with a teacher and no "
+                                 "model use --rule-writer induce")
+        if self.rule_writer == "llm" and (self.teacher or self.decider):
+            raise BootstrapError("the llm rule writer continues the model's own decision; "
+                                 "where a teacher decides use --rule-writer induce")
+        if self.critic and not has_model:
+            raise BootstrapError("the critic is a model; give one (--model) or --no-critic")
+
+    def identity(self) -> dict[str, Any]:
+        """What must match for a folder to be resumed (budgets may change)."""
+        ident = {"scene": self.scene, "model": self.model, "curriculum": self.curriculum,
+                 "seed": self.seed}
+        if self.teacher or self.rule_writer != "llm":  # folders made before keep resuming
+            ident.update(teacher=self.teacher, rule_writer=self.rule_writer)
+        if self.goal_rules:
+            ident["goal_rules"] = self.goal_rules
+        if self.decider:
+            ident["decider"] = self.decider
+        if self.reward not in (None, "env"):
+            ident["reward"] = self.reward
+        return ident
+
+
+Settings = LearnerConfig
+"""The name the checkpoint code and older scripts know it by."""
+
+__all__ = ["DECIDERS", "REWARDS", "BootstrapError", "LearnerConfig", "Settings"]

@@ -1,0 +1,113 @@
+"""Every learner combination the config accepts runs a bootstrap end to end, and every one
+it refuses is refused with one line, before anything is written.
+
+The model is the `baseline-first` backend (no weights: the first listed option, no rule
+text), so each run takes a second or two; what is asserted is the machinery: the seams
+the config chose are the ones that ran (who decided each recorded decision, who wrote
+each rule), and the folder resumes as the same run.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import pytest
+from cogagent.backends import load_backend
+
+from cogagent import api
+from cogagent.learn.bootstrap import Bootstrap, BootstrapError
+from cogagent.learn.config import LearnerConfig
+
+FAMILIES = ["explore a/an <receptacle>", "find a/an <object>"]
+AXES = {
+    "model": [True, False],
+    "teacher": ["", "handwritten"],
+    "decider": [None, "", "lookahead"],
+    "rule_writer": [None, "llm", "induce"],
+    "goal_rules": [None, "", "rank", "state"],
+    "critic": [None, True, False],
+}
+
+
+def _config(**kw) -> LearnerConfig:
+    kw = {k: v for k, v in kw.items() if k != "model"}
+    return LearnerConfig(curriculum=FAMILIES, max_attempts=1, max_steps=4, **kw)
+
+
+def _combinations():
+    accepted, refused, seen = [], [], set()
+    for values in itertools.product(*AXES.values()):
+        combo = dict(zip(AXES, values, strict=True))
+        has_model = combo["model"]
+        resolved = _config(**combo).resolved(has_model, {})
+        key = (has_model, resolved.teacher, resolved.decider, resolved.rule_writer,
+               resolved.goal_rules, resolved.critic)
+        if key in seen:
+            continue  # the same behaviour spelt with a default
+        seen.add(key)
+        try:
+            resolved.check(has_model)
+        except BootstrapError as e:
+            refused.append(pytest.param(combo, str(e), id="-".join(map(str, key))))
+        else:
+            accepted.append(pytest.param(combo, id="-".join(map(str, key))))
+    return accepted, refused
+
+
+ACCEPTED, REFUSED = _combinations()
+
+
+def test_the_axes_give_both_kinds():
+    assert len(ACCEPTED) >= 10 and len(REFUSED) >= 10
+
+
+@pytest.mark.parametrize("combo", ACCEPTED)
+def test_every_accepted_combination_bootstraps_end_to_end(combo, tmp_path):
+    backend = load_backend("baseline-first") if combo["model"] else None
+    b = Bootstrap(tmp_path, backend, _config(**combo))
+    summary = b.run()
+    s = b.settings
+    assert summary["episodes"] == len(FAMILIES)
+    assert set(summary["families"]) == set(FAMILIES)
+    who = ("teacher:handwritten" if s.teacher else "lookahead" if s.decider
+           else "baseline-first")
+    lines = (tmp_path / "decisions.jsonl").read_text().splitlines() \
+        if (tmp_path / "decisions.jsonl").exists() else []
+    decisions = [d for d in map(json.loads, lines) if "decided_by" in d]  # not failed_key
+    assert {d["decided_by"] for d in decisions} <= {who}
+    if s.teacher:
+        assert decisions, "a teacher answers every step its rules cover"
+    for name, u in json.loads((tmp_path / "utilities.json").read_text()).items():
+        source = u["provenance"]["source"]
+        assert source in {"induce", "llm", "goal"}, (name, u)
+        assert source != "llm" or s.rule_writer == "llm" or name.endswith("_m")
+        assert source != "induce" or (s.rule_writer == "induce"
+                                      and u["provenance"]["decided_by"] == who)
+        assert source != "goal" or s.goal_rules
+    if s.decider == "lookahead" or s.teacher:
+        assert summary["llm_calls"] == 0 or s.goal_rules or s.critic
+    again = Bootstrap(tmp_path, backend, _config(**combo)).run()  # resumes as the same run
+    assert again["episodes"] == summary["episodes"]
+
+
+@pytest.mark.parametrize("combo,error", REFUSED)
+def test_every_refused_combination_is_one_line_before_anything_is_written(combo, error,
+                                                                          tmp_path):
+    backend = load_backend("baseline-first") if combo["model"] else None
+    with pytest.raises(BootstrapError) as e:
+        Bootstrap(tmp_path / "out", backend, _config(**combo))
+    assert str(e.value) == error and "\n" not in error
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_api_refuses_before_loading_the_model(tmp_path, monkeypatch):
+    def no_load(*_a, **_k):
+        raise AssertionError("the model was loaded before the settings were checked")
+
+    monkeypatch.setattr(api, "load_model", no_load)
+    with pytest.raises(BootstrapError, match="look-ahead"):
+        api.bootstrap(tmp_path, model="baseline-first", decider="lookahead",
+                      rule_writer="llm")
+    with pytest.raises(BootstrapError, match="critic is a model"):
+        api.bootstrap(tmp_path, teacher="handwritten", critic=True)
