@@ -250,10 +250,13 @@ LEARN_DECIDERS = ("model", "lookahead")
 
 
 def _learn_table(source: str, d: Any) -> dict[str, Any]:
-    """[learn] decider / critic (ModelConfig.learn)."""
+    """[learn] decider / critic / rule_writer (ModelConfig.learn)."""
     if not isinstance(d, dict):
         raise _err(source, "[learn] must be a table")
-    _check_keys(source, "learn", d, {"decider", "critic"})
+    _check_keys(source, "learn", d, {"decider", "critic", "rule_writer"})
+    if "rule_writer" in d and d["rule_writer"] not in ("llm", "induce"):
+        raise _err(source, f"[learn] rule_writer must be llm or induce, got "
+                           f"{d['rule_writer']!r}")
     if "decider" in d and d["decider"] not in LEARN_DECIDERS:
         raise _err(source, f"[learn] decider must be one of {', '.join(LEARN_DECIDERS)}, "
                            f"got {d['decider']!r}")

@@ -99,6 +99,10 @@ class BootstrapSummary:
 
     out: Path
     rules: int
+    reward: str
+    """`agent` (the agent's own done) or `env` (the training kitchen's goal checker)."""
+    decider: str
+    """Who decided the steps: a model id, `teacher:FOLDER`, or `lookahead`."""
     families: dict[str, dict[str, Any]]
     """Family -> {"result": "learned" | "budget", ...}."""
     episodes: int
@@ -119,7 +123,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
               max_revisions: int | None = None, section_scale: float | None = None,
               critic: bool | None = None, record: str | Path | None = None,
               goal_rules: str | None = None, decider: str | None = None,
-              decide: str | None = None,
+              decide: str | None = None, reward: str | None = None,
               progress: Callable[[str], None] = lambda line: None,
               watch: Any = None) -> BootstrapSummary:
     """Learn rules into `out` (`cogagent bootstrap`; an existing folder resumes). `model`:
@@ -127,15 +131,18 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     rules folder that decides instead). `budget` names the limits (learn.budgets.BUDGETS);
     `max_*` override one. The seams and their defaults are learn.config.LearnerConfig's:
     `goal_rules` ("state", "rank" or "" for none), `decider` ("model" or "lookahead"),
-    `rule_writer` ("llm" or "induce"), `critic`; None leaves each to its default (the
-    model config's [learn] table, what was measured for that model). `decide` replaces
+    `rule_writer` ("llm" or "induce"), `critic`, `reward` ("agent": the agent's own
+    done, the paper's; "env": the training kitchen's goal checker); None leaves each to
+    its default (the model config's [learn] table, what was measured for that model).
+    `teacher="lookahead"` is the look-ahead teacher (a search that sees the training
+    kitchen's hidden state; the model ranks the goals it searches for). `decide` replaces
     the model config's [decide] (learn.decide.DecideConfig.parse). The settings are
     checked before any model loads (a BootstrapError). `progress` gets the run's lines;
     `watch` (learn.progress) its events."""
     from .backends import BOOTSTRAP_MODEL, get_config
     from .learn.bootstrap import Bootstrap, BootstrapError
     from .learn.budgets import BUDGETS
-    from .learn.config import LearnerConfig
+    from .learn.config import TEACHERS, LearnerConfig
     from .learn.curriculum import load_curriculum, load_descriptions
     from .learn.decide import DecideConfig
     from .learn.selection import DEFAULT_SCALE
@@ -148,7 +155,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
         descriptions = load_descriptions(curriculum)
     except (OSError, ValueError) as e:
         raise BootstrapError(str(e)) from None
-    if teacher:
+    if teacher and teacher not in TEACHERS:
         from .learn.teacher import RulesTeacher
 
         try:
@@ -162,8 +169,8 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
         max_revisions=limits.max_revisions if max_revisions is None else max_revisions,
         scale=DEFAULT_SCALE if section_scale is None else section_scale, critic=critic,
         descriptions=descriptions, rule_writer=rule_writer, teacher=teacher or "",
-        goal_rules=goal_rules, decider=decider)
-    if model is None and not teacher:
+        goal_rules=goal_rules, decider=decider, reward=reward)
+    if model is None and (not teacher or teacher in TEACHERS):  # the look-ahead's goals
         model = BOOTSTRAP_MODEL
     config = (get_config(model) if isinstance(model, (str, Path))
               else model.config if model is not None else None)
@@ -182,7 +189,8 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
             backend.config = replace(backend.config, decide={
                 "way": way.way, "prompt": way.prompt, "normalise": way.normalise})
     s = Bootstrap(out, backend, settings, progress=progress, watch=watch).run()
-    return BootstrapSummary(out=Path(s["out"]), rules=s["rules"], families=s["families"],
+    return BootstrapSummary(out=Path(s["out"]), rules=s["rules"], reward=s["reward"],
+                            decider=s["decider"], families=s["families"],
                             episodes=s["episodes"], llm_calls=s["llm_calls"],
                             prompt_tokens=s["prompt_tokens"],
                             completion_tokens=s["completion_tokens"], seconds=s["seconds"])

@@ -9,7 +9,7 @@ import click
 
 from .engine.episode import format_step
 from .envs import ENV_KINDS, open_env
-from .productions.explain import to_dot, to_mermaid
+from .productions.explain import provenance_label, to_dot, to_mermaid
 from .productions.memory import ProceduralMemory
 from .productions.rule_lang import RuleError
 from .sim.scene_file import SceneError
@@ -160,7 +160,9 @@ def rules_show(rules_dir: str, as_json: bool) -> None:
     if as_json:
         click.echo(json.dumps([{"name": p.name, "family": p.family, "description":
                                 p.description, "utility": p.utility, "count": p.count,
-                                "provenance": p.provenance, "source": p.source_text(),
+                                "provenance": p.provenance,
+                                "provenance_label": provenance_label(p),
+                                "source": p.source_text(),
                                 **compiled(p)} for p in items], indent=2))
         return
     family = None
@@ -173,6 +175,12 @@ def rules_show(rules_dir: str, as_json: bool) -> None:
         for i, c in enumerate(code["conditions"]):
             click.echo(f"    {'IF' if i == 0 else 'AND'} {safe(c)}")
         click.echo(f"    THEN {safe(code['action'])}")
+        click.echo(f"  from: {safe(provenance_label(p))}")
+    counts: dict[str, int] = {}
+    for p in items:
+        counts[provenance_label(p)] = counts.get(provenance_label(p), 0) + 1
+    click.echo("\n" + f"{len(items)} rules: " + "; ".join(
+        f"{n} {safe(k)}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1])))
 
 
 def compiled(p) -> dict:

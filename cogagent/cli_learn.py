@@ -21,11 +21,19 @@ from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
               help=f"A model config id (see `cogagent models`) or a TOML path "
               f"[default: {BOOTSTRAP_MODEL}; none with --teacher].")
 @click.option("--teacher", default=None,
-              help="A rules folder or shipped set (e.g. handwritten) that decides instead of "
-              "the model: no tokens; tests the learner apart from any model.")
+              help="Who decides instead of the model: a rules folder or shipped set (e.g. "
+              "handwritten), or `lookahead` (a search in copies of the training kitchen, "
+              "which sees its hidden state, for each family's goal rule; the model ranks "
+              "the goals): no tokens a step; tests the learner apart from the model's "
+              "choices, and a set it taught says so.")
+@click.option("--reward", type=click.Choice(["agent", "env"]), default=None,
+              help="What tells training an episode reached its goal: `agent`, the agent's "
+              "own done (the paper's), or `env`, the training kitchen's goal checker "
+              "(environment reward; the summary says so) [default: agent].")
 @click.option("--rule-writer", type=click.Choice(["llm", "induce"]), default=None,
               help="Who writes a rule from a decision: the model (the paper's two steps) or "
-              "induction from the decisions [default: induce with --teacher, else llm].")
+              "induction from the decisions [default: induce with --teacher, else the "
+              "model config's [learn] rule_writer, else llm].")
 @click.option("--goal-rules", type=click.Choice(["rank", "state", "none"]), default=None,
               help="Each family's done and quit rules from a goal condition the model gives "
               "once: `rank` scores the candidate goals the rule vocabulary offers by "
@@ -35,8 +43,9 @@ from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
 @click.option("--decider", type=click.Choice(["model", "lookahead"]), default=None,
               help="Who decides the steps: the model, or `lookahead`: a search in copies of "
               "the training kitchen for each family's goal rule, no tokens (needs goal "
-              "rules from a model; the rule writer defaults to induce) [default: the model "
-              "config's [learn] decider (lookahead for qwen2.5-coder-1.5b), else model].")
+              "rules from a model; the rule writer defaults to induce; the same as "
+              "--teacher lookahead) [default: the model config's [learn] decider, else "
+              "model].")
 @click.option("--out", required=True, help="Output folder; an existing one is resumed.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--budget", type=click.Choice(list(BUDGETS)), default=DEFAULT_BUDGET,
@@ -60,9 +69,9 @@ from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
               help="Also record every model call to this JSONL file (for the replay backend).")
 @click.option("--decide", default=None, help=DECIDE_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, decider, out, seed,
-              budget, max_attempts, max_steps, section_scale, max_revisions, critic, record,
-              decide, as_json) -> None:
+def bootstrap(curriculum_file, scene, model, teacher, reward, rule_writer, goal_rules, decider,
+              out, seed, budget, max_attempts, max_steps, section_scale, max_revisions, critic,
+              record, decide, as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum.
 
     Progress goes to standard error: a line per attempt, model call, rule learned or
@@ -81,7 +90,7 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, d
             max_steps=max_steps, max_revisions=max_revisions, section_scale=section_scale,
             critic=critic, record=record,
             goal_rules=None if goal_rules is None else "" if goal_rules == "none" else goal_rules,
-            decider=decider, decide=decide, progress=watch.line,
+            decider=decider, decide=decide, reward=reward, progress=watch.line,
             watch=watch).to_dict()
     except (BootstrapError, SceneError, BackendError) as e:
         raise click.ClickException(str(e)) from None
@@ -100,3 +109,6 @@ def bootstrap(curriculum_file, scene, model, teacher, rule_writer, goal_rules, d
                    f"{summary['seconds']} s of model time")
         for fam, st in summary["families"].items():
             click.echo(f"  {fam}: {st.get('result', '?')}")
+        click.echo(f"decided by {summary['decider']}; reward: "
+                   + ("the training kitchen's goal checker (environment reward)"
+                      if summary["reward"] == "env" else "the agent's own done"))

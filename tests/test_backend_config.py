@@ -223,12 +223,14 @@ def test_load_backend_unknown_and_replay_missing_file(tmp_path):
 
 
 def test_the_learn_table_names_how_a_model_is_bootstrapped_and_is_checked():
-    assert get_config("qwen2.5-coder-1.5b").learn == {"decider": "lookahead", "critic": False}
+    # the model decides (no decider named: the look-ahead is never a default)
+    assert get_config("qwen2.5-coder-1.5b").learn == {"rule_writer": "induce", "critic": False}
     assert get_config("smollm2-135m").learn == {}  # the paper's path: the model decides
     ok = parse_config({"id": "m", "backend": "replay", "learn": {"decider": "model"}}, "m.toml")
     assert ok.learn == {"decider": "model"}
     for bad, says in (({"decider": "oracle"}, "decider must be one of model, lookahead"),
                       ({"critic": "no"}, "critic must be true or false"),
+                      ({"rule_writer": "gpt"}, "rule_writer must be llm or induce"),
                       ({"teacher": "x"}, "unknown key(s) ['teacher'] in [learn]"),
                       ("lookahead", "[learn] must be a table")):
         with pytest.raises(ConfigError, match=re.escape(says)):

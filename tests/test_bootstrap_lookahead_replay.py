@@ -1,12 +1,14 @@
-"""The real bootstrap that made the shipped `bootstrapped` rule set, replayed: Qwen2.5-Coder-
-1.5B-Instruct ranks each family's goal condition (30 scoring calls), the look-ahead finds
-the steps in the training kitchen and induction writes the rules (the model config's
-[learn] table chose that path for this model; examples/rules/bootstrapped/README.md has
-the command, the recording is tests/data/bootstrap/qwen2.5-coder-1.5b-lookahead.jsonl).
+"""The real bootstrap that made the shipped `lookahead` rule set, replayed: Qwen2.5-Coder-
+1.5B-Instruct ranks each family's goal condition (30 scoring calls), the look-ahead
+teacher finds the steps in the training kitchen, induction writes the rules, and the
+kitchen's goal checker is the reward (`--teacher lookahead --reward env`;
+examples/rules/lookahead/README.md has the command, the recording is
+tests/data/bootstrap/qwen2.5-coder-1.5b-lookahead.jsonl).
 
-Replaying it through the command line, with a config that differs from the shipped one
-only in serving the recording, reproduces the shipped folder: where every shipped rule
-came from. The shipped rules then solve the testing kitchen's protocol with no model.
+Replaying it through the command line, with a config that serves the recording, reproduces
+the shipped folder: where every shipped rule came from. The shipped rules then solve the
+testing kitchen's protocol with no model; they are not the default rule set (a teacher
+that sees the kitchen's hidden state taught them).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from cogagent.productions.memory import DEFAULT_RULESET, ProceduralMemory, rules
 DATA = Path(__file__).parent / "data" / "bootstrap"
 MODEL = "qwen2.5-coder-1.5b"
 RECORDING = DATA / f"{MODEL}-lookahead.jsonl"
-SHIPPED = ruleset_path("bootstrapped")
+SHIPPED = ruleset_path("lookahead")
 
 
 @pytest.fixture(scope="module")
@@ -34,11 +36,11 @@ def replayed(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("qwen-lookahead")
     cfg = tmp / "qwen-replay.toml"
     cfg.write_text(f'id = "{MODEL}"\nbackend = "replay"\n[options]\npath = "{RECORDING}"\n'
-                   f'model = "{MODEL}"\n[learn]\ndecider = "lookahead"\ncritic = false\n',
-                   encoding="utf-8")
+                   f'model = "{MODEL}"\n[learn]\ncritic = false\n', encoding="utf-8")
     out = tmp / "out"
     r = CliRunner().invoke(main, ["bootstrap", "--scene", "train_kitchen", "--model",
-                                  str(cfg), "--out", str(out), "--seed", "0"])
+                                  str(cfg), "--out", str(out), "--seed", "0",
+                                  "--teacher", "lookahead", "--reward", "env"])
     assert r.exit_code == 0, r.output
     return out
 
@@ -62,7 +64,7 @@ def test_replaying_the_recording_reproduces_the_shipped_rule_set(replayed):
             (SHIPPED / name).read_text()), name
     ours = json.loads((replayed / "state.json").read_text())
     shipped = json.loads((SHIPPED / "state.json").read_text())
-    # the config's [learn] table chose the path: the look-ahead, induction, ranked goals
+    # the path: the look-ahead, induction, ranked goals; environment reward (no key)
     assert shipped["settings"]["decider"] == "lookahead"
     assert shipped["settings"]["rule_writer"] == "induce"
     assert shipped["settings"]["goal_rules"] == "rank"
@@ -80,11 +82,11 @@ def test_replaying_the_recording_reproduces_the_shipped_rule_set(replayed):
     assert len(ledger_of(replayed)) == len(ledger)
 
 
-def test_the_shipped_rules_are_the_default_and_solve_the_testing_kitchen_with_no_model(
+def test_the_look_ahead_set_is_not_the_default_and_solves_the_testing_kitchen_with_no_model(
         tmp_path):
-    assert DEFAULT_RULESET == "bootstrapped"
+    assert DEFAULT_RULESET == "handwritten"
     assert not any(p.provenance.get("source") == "python" for p in ProceduralMemory.load(SHIPPED))
-    results = evaluate(EvalRequest(out=tmp_path / "eval", rules="bootstrapped"),
+    results = evaluate(EvalRequest(out=tmp_path / "eval", rules="lookahead"),
                        progress=lambda *a: None)["results"]
     got = {r["task"]: (r["success"], r["trials"]) for r in results}
     assert got["find a/an <object>"] == (15, 15), got  # the absent targets included

@@ -166,8 +166,8 @@ def test_budgets_set_the_limits_and_options_override_them(tmp_path):
                                   "--out", str(tmp_path / "q2")])
     assert r.exit_code == 0 and "attempt 2/2: " in r.output
     help_text = " ".join(CliRunner().invoke(main, ["bootstrap", "--help"]).output.split())
-    assert "quick: 1 attempt of 4 steps, 1 revision, 47 s, measured" in help_text
-    assert "default: 6 attempts of 60 steps, 2 revisions, 2 min 42 s, measured" in help_text
+    assert "quick: 1 attempt of 4 steps, 1 revision, not measured on the default" in help_text
+    assert "default: 6 attempts of 60 steps, 2 revisions, 44 min 44 s, measured" in help_text
 
 
 def test_the_paper_budget_is_the_papers_loop_capped_past_its_1400_steps(tmp_path):
@@ -191,4 +191,4 @@ def test_the_paper_budget_is_the_papers_loop_capped_past_its_1400_steps(tmp_path
     assert "attempt 1/1: explore a/an " in r.output
     assert "time left: at most " in r.output and "(150 steps of budget" in r.output
     help_text = " ".join(CliRunner().invoke(main, ["bootstrap", "--help"]).output.split())
-    assert "paper: 10 attempts of 150 steps, 2 revisions, 4 min 51 s, measured" in help_text
+    assert "paper: 10 attempts of 150 steps, 2 revisions, not run on the default" in help_text

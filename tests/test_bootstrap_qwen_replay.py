@@ -36,7 +36,8 @@ SHIPPED = DATA / "paper_run"
 def settings() -> Settings:
     """Exactly that run's command line (its README)."""
     return Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(),
-                    seed=0, max_attempts=1, max_steps=4, max_revisions=1)
+                    seed=0, max_attempts=1, max_steps=4, max_revisions=1,
+                    reward="env")  # made before the agent's own done was the default
 
 
 @pytest.fixture(scope="module")

@@ -143,7 +143,8 @@ def test_a_bootstrap_learns_the_ending_rules_from_one_reply_per_family(tmp_path)
     """The rules teacher decides the steps; the scripted model states each goal once."""
     explore = "explore a/an <receptacle>"
     s = Settings(scene="train_kitchen", curriculum=[explore, FIND], seed=0, max_attempts=3,
-                 rule_writer="induce", teacher="handwritten", goal_rules="state", critic=False)
+                 rule_writer="induce", teacher="handwritten", goal_rules="state", critic=False,
+                 reward="env")
     backend = ScriptedBackend(["IF fully_explored(<receptacle>)\n", FIND_GOAL])
     Bootstrap(tmp_path, backend, s).run()
     assert len(backend.prompts) == 2

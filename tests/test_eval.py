@@ -334,8 +334,9 @@ def test_a_rule_set_is_named_by_its_folder_and_provenance(tmp_path):
     from cogagent.productions.memory import ruleset_path
 
     assert ruleset_label(ruleset_path("handwritten")) == "handwritten (hand-written)"
-    assert ruleset_label(ruleset_path("bootstrapped")) == \
-        "bootstrapped (goals from qwen2.5-coder-1.5b, induced, utilities learned)"
+    assert ruleset_label(ruleset_path("lookahead")) == \
+        "lookahead (goals from qwen2.5-coder-1.5b, induced from lookahead's decisions, " \
+        "utilities learned)"
     assert ruleset_label(Path(__file__).parent / "data" / "bootstrap" / "paper_run") == \
         "paper_run (learned from qwen2.5-coder-1.5b)"
     assert ruleset_label(None) == "no rules"

@@ -127,7 +127,7 @@ def test_a_rule_with_no_condition_never_survives_a_choice_against_it():
 
 def test_the_history_check_rejects_the_recorded_over_general_find_rule():
     """Qwen's find rule that passed its single-state replay check and then sent the
-    robot back to explored cabinets (examples/rules/bootstrapped/README.md)."""
+    robot back to explored cabinets (examples/rules/lookahead/README.md)."""
     (rule,) = compile_rules('RULE find_move\nFAMILY "find a/an <object>"\n'
                             "IF fully_explored(<receptacle>)\n"
                             "THEN motor action: move to <receptacle>\n")

@@ -111,3 +111,44 @@ def test_the_api_refuses_before_loading_the_model(tmp_path, monkeypatch):
                       rule_writer="llm")
     with pytest.raises(BootstrapError, match="critic is a model"):
         api.bootstrap(tmp_path, teacher="handwritten", critic=True)
+
+
+@pytest.mark.parametrize("reward,asked", [(None, False), ("agent", False), ("env", True)])
+def test_the_goal_checker_is_asked_in_training_only_with_environment_reward(
+        reward, asked, tmp_path, monkeypatch):
+    import cogagent.engine.episode as episode
+
+    calls = []
+    real = episode.score_episode
+    monkeypatch.setattr(episode, "score_episode",
+                        lambda *a, **k: calls.append(a) or real(*a, **k))
+    b = Bootstrap(tmp_path, load_backend("baseline-first"),
+                  LearnerConfig(curriculum=FAMILIES, max_attempts=2, max_steps=4,
+                                rule_writer="induce", reward=reward))
+    summary = b.run()
+    assert summary["reward"] == (reward or "agent")
+    assert bool(calls) == asked and summary["episodes"] == 4
+    state = json.loads((tmp_path / "state.json").read_text())
+    assert all((e["success"] is None) != asked for e in state["episodes"])
+    assert state["settings"].get("reward") == (None if asked else "agent")
+
+
+def test_rules_show_says_where_every_rule_came_from():
+    from click.testing import CliRunner
+
+    from cogagent.cli import main
+
+    r = CliRunner().invoke(main, ["rules", "show", "lookahead"])
+    assert r.exit_code == 0, r.output
+    assert "from: induced from lookahead's decisions" in r.output
+    assert "from: goals from qwen2.5-coder-1.5b" in r.output
+    assert r.output.rstrip().endswith(
+        "25 rules: 16 induced from lookahead's decisions; 9 goals from qwen2.5-coder-1.5b")
+    shown = json.loads(CliRunner().invoke(main, ["rules", "show", "lookahead",
+                                                 "--json"]).output)
+    assert {x["provenance_label"] for x in shown} == {
+        "induced from lookahead's decisions", "goals from qwen2.5-coder-1.5b"}
+    assert all(x["provenance"]["decided_by"] == "lookahead" for x in shown
+               if x["provenance"]["source"] == "induce")
+    hand = CliRunner().invoke(main, ["rules", "show", "handwritten"]).output
+    assert "from: hand-written" in hand and "from: induced" not in hand

@@ -339,7 +339,8 @@ class RecordedGoals(Backend):
 def bootstrap(out: Path, families: list[str], attempts: int) -> tuple[dict, RecordedGoals]:
     backend = RecordedGoals()
     s = Settings(scene="train_kitchen", curriculum=families, seed=0, max_attempts=attempts,
-                 rule_writer="induce", goal_rules="rank", decider="lookahead", critic=False)
+                 rule_writer="induce", goal_rules="rank", decider="lookahead", critic=False,
+                 reward="env")
     return Bootstrap(out, backend, s).run(), backend
 
 

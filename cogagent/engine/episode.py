@@ -25,19 +25,21 @@ def run_episode(
     end_conditions: dict[str, str] | None = None,
     on_step=None,
     options: ResetOptions | None = None,
+    score: bool = True,
 ) -> EpisodeResult:
     """Run `task` once in `scene` (`options`: the environment's reset options). The goal
     checker reads the environment's ground truth after the agent has finished; nothing of
-    it reaches the agent."""
+    it reaches the agent; `score=False` does not ask it (success stays None): training
+    on the agent's own reward."""
     obs = env.reset(scene, seed, options=options)
     start = env.world_state()
     agent = Agent(memory, world, source=source, supervisor=supervisor, seed=agent_seed,
                   learn_utilities=learn_utilities, end_conditions=end_conditions,
                   on_step=on_step)
     result = agent.run(env, task, max_steps=max_steps, observation=obs)
-    # the one success rule, the same as `cogagent eval`'s
-    result.success = score_episode(task, result.ended_by, start,
-                                   env.world_state())["success"]
+    if score:  # the one success rule, the same as `cogagent eval`'s
+        result.success = score_episode(task, result.ended_by, start,
+                                       env.world_state())["success"]
     return result
 
 

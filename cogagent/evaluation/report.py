@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import read_jsonl, write_json, write_text
+from ..productions.explain import provenance_label
 from ..sim.families import TASK_FAMILIES
 from ..userfile import UserFileError, read_json
 from . import plots
@@ -36,11 +37,6 @@ CURRICULUM = {f.name: f.pattern for f in TASK_FAMILIES}
 
 
 # ----------------------------------------------------------------- results files
-SOURCES = {"rule": "hand-written", "llm": "learned from a model", "induce": "induced",
-           "python": "Python", "goal": "goals from a model"}
-"""A rule's provenance `source` as the reports say it."""
-
-
 def ruleset_label(rules: str | Path | None) -> str:
     """A rule set named by its folder and where its rules came from (hand-written,
     learned from which model, induced): tables and plots name the agent by it, so that
@@ -55,12 +51,7 @@ def ruleset_label(rules: str | Path | None) -> str:
         return Path(rules).name
     kinds: list[str] = []
     for prod in memory:
-        src = str(prod.provenance.get("source", "rule"))
-        kind = SOURCES.get(src, src)
-        if src == "llm" and prod.provenance.get("model"):
-            kind = f"learned from {prod.provenance['model']}"
-        elif src == "goal" and prod.provenance.get("model"):
-            kind = f"goals from {prod.provenance['model']}"
+        kind = provenance_label(prod)
         if kind not in kinds:
             kinds.append(kind)
     if any(p.count for p in memory):  # rewarded: the utilities were learned, not as written
@@ -272,8 +263,7 @@ def rules_section(rules_dir: Path) -> str:
         lines = tree_lines(family_tree(prods))
         parts.append(f"<h3><code>{_e(fam)}</code> ({len(prods)} rules)</h3>"
                      f"<pre class='tree'>{_e(chr(10).join(lines))}</pre>")
-    rows = [[p.family, p.name, f"{p.utility:.3f}", p.count,
-             SOURCES.get(str(p.provenance.get("source")), p.provenance.get("source"))]
+    rows = [[p.family, p.name, f"{p.utility:.3f}", p.count, provenance_label(p)]
             for p in sorted(memory, key=lambda p: (p.family, -p.utility, p.name))]
     parts.append("<h3>Utilities</h3><p>Each rule's utility U (learned, or as written) and "
                  "count N (how often it was rewarded).</p>"

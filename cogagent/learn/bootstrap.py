@@ -337,9 +337,11 @@ class Bootstrap:
                              source=source, seed=seed, agent_seed=seed,
                              supervisor=source.supervisor(),
                              max_steps=s.max_steps, learn_utilities=True,
+                             score=s.reward == "env",
                              end_conditions=self.end_conditions,
                              on_step=lambda r, a=attempt, t=task: self._on_step(family, a, t, r))
-            source.episode_ended(ep.success)
+            source.episode_ended(ep.success if s.reward == "env"
+                                 else ep.ended_by in ("done", "quit"))
             if self.goals is not None:
                 self.goals.after_episode(family, task, ep.ended_by,
                                          ep.trace[-1].production if ep.trace else None,
@@ -359,8 +361,10 @@ class Bootstrap:
                           + (f"{rec.rules_learned} rules learned" if rec.rules_learned >= 0
                              else f"{-rec.rules_learned} fewer rules")
                           + f" ({rec.rules_total} in all), "
-                          + ("no goal checker" if ep.success is None else
-                             f"goal {'reached' if ep.success else 'not reached'}"))
+                          + ("the agent's reward: no goal checker asked"
+                             if ep.success is None else
+                             f"goal {'reached' if ep.success else 'not reached'} "
+                             "(environment reward)"))
             self.watch.episode_done(family, attempt)
             if ep.decisions == 0 and ep.ended_by == ("quit" if absent else "done"):
                 result = "learned"
@@ -405,6 +409,7 @@ class Bootstrap:
         totals = TokenLedger.load(self.ledger.path).totals() if self.ledger.path and \
             self.ledger.path.exists() else self.ledger.totals()
         return {"out": str(self.out), "rules": len(self.memory),
+                "reward": self.settings.reward, "decider": self.decider.name,
                 "families": self.state["families"], "episodes": len(self.state["episodes"]),
                 "llm_calls": totals.calls, "prompt_tokens": totals.prompt_tokens,
                 "completion_tokens": totals.completion_tokens,

@@ -16,8 +16,8 @@ class Budget:
     max_revisions: int
     measured: str
     """Wall time of the whole default curriculum on qwen2.5-coder-1.5b, 2 CPU cores, as
-    measured (benchmarks/RESULTS.md) on its default path (the look-ahead: its config's
-    [learn]), and what is known of the paper's path."""
+    measured (benchmarks/RESULTS.md) on its default path (the model deciding: its
+    config's [learn]), and on the look-ahead teacher's."""
 
 
 PAPER_BOOTSTRAP_STEPS = 1400
@@ -25,16 +25,16 @@ PAPER_BOOTSTRAP_STEPS = 1400
 "the bootstrapping process contains multiple steps (~1400 steps)"), its one number."""
 
 BUDGETS = {
-    "quick": Budget(1, 4, 1, "47 s, measured (30 model calls; its 11 rules solve none of the "
-                    "protocol; the paper's path, --decider model: 51 min, 81 calls)"),
+    "quick": Budget(1, 4, 1, "not measured on the default path (with the llm rule writer "
+                    "and the critic: 51 min, 81 calls; --teacher lookahead: 47 s, 30 "
+                    "calls)"),
     "default": Budget(6, 60, DEFAULT_MAX_REVISIONS,
-                      "2 min 42 s, measured (30 model calls: the shipped bootstrapped set; "
-                      "the paper's path, --decider model: days, its first 60-step "
-                      "episode reached step 24 in 55 min)"),
+                      "44 min 44 s, measured on shared cores (309 model calls; its set "
+                      "solves 15 / 45 of the testing kitchen; --teacher lookahead: 2 min "
+                      "42 s, 30 calls)"),
     "paper": Budget(10, 150, DEFAULT_MAX_REVISIONS,
-                    "4 min 51 s, measured (30 model calls; the paper's path, --decider "
-                    "model, not run: at its 2.3 min a step the paper's ~1400 steps would "
-                    "take about 2 days, the cap at most 12 days)"),
+                    "not run on the default path (about 2.5 times the default's steps; "
+                    "--teacher lookahead: 4 min 51 s, 30 calls)"),
 }
 """`paper` follows the paper as far as it says: each family is attempted again until an
 instance runs on the rules alone (every budget stops there), with no attempt or step limit

@@ -22,9 +22,12 @@ from .writers import RULE_WRITERS
 
 DECIDERS = ("", "lookahead")
 """Who decides the steps besides a rules teacher: the model (""), or the look-ahead."""
-REWARDS = ("env",)
-"""What tells training an episode reached its goal: `env`, the training environment's
-goal checker (environment reward)."""
+REWARDS = ("agent", "env")
+"""What tells training an episode reached its goal: `agent`, the agent's own ending (it
+chose done, or quit on a task it judged impossible; the paper's reward), or `env`, the
+training environment's goal checker (environment reward: said in every output)."""
+TEACHERS = ("lookahead",)
+"""Teachers that are not rules folders: `--teacher lookahead` is the look-ahead decider."""
 
 
 class BootstrapError(RuntimeError):
@@ -63,22 +66,25 @@ class LearnerConfig:
     a search in copies of the training kitchen for the family's goal rule; no tokens)
     [default: the model config's [learn] decider]."""
     reward: str | None = None
-    """What tells training an episode reached its goal (REWARDS) [default: env]."""
+    """What tells training an episode reached its goal (REWARDS) [default: agent]."""
 
     def resolved(self, has_model: bool, learn: dict[str, Any] | None = None
                  ) -> LearnerConfig:
         """The settings with every default filled in: `has_model`, whether a model is
         given; `learn`, its config's [learn] table."""
+        if self.teacher == "lookahead":  # a teacher by name: the look-ahead decider
+            return replace(self, teacher="", decider="lookahead").resolved(has_model, learn)
         learn = (learn or {}) if has_model and not self.teacher else {}
         decider = learn.get("decider", "") if self.decider is None else self.decider
         decider = "" if decider == "model" else decider
         critic = (learn.get("critic", True) and has_model) if self.critic is None \
             else self.critic
-        writer = self.rule_writer or ("induce" if self.teacher or decider else "llm")
+        writer = self.rule_writer or learn.get("rule_writer") or (
+            "induce" if self.teacher or decider else "llm")
         goals = (("rank" if writer == "induce" and has_model and not self.teacher else "")
                  if self.goal_rules is None else self.goal_rules)
         return replace(self, decider=decider, critic=critic, rule_writer=writer,
-                       goal_rules=goals, reward=self.reward or "env")
+                       goal_rules=goals, reward=self.reward or "agent")
 
     def check(self, has_model: bool) -> None:
         """A BootstrapError naming what cannot work. Budgets: zero attempts would mark
@@ -126,7 +132,7 @@ class LearnerConfig:
             ident["goal_rules"] = self.goal_rules
         if self.decider:
             ident["decider"] = self.decider
-        if self.reward not in (None, "env"):
+        if self.reward not in (None, "env"):  # folders made before were env-rewarded
             ident["reward"] = self.reward
         return ident
 
@@ -134,4 +140,5 @@ class LearnerConfig:
 Settings = LearnerConfig
 """The name the checkpoint code and older scripts know it by."""
 
-__all__ = ["DECIDERS", "REWARDS", "BootstrapError", "LearnerConfig", "Settings"]
+__all__ = ["DECIDERS", "REWARDS", "TEACHERS", "BootstrapError", "LearnerConfig",
+           "Settings"]

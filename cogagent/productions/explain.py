@@ -15,6 +15,24 @@ from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, family_r
 from .memory import ProceduralMemory
 from .rule_lang import RuleProduction
 
+SOURCES = {"rule": "hand-written", "llm": "learned from a model", "induce": "induced",
+           "python": "Python", "goal": "goals from a model"}
+"""A rule's provenance `source` as people are told it."""
+
+
+def provenance_label(p: Production) -> str:
+    """Where a rule came from, in a few words: who wrote it and, for an induced rule,
+    whose decisions it was induced from (a model's, a teacher's, the look-ahead's)."""
+    prov = p.provenance
+    src = str(prov.get("source", "rule"))
+    if src == "llm" and prov.get("model"):
+        return f"learned from {prov['model']}"
+    if src == "goal" and prov.get("model"):
+        return f"goals from {prov['model']}"
+    if src == "induce" and prov.get("decided_by"):
+        return f"induced from {prov['decided_by']}'s decisions"
+    return SOURCES.get(src, src)
+
 
 def features(p: Production) -> list[str]:
     if isinstance(p, RuleProduction):

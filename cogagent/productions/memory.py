@@ -274,9 +274,11 @@ def load_python_rules(path: Path) -> list[Production]:
     return out
 
 
-DEFAULT_RULESET = "bootstrapped"
-"""The rule set `cogagent run` uses without --rules: the shipped `bootstrapped` set, learned
-from Qwen2.5-Coder-1.5B by the look-ahead (its README; `handwritten` is the reference)."""
+DEFAULT_RULESET = "handwritten"
+"""The rule set `cogagent run` uses without --rules: the hand-written reference, until a
+bootstrap with the model deciding reaches 90% of the testing kitchen (the shipped
+`lookahead` set was taught by a search that sees the kitchen's hidden state, so it is not
+the default; its README)."""
 
 
 def ruleset_path(name_or_path: str | Path | None) -> Path:
