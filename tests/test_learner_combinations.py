@@ -13,13 +13,14 @@ import itertools
 import json
 
 import pytest
-from cogagent.backends import load_backend
+from cogagent.backends import get_config, load_backend
 
 from cogagent import api
 from cogagent.learn.bootstrap import Bootstrap, BootstrapError
 from cogagent.learn.config import LearnerConfig
 
 FAMILIES = ["explore a/an <receptacle>", "find a/an <object>"]
+LEARN = get_config("baseline-first").learn
 AXES = {
     "model": [True, False],
     "teacher": ["", "handwritten"],
@@ -40,7 +41,7 @@ def _combinations():
     for values in itertools.product(*AXES.values()):
         combo = dict(zip(AXES, values, strict=True))
         has_model = combo["model"]
-        resolved = _config(**combo).resolved(has_model, {})
+        resolved = _config(**combo).resolved(has_model, LEARN if has_model else {})
         key = (has_model, resolved.teacher, resolved.decider, resolved.rule_writer,
                resolved.goal_rules, resolved.critic)
         if key in seen:
@@ -124,7 +125,7 @@ def test_the_goal_checker_is_asked_in_training_only_with_environment_reward(
                         lambda *a, **k: calls.append(a) or real(*a, **k))
     b = Bootstrap(tmp_path, load_backend("baseline-first"),
                   LearnerConfig(curriculum=FAMILIES, max_attempts=2, max_steps=4,
-                                rule_writer="induce", reward=reward))
+                                reward=reward))
     summary = b.run()
     assert summary["reward"] == (reward or "agent")
     assert bool(calls) == asked and summary["episodes"] == 4
