@@ -25,10 +25,9 @@ EXPLORE = "explore a/an <receptacle>"
 
 
 def short_bootstrap(tmp_path, model: str, steps: int) -> tuple[dict, list[dict], list[dict]]:
-    """Bootstrap the explore family on the paper's path (`--decider model --decide
-    sections --critic`: the bootstrap model's config chooses the look-ahead, whose model
-    calls are goal scores only, tests/test_bootstrap_lookahead_replay.py, and a shorter
-    way of asking); check the run's bookkeeping; return
+    """Bootstrap the explore family on the paper's path (`--decider model --rule-writer
+    llm --decide sections --critic`: the bootstrap model's config chooses induction, ranked
+    goals and a shorter way of asking); check the run's bookkeeping; return
     its episode, its steps and its learning events."""
     ok, why = availability(get_config(model))
     if not ok:
@@ -39,7 +38,8 @@ def short_bootstrap(tmp_path, model: str, steps: int) -> tuple[dict, list[dict],
     r = CliRunner().invoke(main, ["bootstrap", "--curriculum", str(cur), "--model", model,
                                   "--out", str(out), "--max-attempts", "1",
                                   "--max-steps", str(steps), "--decider", "model",
-                                  "--decide", "sections", "--critic", "--json"])
+                                  "--rule-writer", "llm", "--decide", "sections", "--critic",
+                                  "--json"])
     assert r.exit_code == 0, r.output
     summary = json.loads(r.stdout.strip().splitlines()[-1])
     assert summary["episodes"] == 1 and summary["llm_calls"] >= 1
