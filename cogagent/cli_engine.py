@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections import Counter
 
 import click
 
@@ -176,11 +177,9 @@ def rules_show(rules_dir: str, as_json: bool) -> None:
             click.echo(f"    {'IF' if i == 0 else 'AND'} {safe(c)}")
         click.echo(f"    THEN {safe(code['action'])}")
         click.echo(f"  from: {safe(provenance_label(p))}")
-    counts: dict[str, int] = {}
-    for p in items:
-        counts[provenance_label(p)] = counts.get(provenance_label(p), 0) + 1
+    counts = Counter(provenance_label(p) for p in items)
     click.echo("\n" + f"{len(items)} rules: " + "; ".join(
-        f"{n} {safe(k)}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1])))
+        f"{n} {safe(k)}" for k, n in counts.most_common()))
 
 
 def compiled(p) -> dict:

@@ -57,6 +57,11 @@ class Decider(Protocol):
         correction), or None for no check."""
 
 
+def step_history(request: DecisionRequest) -> list[tuple[str, str]]:
+    """The episode's steps so far as the prompts show them: (action, why)."""
+    return [(r.action, r.purpose) for r in request.agent.history]
+
+
 def as_answer(got: tuple[str, str, list[str]] | None) -> Answer | None:
     """A teacher's (option, why, acceptable) as an Answer."""
     return None if got is None else Answer(got[0], got[1], tuple(got[2]))
@@ -86,8 +91,7 @@ class ModelDecider:
         if curriculum_family(request.situation.task, self.families) in self.ending_families():
             request = replace(request, options=[o for o in request.options
                                                 if o not in (DONE, QUIT)])
-        history = [(r.action, r.purpose) for r in request.agent.history]
-        choice = choose_action(self.call, request, history, self.end_conditions,
+        choice = choose_action(self.call, request, step_history(request), self.end_conditions,
                                self.descriptions, configured(self.call), scale=self.scale)
         if choice is None:
             return Answer("", "the model's action selection broke its format on every "
@@ -98,4 +102,4 @@ class ModelDecider:
         return None  # checking every firing would cost a model call a step
 
 
-__all__ = ["Answer", "Decider", "ModelDecider", "as_answer"]
+__all__ = ["Answer", "Decider", "ModelDecider", "as_answer", "step_history"]

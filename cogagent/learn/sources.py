@@ -21,15 +21,11 @@ from ..engine.agent import Decision, DecisionRequest
 from .caller import ModelCaller
 from .curriculum import load_descriptions
 from .decide import choose_action, configured
-from .deciders import Answer, Decider
+from .deciders import Answer, Decider, step_history
 from .history import DecisionHistory, DecisionRecord
 from .log import RunLog
 from .rulegen import curriculum_family
 from .writers import RuleWriter
-
-
-def _history(request: DecisionRequest) -> list[tuple[str, str]]:
-    return [(r.action, r.purpose) for r in request.agent.history]
 
 
 def _usage_decision(call: ModelCaller, **kwargs) -> Decision:
@@ -154,7 +150,8 @@ class ActionOnlySource:
             return _usage_decision(self.call, action="", end="failed",
                                    purpose=f"the chosen action failed {self.failures} times "
                                    f"in a row: {hist[-1].error}")
-        choice = choose_action(self.call, request, _history(request), {}, self.descriptions,
+        choice = choose_action(self.call, request, step_history(request), {},
+                               self.descriptions,
                                configured(self.call), scale=self.scale,
                                purpose="baseline_action")
         if choice is None:
