@@ -94,21 +94,29 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
     Kitchen protocol: find 5 targets (one absent: the right ending is quit) x TRIALS
     shuffles, slice 5 sliceable objects x TRIALS shuffles, clear the countertops TRIALS
     times with 5 objects on them (success per object relocated). Writes OUT/results.json,
-    OUT/results.md, OUT/success.png, OUT/tokens.png and OUT/episodes/."""
+    OUT/results.md, OUT/success.png, OUT/tokens.png and OUT/episodes/. Exits with 1
+    when an episode ended in an error (the results are written all the same)."""
     from . import api
     from .backends import BackendError
     from .evaluation.api import EvalError, EvalUsageError
     from .evaluation.report import HEADER, table_rows
 
     out = Path(out_dir)
+    errors = 0
+
+    def progress(i: int, n: int, rec: dict, resumed: bool) -> None:
+        nonlocal errors
+        errors += rec.get("ended_by") == "error"
+        _progress(i, n, rec, resumed)
+
     try:
         results = api.evaluate(
             out, rules=rules, model=model, replay=replay, record=record, scene=scene,
-            agents=_split(agents) if agents else None, workers=workers,
+            agents=None if agents is None else _split(agents), workers=workers,
             executor=executor, address=address, seed=seed,
-            env=env_kind, games=games, tasks=_split(tasks) if tasks else None,
+            env=env_kind, games=games, tasks=None if tasks is None else _split(tasks),
             trials=trials, max_steps=max_steps, allow_python=allow_python,
-            progress=_progress, log=lambda m: click.echo(m, err=True)).to_dict()
+            progress=progress, log=lambda m: click.echo(m, err=True)).to_dict()
     except EvalUsageError as e:
         raise click.UsageError(str(e)) from None
     except EvalError as e:
@@ -124,6 +132,11 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
         click.echo(json.dumps(results, indent=2, sort_keys=True))
     else:
         click.echo(text_table(HEADER, table_rows(results)))
+    if errors:  # the results are written, but they do not measure what was asked
+        raise click.ClickException(
+            f"{errors} of {results.get('episodes', errors)} episodes ended in an error "
+            f"(their records in {out / 'episodes'} say why); run the same command again "
+            "to rerun them")
 
 
 @click.command("report")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Callable
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -154,6 +155,10 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
     out = Path(req.out)
     python = "run" if req.allow_python else "refuse"
     known = known_agents()
+    if req.agents is not None and not req.agents:
+        raise EvalUsageError("--agents names no agent; choose from " + ", ".join(known))
+    if req.tasks is not None and not req.tasks:
+        raise EvalUsageError("--tasks names no task family")
     agents = list(req.agents) if req.agents else (
         list(DEFAULT_AGENTS) if req.model else ["bootstrapped"])
     if not req.agents and not req.model:
@@ -249,17 +254,22 @@ def evaluate(req: EvalRequest, progress: ProgressFn | None = None,
     """Run (or resume) the evaluation; write and return results.json's content.
     Raises EvalError for a request that cannot run, BackendError for a model that
     cannot be loaded, KeyboardInterrupt as it comes (finished episodes are kept)."""
+    from ..outdir import claim
+
     specs, settings, meta = plan(req, log)
-    out = Path(req.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim(req.out, "eval")  # none of another command's, no link out of it
     remove_stale_temps(out)
     if req.replay:
         settings = EvalSettings(**{**settings.__dict__,
                                    "replay": _replay_file(req.replay, out)})
     _check_resume(out, settings, meta)
     log(f"{len(specs)} episodes ({', '.join(meta['settings']['agents'])}) -> {out}")
-    records = run_episodes(specs, settings, workers=req.workers, progress=progress,
-                           executor=req.executor, address=req.address)
+    try:
+        records = run_episodes(specs, settings, workers=req.workers, progress=progress,
+                               executor=req.executor, address=req.address)
+    except BrokenProcessPool as e:
+        raise EvalError(f"a worker process ended abruptly ({e or 'no reason given'}); the "
+                        f"finished episodes are kept in {out / 'episodes'}") from None
     results = write_results(out, records, meta)
     errors = sum(1 for r in records if r.get("ended_by") == "error")
     if errors:

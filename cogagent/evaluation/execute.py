@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import read_jsonl, write_json, write_text
+from ..children import safe_path_for_children
 from ..sim.types import Environment
 from ..usage import Usage
 from .outcome import EpisodeOutcome
@@ -235,7 +236,9 @@ def _die_with_parent(parent: int) -> None:
 
 
 def worker_pool(workers: int) -> ProcessPoolExecutor:
-    """Spawned worker processes that end with this one."""
+    """Spawned worker processes that end with this one, importing nothing from the
+    working folder (children.safe_path_for_children)."""
+    safe_path_for_children()
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(
         "spawn"), initializer=_die_with_parent, initargs=(os.getpid(),))
 
@@ -344,6 +347,7 @@ def _ray_records(todo: Sequence[EpisodeSpec], settings: EvalSettings, workers: i
         raise ImportError("--executor ray needs Ray: pip install \".[ray]\"") from None
     started = not ray.is_initialized()
     if started:
+        safe_path_for_children()  # Ray's local processes and workers inherit it
         if address:
             ray.init(address=address, log_to_driver=False)
         else:

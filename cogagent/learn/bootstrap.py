@@ -16,9 +16,11 @@ Output folder (also a rules folder `cogagent run --rules DIR` reads):
     logs/steps.jsonl               every step of every episode
     state.json                     the checkpoint: settings, finished episodes, and
                                    what the learner had written by then
+    made_by.txt                    `bootstrap` (outdir: no other command writes here)
 Re-running on the same folder resumes; a killed run loses at most the episode in
-progress: what it learned is rolled back to the last checkpoint and the episode runs
-again, so no utility update counts twice.
+progress: what it learned is rolled back to the last checkpoint, its lines in the logs
+and ledger are cut off, and the episode runs again, so no utility update counts twice
+and no log line appears twice.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from ..backends import Backend, TokenLedger
 from ..engine.episode import run_episode
 from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
+from ..outdir import claim
 from ..productions.memory import ProceduralMemory
 from ..sim.families import family_of
 from ..sim.kitchen import KitchenSim
@@ -61,8 +64,11 @@ from .writers import InductionWriter, ModelWriter, RuleWriter
 STATE_VERSION = 1
 LEARNED_FILES = ("utilities.json", "world_knowledge.json", "induced.json")
 """Rewritten as the learner learns, inside an episode; rolled back with the rule files."""
-APPENDED_FILES = ("decisions.jsonl",)
-"""Appended to inside an episode; cut back to the checkpoint's length."""
+APPENDED_FILES = ("decisions.jsonl", "ledger.jsonl", "logs/llm.jsonl", "logs/events.jsonl",
+                  "logs/steps.jsonl")
+"""Appended to inside an episode; cut back to the checkpoint's length, so that a killed
+and resumed run's logs hold each line once, as an uninterrupted run's do (a checkpoint
+written before the logs were listed cuts back decisions.jsonl alone)."""
 
 
 @dataclass
@@ -152,7 +158,7 @@ class Bootstrap:
         self.watch = watch or Watch()
         """Told of each attempt, step, model call and learning event (learn.progress)."""
         self.env = env or KitchenSim()
-        self.out.mkdir(parents=True, exist_ok=True)
+        claim(self.out, "bootstrap")  # none of another command's, no link out of it
         remove_stale_temps(self.out)
         self.state_path = self.out / "state.json"
         self.state = self._load_state()

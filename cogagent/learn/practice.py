@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..engine.episode import run_episode
+from ..outdir import claim
 from ..productions.memory import ProceduralMemory, load_end_conditions, ruleset_path
 from .curriculum import fill_family, load_curriculum, start_options
 
@@ -40,8 +41,7 @@ def practice(rules: str | Path | None, out: str | Path, *, scene: str = "train_k
 
     src = ruleset_path(rules)
     memory = ProceduralMemory.load(src)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim(out, "practice")  # never a bootstrap's folder: its rules would be replaced
     memory.save(out)  # the rules as they are, then their utilities as they are learned
     ends = load_end_conditions(src)
     done: list[PracticeEpisode] = []

@@ -140,12 +140,13 @@ class ProceduralMemory:
         mem = cls()
         if (root / "rules").exists() and not (root / "rules").is_dir():
             raise RulesFolderError(f"{root / 'rules'}: must be a folder of .rule files")
-        rule_dir = root / "rules" if (root / "rules").is_dir() else root
+        rule_dir = own_file(root, root / "rules") if (root / "rules").is_dir() else root
         for f in sorted(rule_dir.glob("*.rule")):
-            for p in compile_rules(read_text(f, "rule file"), str(f)):
+            for p in compile_rules(read_text(own_file(root, f), "rule file"), str(f)):
                 p.provenance = {"source": "rule", "file": str(f.relative_to(root))}
                 _add(mem, p, f)
-        py_files = sorted((root / "python").glob("*.py")) if (root / "python").is_dir() else []
+        py_files = [own_file(root, f) for f in sorted((root / "python").glob("*.py"))] \
+            if (root / "python").is_dir() else []
         if py_files and python == "refuse":
             if not python_trusted(root):
                 raise RulesFolderError(
@@ -162,7 +163,7 @@ class ProceduralMemory:
                     _add(mem, p, f)
         else:
             mem.skipped_python = py_files
-        meta_file = root / "utilities.json"
+        meta_file = own_file(root, root / "utilities.json")
         if meta_file.exists():
             _apply_utilities(mem, meta_file)
         mem.path = root
@@ -209,6 +210,16 @@ def python_trusted(root: Path) -> bool:
 
 class RulesFolderError(UserFileError):
     """A rules folder cannot be read as one; the message names the file and the problem."""
+
+
+def own_file(root: Path, f: Path) -> Path:
+    """`f`, a file (or folder) of the rules folder `root`, unless a symbolic link takes it
+    out of the folder: a downloaded folder's `rules/x.rule -> /etc/passwd` would be read,
+    and its first line quoted in the error."""
+    if not Path(os.path.realpath(f)).is_relative_to(os.path.realpath(root)):
+        raise RulesFolderError(f"{f}: a symbolic link out of the rules folder {root}; a "
+                               "rules folder's files must be its own")
+    return f
 
 
 def _add(mem: ProceduralMemory, p: Production, f: Path) -> None:
@@ -283,24 +294,32 @@ the default; its README)."""
 
 def ruleset_path(name_or_path: str | Path | None) -> Path:
     """A rule set shipped with the package, by name, or any rules folder by path."""
-    from importlib import resources
-
+    if name_or_path is not None and not str(name_or_path).strip():
+        raise FileNotFoundError("an empty rules folder name; give a folder or one of the "
+                                f"shipped sets: {', '.join(sorted(_shipped()))}")
     name = str(name_or_path or DEFAULT_RULESET)
     p = Path(name)
     if p.is_dir():
         return p
-    root = resources.files("cogagent.rulesets")
-    shipped = {Path(str(d)).name: Path(str(d)) for d in root.iterdir() if d.is_dir()
-               and not Path(str(d)).name.startswith("_")}
+    shipped = _shipped()
     if name in shipped:
         return shipped[name]
     raise FileNotFoundError(f"no rules folder {name!r}; shipped rule sets: "
                             f"{', '.join(sorted(shipped))}")
 
 
+def _shipped() -> dict[str, Path]:
+    """The rule sets shipped with the package, by name."""
+    from importlib import resources
+
+    root = resources.files("cogagent.rulesets")
+    return {Path(str(d)).name: Path(str(d)) for d in root.iterdir() if d.is_dir()
+            and not Path(str(d)).name.startswith("_")}
+
+
 def load_end_conditions(rules_dir: Path) -> dict[str, str]:
     """A rules folder's end_conditions.json: task family -> when it is achieved."""
-    f = rules_dir / "end_conditions.json"
+    f = own_file(rules_dir, rules_dir / "end_conditions.json")
     ends = read_json(f, "end conditions file") if f.exists() else {}
     if not isinstance(ends, dict) or not all(isinstance(v, str) for v in ends.values()):
         raise UserFileError(f"{f}: end conditions must be a JSON object of task family -> "
@@ -318,7 +337,7 @@ def load_ruleset(rules: str | Path | None, python: str = "refuse"
     if not len(memory) and not memory.skipped_python:
         raise RulesFolderError(f"{path}: no rule in this rules folder (rules/*.rule)")
     memory.path = None
-    wk_file = path / "world_knowledge.json"
+    wk_file = own_file(path, path / "world_knowledge.json")
     world = WorldKnowledge.load(wk_file) if wk_file.exists() else WorldKnowledge()
     world.path = None
     return memory, world, load_end_conditions(path)
