@@ -12,7 +12,7 @@ from .cli_learn import bootstrap
 from .cli_models import models
 from .cli_practice import practice
 from .cli_sim import play, scenes
-from .terminal import safe
+from .terminal import MAX_MESSAGE_CHARS, safe
 
 
 def _message(e: BaseException) -> str:
@@ -50,10 +50,10 @@ class _Main(click.Group):
         try:
             return super().invoke(ctx)
         except click.ClickException as e:
-            e.message = safe(e.message)
+            e.message = safe(e.message, MAX_MESSAGE_CHARS)
             raise
         except _input_errors() as e:
-            raise click.ClickException(safe(_message(e))) from None
+            raise click.ClickException(safe(_message(e), MAX_MESSAGE_CHARS)) from None
 
 
 @click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})

@@ -524,7 +524,8 @@ def test_a_fifo_as_the_kitchen_file_is_an_error_not_a_hang(tmp_path):
                                                     str(fifo)]):
         r = cogagent(*args, timeout=30)
         assert r.returncode == 1 and "Traceback" not in r.stderr
-        assert r.stderr.strip() == f"Error: {fifo}: a kitchen file must be a plain file"
+        assert r.stderr.strip() == (f"Error: {fifo}: a kitchen file must be a plain file, "
+                                  "not a FIFO (named pipe)")
 
 
 def test_the_installed_command_prints_no_traceback(tmp_path):
