@@ -51,7 +51,8 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
               help="Serve completions from this recording (a JSONL file, or a folder written "
                    "by --record) instead of running --model.")
 @click.option("--record", is_flag=True,
-              help="Record every completion under OUT/recordings/ (replayable with --replay).")
+              help="Record every completion under OUT/recordings/, a file an episode "
+              "(replayable with --replay OUT/recordings).")
 @click.option("--scene", default="test_kitchen", show_default=True,
               help="Kitchen name or file (kitchen), or AI2THOR scene (ai2thor).")
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),

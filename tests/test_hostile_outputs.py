@@ -197,3 +197,24 @@ def test_a_killed_and_resumed_bootstrap_writes_each_log_line_once(tmp_path, step
     for f in ("logs/events.jsonl", "logs/steps.jsonl", "decisions.jsonl", "ledger.jsonl",
               "logs/llm.jsonl"):
         assert (killed / f).read_text() == (whole / f).read_text(), f
+
+
+def test_a_rerun_eval_episode_is_recorded_once(tmp_path):
+    """--record appended every worker's calls to one file: an episode killed before its
+    record was written, and run again, was recorded twice."""
+    out = tmp_path / "e"
+    args = ["eval", "--model", "baseline-first", "--agents", "action-only", "--tasks", "find",
+            "--trials", "1", "--max-steps", "5", "--record", "--out", str(out)]
+    code, text = invoke(args)
+    assert code == 0, text
+
+    def recorded() -> list[str]:
+        return sorted(line for f in (out / "recordings").glob("*.jsonl")
+                      for line in f.read_text().splitlines())
+
+    before = recorded()
+    assert before
+    next((out / "episodes").rglob("*egg*.json")).unlink()  # killed before its record
+    code, text = invoke(args)
+    assert code == 0 and text.count("(already done)") == 4, text
+    assert recorded() == before

@@ -2,9 +2,11 @@
 
 Each episode writes, under `OUT/episodes/<agent>/<family>/<name>`:
 `.trace.jsonl` (every step), `.ledger.jsonl` (every LLM call, from the TokenLedger) and,
-last and atomically, `.json` (the scored record). A record that exists, was made with the
+last and atomically, `.json` (the scored record); with --record, its completions go to
+`OUT/recordings/<agent>__<family>__<name>.jsonl`. A record that exists, was made with the
 same settings and did not end in an error is not run again: an interrupted evaluation
-resumes where it stopped. Each worker process opens its own environment and loads its own
+resumes where it stopped, and an episode run again first deletes the files its
+interrupted attempt left, so that no line is written twice. Each worker process opens its own environment and loads its own
 backend; an episode's outcome depends only on its EpisodeSpec and the settings, so the
 number of workers changes nothing but the wall-clock time.
 """
@@ -107,7 +109,8 @@ def episode_paths(out: str | Path, spec: EpisodeSpec) -> dict[str, Path]:
     base = Path(out) / "episodes" / spec.key
     return {"record": base.with_name(base.name + ".json"),
             "trace": base.with_name(base.name + ".trace.jsonl"),
-            "ledger": base.with_name(base.name + ".ledger.jsonl")}
+            "ledger": base.with_name(base.name + ".ledger.jsonl"),
+            "recording": Path(out) / "recordings" / (spec.key.replace("/", "__") + ".jsonl")}
 
 
 def load_record(out: str | Path, spec: EpisodeSpec, settings: EvalSettings) -> dict | None:
@@ -132,9 +135,14 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend
     from ..backends import TokenLedger
     from ..learn.runner import run_task
 
+    from ..backends.replay import RecordingBackend
+
     paths = episode_paths(settings.out, spec)
     for p in ("trace", "ledger"):
         paths[p].unlink(missing_ok=True)  # left by an interrupted attempt
+    if isinstance(backend, RecordingBackend):  # --record: a file an episode, so that an
+        paths["recording"].unlink(missing_ok=True)  # episode run again is recorded once
+        backend.path = paths["recording"]
     paths["record"].parent.mkdir(parents=True, exist_ok=True)
     ledger = TokenLedger(paths["ledger"], run=spec.key)
     where = {"model": settings.model or "none", "config": settings.fingerprint,
