@@ -6,9 +6,10 @@ last and atomically, `.json` (the scored record); with --record, its completions
 `OUT/recordings/<agent>__<family>__<name>.jsonl`. A record that exists, was made with the
 same settings and did not end in an error is not run again: an interrupted evaluation
 resumes where it stopped, and an episode run again first deletes the files its
-interrupted attempt left, so that no line is written twice. Each worker process opens its own environment and loads its own
-backend; an episode's outcome depends only on its EpisodeSpec and the settings, so the
-number of workers changes nothing but the wall-clock time.
+interrupted attempt left, so that no line is written twice. Each worker process opens
+its own environment and loads its own backend; an episode's outcome depends only on its
+EpisodeSpec and the settings, so the number of workers changes nothing but the
+wall-clock time.
 """
 
 from __future__ import annotations
@@ -133,9 +134,8 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend
     """Run, score and write one episode; return its record. An exception inside the
     episode becomes a record with ended_by 'error' (run again on resume)."""
     from ..backends import TokenLedger
-    from ..learn.runner import run_task
-
     from ..backends.replay import RecordingBackend
+    from ..learn.runner import run_task
 
     paths = episode_paths(settings.out, spec)
     for p in ("trace", "ledger"):
