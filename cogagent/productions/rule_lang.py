@@ -138,6 +138,7 @@ def parse_rules(text: str, source: str = "") -> list[Rule]:
             return
         if cur["action"] is None:
             raise RuleError(cur["name"], line_no, "missing THEN line", source)
+        _check_size(cur, source)
         rules.append(Rule(cur["name"], cur["family"], cur["description"],
                           tuple(cur["conds"]), cur["action"], cur["line"]))
         cur = None
@@ -197,6 +198,27 @@ def parse_rules(text: str, source: str = "") -> list[Rule]:
     return rules
 
 
+MAX_CONDITIONS = 32
+"""The most conditions (each of a NOT group counted) a rule may have: the rules written by
+hand or learned have at most 16, and each is one more search a step."""
+MAX_VARIABLES = 16
+"""The most <variables> a rule may name (at most 9 in those): each bound one is one more
+level of the search for a binding (a rule of 10,000 took 46 s a step)."""
+
+
+def _check_size(rule: dict[str, Any], source: str) -> None:
+    """A rule within MAX_CONDITIONS and MAX_VARIABLES."""
+    conds = sum(len(c.group) or 1 for c in rule["conds"])
+    if conds > MAX_CONDITIONS:
+        raise RuleError(rule["name"], rule["line"], f"{conds} conditions; a rule has at most "
+                        f"{MAX_CONDITIONS}", source)
+    names = {v for c in rule["conds"] for v in _var_args(c)} | {
+        v for v, _ in VAR_RE.findall(f"{rule['family']} {rule['action']}")}
+    if len(names) > MAX_VARIABLES:
+        raise RuleError(rule["name"], rule["line"], f"{len(names)} variables; a rule names "
+                        f"at most {MAX_VARIABLES}", source)
+
+
 def _split_group(text: str) -> list[str]:
     """Split `a(x) AND NOT b(y)` on AND outside quotes and parentheses."""
     parts, cur, depth, quoted, i = [], "", 0, False, 0
@@ -218,12 +240,14 @@ def _split_group(text: str) -> list[str]:
     return parts
 
 
-def _parse_condition(rule: str, no: int, text: str, source: str) -> Condition:
+def _parse_condition(rule: str, no: int, text: str, source: str,
+                     grouped: bool = False) -> Condition:
     g = re.fullmatch(r"NOT\s*\((.*)\)", text)
     if g and not COND_RE.fullmatch(text[3:].strip()):
-        items = [_parse_condition(rule, no, t, source) for t in _split_group(g.group(1))]
-        if any(c.group for c in items):
+        if grouped:  # refused before it is parsed: NOT nested 5,000 deep overflowed
             raise RuleError(rule, no, "NOT (...) groups cannot be nested", source)
+        items = [_parse_condition(rule, no, t, source, grouped=True)
+                 for t in _split_group(g.group(1))]
         return Condition(True, "", (), no, tuple(items))
     m = COND_RE.fullmatch(text)
     if not m:
@@ -511,6 +535,16 @@ MAX_BINDINGS = 1000
 """Bindings tried per precondition for one whose action can be taken now (the nearest
 first); a rule whose first thousand all cannot be taken does not apply."""
 
+MAX_SEARCH = 200_000
+"""Steps of one search for a binding (a condition tried under a binding, in NOT groups
+too): the hand-written rules take at most a few thousand, while six variables each over
+every receptacle took 30 s a step. A search that runs out gives up: the rule does not
+apply (never that a NOT holds)."""
+
+
+class _GaveUp(Exception):
+    """A search for a binding took more than MAX_SEARCH steps."""
+
 
 class RuleProduction(Production):
     """A Production compiled from the rule language."""
@@ -539,6 +573,8 @@ class RuleProduction(Production):
         self._plans: dict[tuple, tuple] = {}
         self._pruned = 0
         """The furthest place of a binder's filter that rejected a thing (`_furthest`)."""
+        self._steps = 0
+        """Steps of the search under way (MAX_SEARCH)."""
         self._orders: dict[tuple, tuple[Condition, ...]] = {}
         self._twins = {id(c.group): tw for c in rule.conditions
                        if c.group and (tw := _twin_group(c)) is not None}
@@ -625,9 +661,14 @@ class RuleProduction(Production):
         ids = _id_index(situation)
         start = {n: ids.get(v.lower(), v) for n, v in start_vars.items()}
         out: set[tuple] = set()
-        for i, c in enumerate(conds):
-            for b in self._holds(situation, c.group or self._positive[id(c)], dict(start)):
-                out.add((i, frozenset((n, v) for n, v in b.items() if n not in start)))
+        self._steps = 0
+        try:
+            for i, c in enumerate(conds):
+                for b in self._holds(situation, c.group or self._positive[id(c)],
+                                     dict(start)):
+                    out.add((i, frozenset((n, v) for n, v in b.items() if n not in start)))
+        except _GaveUp:
+            return None
         return out
 
     def _match(self, situation: Situation, reason: bool) -> tuple[bool, str]:
@@ -645,13 +686,18 @@ class RuleProduction(Production):
         self._env = situation.env
         self.impossible = ""
         self._pruned = 0
-        for n, b in enumerate(self._solve(situation, 0, start, furthest)):
-            self.bindings = b
-            if situation.can_take(action := self.apply()):
-                return True, ""
-            self.impossible = self.impossible or action
-            if n + 1 >= MAX_BINDINGS:
-                break
+        self._steps = 0  # one budget for the search and the reason (`_furthest`)
+        try:
+            for n, b in enumerate(self._solve(situation, 0, start, furthest)):
+                self.bindings = b
+                if situation.can_take(action := self.apply()):
+                    return True, ""
+                self.impossible = self.impossible or action
+                if n + 1 >= MAX_BINDINGS:
+                    break
+        except _GaveUp:
+            return False, (f"the search for a binding gave up after {MAX_SEARCH:,} steps "
+                           "(too many variables over too many things)")
         if self.impossible:
             return False, f"it holds, but its action cannot be taken now: {self.impossible}"
         if self.unknown_statements:
@@ -667,20 +713,30 @@ class RuleProduction(Production):
         the prefixes up to the furthest such are tried. Called where nothing held and no
         statement was unknown: a prefix reads only what the full search already read."""
         for k in range(self._pruned, reached, -1):
-            if next(self._solve(s, 0, dict(start), [0], end=k), None) is not None:
+            if self._first(self._solve(s, 0, dict(start), [0], end=k)) is not None:
                 return k
         return reached
+
+    @staticmethod
+    def _first(solutions: Iterator[dict[str, str]]) -> dict[str, str] | None:
+        """The first binding of a search, None where there is none or it gave up."""
+        try:
+            return next(solutions, None)
+        except _GaveUp:
+            return None
 
     def holds_with(self, situation: Situation, bindings: dict[str, str]) -> bool:
         """Whether the conditions hold with some of their variables bound beforehand (the
         induce writer tests candidate conditions on a decision's own things)."""
-        return next(self._solve(situation, 0, dict(bindings), [0]), None) is not None
+        self._steps = 0
+        return self._first(self._solve(situation, 0, dict(bindings), [0])) is not None
 
     def can_give(self, situation: Situation, action: str, limit: int = 1000) -> bool:
         """Whether some binding under which the precondition holds (not only the first,
         which the engine fires) gives `action`; call after a successful precondition on
         the same situation. The first binding is kept."""
         first = self.bindings
+        self._steps = 0
         try:
             for n, b in enumerate(self._solve(situation, 0, self._start, [0])):
                 self.bindings = b
@@ -688,6 +744,8 @@ class RuleProduction(Production):
                     return True
                 if n + 1 >= limit:
                     break
+            return False
+        except _GaveUp:
             return False
         finally:
             self.bindings = first
@@ -797,6 +855,7 @@ class RuleProduction(Production):
 
     def _walk(self, s: Situation, plan: tuple, i: int, end: int, b: dict[str, str],
               furthest: list[int]) -> Iterator[dict[str, str]]:
+        self._count_step()
         if i == end:
             yield b
             return
@@ -942,6 +1001,12 @@ class RuleProduction(Production):
             rest = kept
         yield from rest
 
+    def _count_step(self) -> None:
+        """One more step of the search (MAX_SEARCH)."""
+        self._steps += 1
+        if self._steps > MAX_SEARCH:
+            raise _GaveUp
+
     def _exists(self, s: Situation, conds: tuple[Condition, ...], b: dict[str, str]) -> bool:
         """Whether some binding satisfies the conjunction (a NOT's). Only existence is
         asked, so a group of positive conditions that read only the knowledge runs its
@@ -964,6 +1029,7 @@ class RuleProduction(Production):
                b: dict[str, str]) -> Iterator[dict[str, str]]:
         """Solutions of a conjunction (for NOT groups); negated items inside are
         negation as failure too."""
+        self._count_step()
         if not conds:
             yield b
             return
