@@ -125,3 +125,10 @@ def finite(value: Any) -> float | None:
     except OverflowError:
         return None
     return f if math.isfinite(f) else None
+
+
+def shown(value: Any) -> str:
+    """A value read from a file as an error message quotes it: its repr, cut to 60
+    characters (a 4,000-digit number is not printed whole)."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."

@@ -15,24 +15,22 @@ from __future__ import annotations
 
 import importlib.util
 import inspect
-import math
 import os
 import re
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
 
 from ..atomic import write_json, write_text
 from ..knowledge.world import WorldKnowledge
-from ..userfile import UserFileError, read_json, read_text
-from .base import Production, Situation, family_regex
+from ..userfile import UserFileError, finite, read_json, read_text, shown
+from .base import FamilyPattern, Production, Situation, family_regex
 from .rule_lang import RuleError, RuleProduction, compile_rules
 
 
 class ProceduralMemory:
     def __init__(self, productions: Iterable[Production] = ()):
         self.productions: dict[str, Production] = {}
-        self._families: dict[str, tuple[re.Pattern[str], list[Production]]] = {}
+        self._families: dict[str, tuple[FamilyPattern, list[Production]]] = {}
         self.path: Path | None = None
         self.skipped_python: list[Path] = []
         """Python rule files a load with python="skip" did not run."""
@@ -232,6 +230,11 @@ def _add(mem: ProceduralMemory, p: Production, f: Path) -> None:
         raise RulesFolderError(f"{f}: rule {p.name}: {e}") from None
 
 
+MAX_COUNT = 2 ** 53
+"""The largest count of a rule's rewards: a float holds every count up to it exactly (a
+4,000-digit count would overflow the utility's update)."""
+
+
 def _apply_utilities(mem: ProceduralMemory, meta_file: Path) -> None:
     """utilities.json: name -> {"utility": finite number, "count": int >= 0, ...}."""
     meta = read_json(meta_file, "utilities file")
@@ -244,23 +247,18 @@ def _apply_utilities(mem: ProceduralMemory, meta_file: Path) -> None:
         where = f"{meta_file}: {name!r}"
         if not isinstance(m, dict):
             raise RulesFolderError(f"{where}: must be an object "
-                                   '{"utility": U, "count": N}, got ' + _short(m))
+                                   '{"utility": U, "count": N}, got ' + shown(m))
         p = mem.productions[name]
         u, n = m.get("utility", p.utility), m.get("count", 0)
-        if isinstance(u, bool) or not isinstance(u, int | float) or not math.isfinite(u):
-            raise RulesFolderError(f"{where}: utility must be a finite number, got {_short(u)}")
-        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
-            raise RulesFolderError(f"{where}: count must be a whole number >= 0, got "
-                                   f"{_short(n)}")
+        if finite(u) is None:
+            raise RulesFolderError(f"{where}: utility must be a finite number, got {shown(u)}")
+        if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= MAX_COUNT:
+            raise RulesFolderError(f"{where}: count must be a whole number from 0 to "
+                                   f"{MAX_COUNT:,}, got {shown(n)}")
         prov = m.get("provenance", p.provenance)
         if not isinstance(prov, dict):
             raise RulesFolderError(f"{where}: provenance must be an object")
         p.utility, p.count, p.provenance = float(u), n, dict(prov)
-
-
-def _short(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def load_python_rules(path: Path) -> list[Production]:

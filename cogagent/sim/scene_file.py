@@ -15,14 +15,13 @@ Format (JSON), documented in `cogagent/sim/scenes/README.md`:
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ..userfile import UserFileError, read_json
+from ..userfile import UserFileError, finite, read_json, shown
 from . import catalog
 
 ID_RE = re.compile(r"[A-Z][A-Za-z]*_[0-9a-f]{8}")
@@ -63,15 +62,17 @@ def _fail(path: str, where: str, problem: str) -> SceneError:
     return SceneError(f"{path}: {where}: {problem}")
 
 
+MAX_COORDINATE = 1e6
+"""The largest coordinate in metres (a kitchen is a few metres across): past it distances
+lose their precision, and a 4,000-digit one overflowed a float."""
+
+
 def _position(path: str, where: str, value: Any) -> tuple[float, float, float]:
-    if (
-        not isinstance(value, list)
-        or len(value) != 3
-        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
-        or not all(math.isfinite(v) for v in value)
-    ):
-        raise _fail(path, where, f"must be a list of three numbers [x, y, z], got {value!r}")
-    return (float(value[0]), float(value[1]), float(value[2]))
+    xyz = [finite(v) for v in value] if isinstance(value, list) and len(value) == 3 else []
+    if not xyz or any(v is None or abs(v) > MAX_COORDINATE for v in xyz):
+        raise _fail(path, where, f"must be a list of three numbers [x, y, z] (metres, at "
+                    f"most {MAX_COORDINATE:g} from 0), got {shown(value)}")
+    return (xyz[0], xyz[1], xyz[2])  # type: ignore[return-value]
 
 
 def _str(path: str, where: str, entry: dict[str, Any], key: str) -> str:
