@@ -17,13 +17,13 @@ import json
 import math
 import os
 import re
-import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
+from ..userfile import UserFileError, parse_toml, read_text
 from .base import ConfigError, GenerationParams
 from .registry import BACKENDS, backend_entry
 
@@ -35,7 +35,9 @@ _GEN_KEYS = set(GenerationParams.__dataclass_fields__)
 _PRICE_KEYS = {"input_per_million", "output_per_million"}
 
 _STR, _BOOL, _NUM, _POSITIVE = "a string", "true or false", "a number", "a number > 0"
-_INT, _COUNT, _POS_INT = "a whole number", "a whole number >= 0", "a whole number >= 1"
+_INT, _COUNT, _POS_INT = ("a whole number (at most 2**31 - 1 either way)",
+                          "a whole number from 0 to 2**31 - 1",
+                          "a whole number from 1 to 2**31 - 1")
 _STRS = "a non-empty list of strings"
 _WEIGHT_TYPES = dict.fromkeys(_WEIGHT_KEYS - {"chunks"}, _STR)
 _GEN_TYPES = {"temperature": _NUM, "seed": _INT, "max_tokens": _POS_INT, "top_p": _NUM,
@@ -53,6 +55,17 @@ _OPTION_TYPES = {
 would otherwise fail deep inside the first request."""
 
 
+MAX_WHOLE = 2 ** 31 - 1
+"""The largest whole number a config may give: the C libraries underneath (llama.cpp's
+seed, threads, context) take a 32-bit int."""
+MAX_TIMEOUT = 86_400.0
+"""The longest request timeout, in seconds (a day): a longer one is a mistake, and past
+threading.TIMEOUT_MAX a wait overflows."""
+MAX_CHUNKS = 1000
+"""The most chunk packages a model's weights may be cut into (the shipped ones: 22); each
+is looked up when the model is listed or checked (10,000,000 hung `models check`)."""
+
+
 def _is(value: Any, kind: str) -> bool:
     if kind == _STR:
         return isinstance(value, str)
@@ -64,7 +77,8 @@ def _is(value: Any, kind: str) -> bool:
     if isinstance(value, bool) or not isinstance(value, int | float):
         return False
     if kind in (_INT, _COUNT, _POS_INT):
-        return isinstance(value, int) and value >= {_INT: value, _COUNT: 0, _POS_INT: 1}[kind]
+        low = {_INT: -MAX_WHOLE, _COUNT: 0, _POS_INT: 1}[kind]
+        return isinstance(value, int) and low <= value <= MAX_WHOLE
     if isinstance(value, float) and not math.isfinite(value):
         return False
     return value > 0 if kind == _POSITIVE else True
@@ -180,10 +194,13 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
                 raise _err(source, f"[weights.chunks] needs {missing[0]!r}")
             _check_types(source, "weights.chunks", c, {"package": _STR, "file": _STR,
                                                        "count": _POS_INT, "first": _COUNT})
+            if c["count"] > MAX_CHUNKS:
+                raise _err(source, f"[weights.chunks] count must be at most {MAX_CHUNKS}, got "
+                                   f"{c['count']}")
             chunks = ChunkSpec(c["package"], c["file"], int(c["count"]), int(c.get("first", 1)))
             try:
                 chunks.parts()
-            except (KeyError, IndexError, ValueError) as e:
+            except (KeyError, IndexError, ValueError, AttributeError, TypeError) as e:
                 raise _err(source, f"[weights.chunks] package and file may use only {{n}} "
                                    f"and {{k}}: {type(e).__name__} {e}") from None
             if not w.get("filename"):
@@ -212,6 +229,14 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
     if not isinstance(options, dict):
         raise _err(source, "[options] must be a table")
     _check_types(source, "options", options, _OPTION_TYPES)
+    if options.get("timeout", 0) > MAX_TIMEOUT:
+        raise _err(source, f"[options] timeout must be at most {MAX_TIMEOUT:g} seconds, got "
+                           f"{options['timeout']!r}")
+    urls = [*options.get("base_urls", []), *([options["base_url"]] if "base_url" in options
+                                              else [])]
+    for url in urls:
+        if (problem := url_problem(url)) is not None:
+            raise _err(source, f"[options] base_url {url[:100]!r} {problem}")
     for key in ("description", "chat_format"):
         if key in data and not isinstance(data[key], str):
             raise _err(source, f"'{key}' must be a string, got {data[key]!r}")
@@ -270,19 +295,23 @@ def load_config_file(path: str | Path) -> ModelConfig:
     if not p.exists():
         raise ConfigError(f"model config file {p} does not exist")
     try:
-        if not p.is_file():
-            raise ConfigError(f"model config {p} is not a plain file")
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as e:
-        raise ConfigError(f"model config {p} is not UTF-8 text (byte {e.start})") from None
-    except OSError as e:
-        raise ConfigError(f"model config {p} cannot be read: {e.strerror or e}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"model config {p} is not valid TOML: {e}") from None
-    except ValueError:  # Python refuses integers of more than 4300 digits
-        raise ConfigError(f"model config {p}: a number has more than "
-                          f"{sys.get_int_max_str_digits()} digits") from None
+        data = parse_toml(read_text(p, "model config"), f"model config {p}")
+    except UserFileError as e:
+        raise ConfigError(str(e)) from None
     return parse_config(data, str(p), base_dir=str(p.parent))
+
+
+def url_problem(url: str) -> str | None:
+    """What makes `url` no server's base URL (None: nothing); checked where it is read,
+    since the HTTP client raises its own InvalidURL from deep inside a request."""
+    try:
+        u = urlparse(url)
+        u.port  # noqa: B018  (parsing the port is what fails: "http://[::1", ":99999")
+    except ValueError as e:
+        return f"is not a URL: {e}"
+    if u.scheme not in ("http", "https") or not u.hostname:
+        return "must be an http:// or https:// URL with a host, e.g. http://127.0.0.1:8080/v1"
+    return None
 
 
 def _shipped() -> dict[str, str]:

@@ -873,4 +873,4 @@ def test_an_unreadable_file_is_one_error_line(tmp_path, monkeypatch):
         assert "find_done.rule: cannot read rule file: Permission denied" in \
             assert_one_line_error(args)
     for args in model_commands(cfg, tmp_path):
-        assert "cannot be read: Permission denied" in assert_one_line_error(args)
+        assert "cannot read model config: Permission denied" in assert_one_line_error(args)
