@@ -13,6 +13,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Literal
 
+from ..userfile import finite, shown
+
 if TYPE_CHECKING:
     from .config import ModelConfig
     from .constraints import Constraint
@@ -89,8 +91,41 @@ class Completion:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Completion:
-        keys = {f for f in cls.__dataclass_fields__}
-        return cls(**{k: v for k, v in d.items() if k in keys and k != "parsed"})
+        """The Completion `to_dict` wrote; a ValueError names a field missing or of the
+        wrong type (a recording is a file: its fields would fail far from it)."""
+        for key, kind in _FIELD_TYPES.items():
+            if key not in d and key in _REQUIRED:
+                raise ValueError(f"no {key!r}")
+            if key in d and (problem := _type_problem(d[key], kind)):
+                raise ValueError(f"{key!r} {problem}")
+        return cls(**{k: v for k, v in d.items() if k in _FIELD_TYPES})
+
+
+_FIELD_TYPES = {"text": str, "prompt_tokens": "count", "completion_tokens": "count",
+                "cached_tokens": "count or None", "seconds": "seconds", "finish_reason": str,
+                "model": str, "backend": str, "attempts": "count", "extra": dict}
+"""The type of each Completion field a record gives (`parsed` is never recorded)."""
+_REQUIRED = {"text", "prompt_tokens", "completion_tokens", "cached_tokens", "seconds",
+             "finish_reason", "model"}
+
+
+def token_count_problem(value: Any) -> str | None:
+    """Why `value` is no token count, from a server or a recording (None: it is one)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        return f"must be a whole number >= 0, got {shown(value)}"
+    return None
+
+
+def _type_problem(value: Any, kind: Any) -> str | None:
+    if kind == "count":
+        return token_count_problem(value)
+    if kind == "count or None":
+        return None if value is None else token_count_problem(value)
+    if kind == "seconds":
+        ok = (f := finite(value)) is not None and f >= 0
+        return None if ok else f"must be a number of seconds >= 0, got {shown(value)}"
+    return None if isinstance(value, kind) else (
+        f"must be {'a string' if kind is str else 'an object'}, got {shown(value)}")
 
 
 class BackendError(RuntimeError):

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ..userfile import UserFileError, read_text
 from .base import (
     Backend,
     BackendError,
@@ -91,9 +92,14 @@ class RecordingBackend(Backend):
         return self.inner.can_score
 
     def _record(self, key: str, req: dict[str, Any], c: Completion) -> Completion:
-        with self._lock, open(self.path, "a", encoding="utf-8") as f:
-            f.write(json.dumps({"key": key, "request": req, "completion": c.to_dict()},
-                               ensure_ascii=False) + "\n")
+        line = json.dumps({"key": key, "request": req, "completion": c.to_dict()},
+                          ensure_ascii=False) + "\n"
+        try:
+            with self._lock, open(self.path, "a", encoding="utf-8") as f:
+                f.write(line)
+        except OSError as e:  # a full disk, /dev/full, a folder: said with the file
+            raise BackendError(f"cannot write the recording {self.path}: "
+                               f"{e.strerror or e}") from None
         return c
 
     def generate_once(self, messages: list[Message], constraint: Constraint | None,
@@ -127,14 +133,14 @@ class ReplayBackend(Backend):
             self.path = Path(config.source).parent / self.path
         # The model id the recording was made with (keys include it).
         self.model = model or config.options.get("model") or config.id
-        if not self.path.is_file():
+        if not self.path.exists():
             raise BackendError(f"replay recording {self.path} does not exist; record one "
                                f"with load_backend(ID, record_to=PATH)")
         self.records: dict[str, dict[str, Any]] = {}
         try:
-            text = self.path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as e:
-            raise BackendError(f"replay recording {self.path} cannot be read: {e}") from None
+            text = read_text(self.path, "replay recording")
+        except UserFileError as e:  # a folder, a FIFO, /dev/zero, too big, not UTF-8
+            raise BackendError(str(e)) from None
         for n, line in enumerate(text.splitlines(), 1):
             if not line.strip():
                 continue
@@ -147,6 +153,11 @@ class ReplayBackend(Backend):
                     or not isinstance(rec.get("completion"), dict)):
                 raise BackendError(f"{self.path}:{n}: bad replay record: not an object with "
                                    '"key" and "completion", as --record writes')
+            try:
+                Completion.from_dict(rec["completion"])
+            except ValueError as e:
+                raise BackendError(f"{self.path}:{n}: bad replay record: its completion's "
+                                   f"{e}") from None
             self.records[rec["key"]] = rec["completion"]
 
     def generate_once(self, messages: list[Message], constraint: Constraint | None,

@@ -35,7 +35,7 @@ def _kind(mode: int) -> str:
     return ""
 
 
-def _plain_file(p: Path, what: str) -> None:
+def check_plain_file(p: Path, what: str) -> None:
     """`p` is a plain file of at most MAX_FILE_BYTES; else the error says what it is."""
     if not p.exists():
         broken = " (a broken or looping symbolic link)" if p.is_symlink() else ""
@@ -54,7 +54,7 @@ def read_text(path: str | Path, what: str = "file") -> str:
     """The UTF-8 text of a plain file (not a folder, FIFO or device) of bounded size."""
     p = Path(path)
     try:
-        _plain_file(p, what)
+        check_plain_file(p, what)
         return p.read_text(encoding="utf-8")
     except UnicodeDecodeError as e:
         raise UserFileError(f"{p}: cannot read {what}: not UTF-8 text (byte {e.start})") from None
@@ -66,7 +66,7 @@ def read_bytes(path: str | Path, what: str = "file") -> bytes:
     """The bytes of a plain file (not a folder, FIFO or device) of bounded size."""
     p = Path(path)
     try:
-        _plain_file(p, what)
+        check_plain_file(p, what)
         return p.read_bytes()
     except OSError as e:
         raise UserFileError(f"{p}: cannot read {what}: {e.strerror or e}") from None

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import remove_stale_temps, write_json, write_text
+from ..userfile import UserFileError, check_plain_file, read_json, read_text
 from . import protocol as proto
 from .execute import (
     EvalSettings,
@@ -87,16 +88,18 @@ def _check_model(model: str, replay: str | None) -> None:
 def _replay_file(replay: str, out: Path) -> str:
     """A recording file, or a folder of them (what --record writes) merged into one."""
     p = Path(replay)
-    if p.is_file():
-        return str(p.resolve())
-    if p.is_dir():
-        files = sorted(p.glob("*.jsonl"))
-        if not files:
-            raise EvalError(f"{p}: no *.jsonl recordings in this folder")
-        merged = out / "replay.jsonl"
-        write_text(merged, "".join(f.read_text(encoding="utf-8") for f in files))
-        return str(merged.resolve())
-    raise EvalError(f"{p}: no such recording")
+    try:
+        if p.is_dir():
+            files = sorted(p.glob("*.jsonl"))
+            if not files:
+                raise EvalError(f"{p}: no *.jsonl recordings in this folder")
+            merged = out / "replay.jsonl"
+            write_text(merged, "".join(read_text(f, "replay recording") for f in files))
+            return str(merged.resolve())
+        check_plain_file(p, "replay recording")  # a FIFO, /dev/zero: said what it is
+    except UserFileError as e:
+        raise EvalError(str(e)) from None
+    return str(p.resolve())
 
 
 def _thor_types(scene: str) -> list[str]:
@@ -122,18 +125,21 @@ def _check_resume(out: Path, settings: EvalSettings, meta: dict[str, Any]) -> No
     ident = settings.identity()
     if f.exists():
         try:
-            old = json.loads(f.read_text(encoding="utf-8"))
-        except json.JSONDecodeError:
-            old = None
-        if old is not None and old != ident:
+            old = read_json(f, "evaluation's settings file")
+        except UserFileError as e:
+            raise EvalError(f"{e}; use another --out, or delete it to start over") from None
+        if not isinstance(old, dict):
+            raise EvalError(f"{f}: not an evaluation's settings (a JSON object); use another "
+                            "--out, or delete it to start over")
+        if old != ident:
             diff = ", ".join(sorted(k for k in ident if old.get(k) != ident[k]))
             raise EvalError(f"{out} holds an evaluation made with other settings ({diff}); "
                             "use another --out, or delete it to start over")
     done = out / "results.json"
     if done.is_file():
         try:
-            old_meta = json.loads(done.read_text(encoding="utf-8")).get("settings")
-        except (json.JSONDecodeError, AttributeError):
+            old_meta = read_json(done, "results file").get("settings")
+        except (UserFileError, AttributeError):
             old_meta = None
         new_meta = json.loads(json.dumps(meta["settings"]))  # as results.json holds it
         if isinstance(old_meta, dict) and old_meta != new_meta:
@@ -238,7 +244,6 @@ def _check_rules(rules_path: Path, python: str) -> str:
     elsewhere need no copy of that file."""
     from ..productions.memory import load_ruleset, python_trusted
     from ..productions.rule_lang import RuleError
-    from ..userfile import UserFileError
 
     try:
         if python == "refuse" and python_trusted(rules_path):
