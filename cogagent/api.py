@@ -155,7 +155,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
         descriptions = load_descriptions(curriculum)
     except (OSError, ValueError) as e:
         raise BootstrapError(str(e)) from None
-    if teacher and teacher not in TEACHERS:
+    if teacher is not None and teacher not in TEACHERS:  # "" is no teacher: an error
         from .learn.teacher import RulesTeacher
 
         try:

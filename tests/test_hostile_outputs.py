@@ -184,6 +184,18 @@ def test_an_empty_list_is_an_error_not_the_default(tmp_path, option, value):
     assert not (tmp_path / "e").exists()
 
 
+def test_an_empty_teacher_is_an_error_not_the_model(tmp_path):
+    """`--teacher ''` ran the bootstrap with the model deciding (baseline-first here: no
+    model is loaded whatever happens)."""
+    from test_hardening import CURRICULUM
+
+    last = assert_one_line_error(["bootstrap", "--model", "baseline-first", "--teacher", "",
+                                  "--max-attempts", "1", "--max-steps", "2", "--curriculum",
+                                  str(CURRICULUM), "--out", str(tmp_path / "b")])
+    assert "--teacher: an empty rules folder name" in last
+    assert not (tmp_path / "b").exists()
+
+
 # ------------------------------------------------ logs after a kill and a resume
 @pytest.mark.parametrize("step", [3, 14])
 def test_a_killed_and_resumed_bootstrap_writes_each_log_line_once(tmp_path, step):
