@@ -24,14 +24,18 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import threading
 import time
 import warnings
+import zlib
 from collections.abc import Sequence
 from typing import Any
 
 import openai
 
+from ..terminal import redact
+from ..userfile import finite
 from . import chat
 from .base import (
     Backend,
@@ -43,8 +47,9 @@ from .base import (
     ContextLengthError,
     GenerationParams,
     Message,
+    token_count_problem,
 )
-from .config import ModelConfig
+from .config import ModelConfig, url_problem
 from .constraints import Constraint
 
 MODES = ("json_schema", "grammar", "vllm", "none")
@@ -55,8 +60,54 @@ RETRY_STATUS = (408, 409, 429)
 """HTTP statuses worth asking again (with every 5xx)."""
 
 
+MAX_REPLY_BYTES = 32 << 20
+"""The largest reply body read from a server, decompressed: a chat completion is a few KB,
+an echo of a long prompt's log-probabilities a few MB; a gzip bomb is gigabytes."""
+_WBITS = {"gzip": 31, "x-gzip": 31, "deflate": 15}
+"""The compressions a reply may come in (zlib's window bits for each), all the request
+accepts: the rest would be decoded by the HTTP library, unbounded."""
+
+
 class _Retryable(Exception):
     """An attempt that asking again may fix: a malformed reply, or the deadline passed."""
+
+
+class _BadBody(Exception):
+    """A reply body not read: bigger than MAX_REPLY_BYTES decompressed, or compressed in
+    a way not asked for."""
+
+
+def _accept_gzip(request: Any) -> None:
+    """Request hook: ask only for the compressions `_bounded_body` decodes."""
+    request.headers["Accept-Encoding"] = ", ".join(k for k in _WBITS if k != "x-gzip")
+
+
+def _bounded_body(response: Any) -> None:
+    """Response hook: read the body here, decompressing it, and stop past MAX_REPLY_BYTES
+    (the HTTP library would decompress a gzip bomb whole); the response then holds the
+    plain body."""
+    codings = [c.strip().lower() for c in response.headers.get("content-encoding", "")
+               .split(",") if c.strip().lower() not in ("", "identity")]
+    if len(codings) > 1 or codings and codings[0] not in _WBITS:
+        raise _BadBody(f"a reply compressed as {', '.join(codings)!r}, which was not asked for")
+    inflate = zlib.decompressobj(_WBITS[codings[0]]) if codings else None
+    raw, body = response.stream, bytearray()
+    try:
+        for chunk in raw:
+            body += inflate.decompress(chunk, MAX_REPLY_BYTES + 1 - len(body)) if inflate \
+                else chunk
+            if len(body) > MAX_REPLY_BYTES:
+                raise _BadBody(f"a reply of more than {MAX_REPLY_BYTES:,} bytes"
+                               + (" decompressed" if inflate else ""))
+    except zlib.error as e:
+        raise _BadBody(f"a reply that does not decompress ({e})") from None
+    finally:
+        raw.close()
+    http = sys.modules[type(response).__module__.partition(".")[0]]  # httpx (or httpx2)
+    if codings:
+        del response.headers["content-encoding"]
+    response.headers["content-length"] = str(len(body))
+    response.stream = http.ByteStream(bytes(body))
 
 
 class OpenAIBackend(Backend):
@@ -104,9 +155,15 @@ class OpenAIBackend(Backend):
         self.load_seconds = time.perf_counter() - t0
 
     def _client(self) -> openai.OpenAI:
-        """The SDK client; it retries nothing itself (see _request)."""
+        """The SDK client; it retries nothing itself (see _request), and reads bodies only
+        through `_bounded_body`."""
+        url = self.base_url or os.environ.get("OPENAI_BASE_URL")
+        if url and (problem := url_problem(url)) is not None:  # set in the environment
+            raise ConfigError(f"model {self.config.id!r}: base URL {url[:100]!r} {problem}")
+        http = openai.DefaultHttpxClient(event_hooks={"request": [_accept_gzip],
+                                                      "response": [_bounded_body]})
         return openai.OpenAI(base_url=self.base_url, api_key=self._key, timeout=self.timeout,
-                             max_retries=0)
+                             max_retries=0, http_client=http)
 
     def _next_server(self) -> None:
         """Point the client at the next server of base_urls (no-op with one)."""
@@ -167,11 +224,20 @@ class OpenAIBackend(Backend):
                 last = e
             except openai.OpenAIError as e:
                 raise self._translate(e) from None
+            except _BadBody as e:
+                raise BackendError(f"{self.config.id}: {self._where()} sent {e}") from None
             except ValueError as e:  # the SDK's json.loads of a body that is not JSON
-                last = _Retryable(f"a reply that is not JSON ({e})")
+                last = _Retryable(f"a reply that is not JSON ({self._shown(e)})")
+            except RecursionError:  # its json.loads of a reply nested 200,000 deep
+                last = _Retryable("a reply nested too deeply to read")
             attempt, moved = attempt + 1, 0
         assert last is not None
         raise self._translate(last, tries=self.max_retries + 1) from None
+
+    def _shown(self, text: object) -> str:
+        """A server's words as an error may quote them (terminal.redact): cut, escaped,
+        and without the key sent or anything that looks like one."""
+        return redact(text, (self._key,))
 
     def _translate(self, e: Exception, tries: int = 1) -> BackendError:
         where = self._where()
@@ -181,14 +247,15 @@ class OpenAIBackend(Backend):
                                   f"{self.timeout}s{after}; raise options.timeout or lower "
                                   "max_tokens")
         if isinstance(e, _Retryable):
-            return BackendError(f"{self.config.id}: {where} sent {e}{after}; is it an "
-                                "OpenAI-compatible chat completions server?")
+            return BackendError(f"{self.config.id}: {where} sent {self._shown(e)}{after}; is "
+                                "it an OpenAI-compatible chat completions server?")
         if isinstance(e, openai.APITimeoutError):
             return BackendTimeout(f"{self.config.id}: request to {where} timed out after "
                                   f"{self.timeout}s; raise options.timeout or lower max_tokens")
         if isinstance(e, openai.APIConnectionError):
-            return BackendUnavailable(f"{self.config.id}: cannot reach {where} ({e}){after}; "
-                                      f"is the server running? (see {self.config.source})")
+            return BackendUnavailable(f"{self.config.id}: cannot reach {where} "
+                                      f"({self._shown(e)}){after}; is the server running? "
+                                      f"(see {self.config.source})")
         if isinstance(e, openai.AuthenticationError):
             env = self.config.options.get("api_key_env", "the API key")
             return BackendError(f"{self.config.id}: 401 from {where}: the key in {env} was "
@@ -198,11 +265,11 @@ class OpenAIBackend(Backend):
                                 f"the endpoint) does not exist; fix options.model / base_url")
         if isinstance(e, openai.BadRequestError) and "context" in str(e).lower():
             return ContextLengthError(f"{self.config.id}: {where} says the prompt is too long "
-                                      f"for the context: {e}")
+                                      f"for the context: {self._shown(e)}")
         if isinstance(e, openai.APIStatusError):
             return BackendError(f"{self.config.id}: HTTP {e.status_code} from {where}{after}: "
-                                f"{e}")
-        return BackendError(f"{self.config.id}: {type(e).__name__}: {e}")
+                                f"{self._shown(e)}")
+        return BackendError(f"{self.config.id}: {type(e).__name__}: {self._shown(e)}")
 
     def ensure_model(self) -> None:
         """Check the server serves options.model: llama-cpp-python's server answers any
@@ -216,7 +283,8 @@ class OpenAIBackend(Backend):
                                "is not one") from None
         if self.model not in served:
             raise BackendError(f"{self.config.id}: model {self.model!r} is not served by "
-                               f"{self._where()}; it serves {served}; fix options.model in "
+                               f"{self._where()}; it serves {self._shown(served)}; fix "
+                               "options.model in "
                                f"{self.config.source}")
         self._model_checked = True
 
@@ -254,6 +322,8 @@ class OpenAIBackend(Backend):
                     choices[0], "message", None) is None:
                 raise _Retryable(f"a reply that is not a chat completion with a choice: "
                                  f"{str(r)[:80]!r}")
+            if not isinstance(getattr(choices[0].message, "content", None), str | None):
+                raise _Retryable("a reply whose message content is not text")
             return r
 
         r = self._request(create)
@@ -263,18 +333,34 @@ class OpenAIBackend(Backend):
         if constraint is not None and "response_format" in kw:
             try:
                 text = constraint.from_json(json.loads(text))
-            except (json.JSONDecodeError, ValueError):
+            except (ValueError, RecursionError):  # not JSON, or nested 200,000 deep
                 pass  # left raw: validation reports it and the retry loop takes over
         u = r.usage
         cached = None
         if u is not None and getattr(u, "prompt_tokens_details", None) is not None:
-            cached = getattr(u.prompt_tokens_details, "cached_tokens", None)
+            cached = self._tokens(u.prompt_tokens_details, "cached_tokens", None)
+        finish = choice.finish_reason
         return Completion(
-            text=text, prompt_tokens=u.prompt_tokens if u else 0,
-            completion_tokens=u.completion_tokens if u else 0, cached_tokens=cached,
-            seconds=seconds, finish_reason=choice.finish_reason or "",
+            text=text, prompt_tokens=self._tokens(u, "prompt_tokens"),
+            completion_tokens=self._tokens(u, "completion_tokens"), cached_tokens=cached,
+            seconds=seconds, finish_reason=finish if isinstance(finish, str) else "",
             model=self.config.id, backend=self.name,
-            extra={"served_model": r.model, "structured": self.mode})
+            extra={"served_model": str(r.model)[:200], "structured": self.mode})
+
+    def _tokens(self, usage: Any, name: str, default: int | None = 0) -> Any:
+        """usage.`name` of a reply (`default` where the reply has no usage, or a
+        prompt_tokens_details no cached_tokens), checked: a server's "many" or NaN would
+        fail far from here, naming neither the server nor the model."""
+        if usage is None:
+            return default
+        value = getattr(usage, name, None)
+        if value is None and default is None:
+            return None
+        if (problem := token_count_problem(value)) is not None:
+            raise BackendError(f"{self.config.id}: {self._where()} (model {self.model!r}) sent "
+                               f"a usage.{name} that is no token count: it "
+                               f"{self._shown(problem)}")
+        return value
 
     # ------------------------------------------------------------------ scoring
     @property
@@ -326,11 +412,17 @@ class OpenAIBackend(Backend):
 
         r = self._request(create)
         lp = getattr(r.choices[0], "logprobs", None)
-        toks = list(getattr(lp, "tokens", None) or [])
-        lps = list(getattr(lp, "token_logprobs", None) or [])
-        generated = r.usage.completion_tokens if r.usage is not None else 1
+        toks = getattr(lp, "tokens", None) or []
+        lps = getattr(lp, "token_logprobs", None) or []
+        if not (isinstance(toks, list) and isinstance(lps, list) and all(
+                isinstance(t, str) for t in toks) and all(
+                x is None or finite(x) is not None for x in lps)):
+            raise BackendError(f"{self.config.id}: {self._where()} (model {self.model!r}) "
+                               "sent log-probabilities that are not a list of tokens and "
+                               "one of numbers")
+        generated = self._tokens(r.usage, "completion_tokens", 1)
         n = len(toks) - generated
-        counted = r.usage.prompt_tokens if r.usage is not None else n
+        counted = self._tokens(r.usage, "prompt_tokens", n)
         if n < 2 or len(lps) != len(toks) or any(x is None for x in lps[1:n]):
             raise BackendError(
                 f"{self.config.id}: {self._where()} did not echo the prompt's "
