@@ -124,7 +124,7 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
     if model is not None:
         from .cli_common import open_backend
         backend = open_backend(model, record, decide)
-    on_step = None if as_json else (lambda r: click.echo(format_step(r)))
+    on_step = None if as_json else (lambda r: click.echo(safe(format_step(r))))
     with _open_env(env_kind) as env:
         try:
             result = api.run_episode(task, scene=scene, rules=rules, model=backend,
@@ -137,9 +137,9 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
     else:
         goal = ("no goal checker for this task" if result.success is None else
                 f"goal {'reached' if result.success else 'not reached'}")
-        click.echo(f"ended by {result.ended_by} after {result.steps} steps; {goal}; "
-                   f"{result.usage.calls} LLM calls, {result.usage.tokens} tokens"
-                   + (f"; {result.detail}" if result.detail else ""))
+        click.echo(safe(f"ended by {result.ended_by} after {result.steps} steps; {goal}; "
+                        f"{result.usage.calls} LLM calls, {result.usage.tokens} tokens"
+                        + (f"; {result.detail}" if result.detail else "")))
     if not succeeded(result):
         click.get_current_context().exit(EXIT_NOT_SUCCEEDED)
 

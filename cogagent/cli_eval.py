@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from .envs import ENV_KINDS
+from .terminal import MAX_MESSAGE_CHARS, safe
 from .usage import Usage
 
 
@@ -29,7 +30,7 @@ def _progress(i: int, n: int, rec: dict, resumed: bool) -> None:
             + (" (already done)" if resumed else ""))
     if rec.get("ended_by") == "error":
         line += f"\n      {rec.get('detail')}"
-    click.echo(line, err=True)
+    click.echo("\n".join(safe(part, MAX_MESSAGE_CHARS) for part in line.split("\n")), err=True)
 
 
 def text_table(header: list[str], rows: list[list[str]]) -> str:
@@ -117,7 +118,7 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
             executor=executor, address=address, seed=seed,
             env=env_kind, games=games, tasks=None if tasks is None else _split(tasks),
             trials=trials, max_steps=max_steps, allow_python=allow_python,
-            progress=progress, log=lambda m: click.echo(m, err=True)).to_dict()
+            progress=progress, log=lambda m: click.echo(safe(m), err=True)).to_dict()
     except EvalUsageError as e:
         raise click.UsageError(str(e)) from None
     except EvalError as e:
@@ -128,7 +129,7 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
         click.echo(f"interrupted: finished episodes are kept in {out}/episodes; run the "
                    "same command again to resume", err=True)
         sys.exit(130)
-    click.echo(f"wrote {out / 'results.json'}, {out / 'results.md'}", err=True)
+    click.echo(safe(f"wrote {out / 'results.json'}, {out / 'results.md'}"), err=True)
     if as_json:
         click.echo(json.dumps(results, indent=2, sort_keys=True))
     else:

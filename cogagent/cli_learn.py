@@ -10,6 +10,7 @@ import click
 from .backends import BOOTSTRAP_MODEL, BackendError
 from .cli_common import DECIDE_HELP
 from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
+from .terminal import safe
 
 
 @click.command()
@@ -103,12 +104,12 @@ def bootstrap(curriculum_file, scene, model, teacher, reward, rule_writer, goal_
     if as_json:
         click.echo(json.dumps(summary))
     else:
-        click.echo(f"{summary['rules']} rules in {out}; {summary['episodes']} episodes, "
-                   f"{summary['llm_calls']} LLM calls, "
-                   f"{summary['prompt_tokens'] + summary['completion_tokens']} tokens, "
-                   f"{summary['seconds']} s of model time")
+        click.echo(safe(f"{summary['rules']} rules in {out}; {summary['episodes']} episodes, "
+                        f"{summary['llm_calls']} LLM calls, "
+                        f"{summary['prompt_tokens'] + summary['completion_tokens']} tokens, "
+                        f"{summary['seconds']} s of model time"))
         for fam, st in summary["families"].items():
-            click.echo(f"  {fam}: {st.get('result', '?')}")
+            click.echo(safe(f"  {fam}: {st.get('result', '?')}"))
         click.echo(f"decided by {summary['decider']}; reward: "
                    + ("the training kitchen's goal checker (environment reward)"
                       if summary["reward"] == "env" else "the agent's own done"))

@@ -10,6 +10,8 @@ import sys
 
 import click
 
+from .terminal import MAX_MESSAGE_CHARS, safe
+
 CHECK_OPTIONS = ["motor action: open Fridge_1", "motor action: pick up Egg_2",
                  "special action: 'done'", "attend to subtask: find a/an <object>"]
 
@@ -95,9 +97,9 @@ def check(model: str, as_json: bool) -> None:
     if as_json:
         click.echo(json.dumps(r, indent=2))
     elif not r.get("ok"):
-        click.echo(f"{model}: FAILED: {r.get('error')}")
+        click.echo(safe(f"{model}: FAILED: {r.get('error')}", MAX_MESSAGE_CHARS))
     else:
-        click.echo(f"model               {r['model']} ({r['backend']})")
+        click.echo(safe(f"model               {r['model']} ({r['backend']})"))
         click.echo(f"load seconds        {r['load_seconds']}")
         prompt_rate = r["prompt_tok_per_s"]
         if prompt_rate is None:  # a server reports no prompt/completion split
@@ -107,8 +109,9 @@ def check(model: str, as_json: bool) -> None:
                    f"{cached} cached)")
         click.echo(f"completion tokens/s {r['completion_tok_per_s']}  "
                    f"({r['completion_tokens']} tokens)")
-        click.echo(f"constraint held     {'yes' if r['constraint_held'] else 'NO: ' + r['error']}")
+        click.echo(safe(f"constraint held     "
+                        f"{'yes' if r['constraint_held'] else 'NO: ' + r['error']}"))
         if r["option"]:
-            click.echo(f"chosen option       {r['option']}")
+            click.echo(f"chosen option       {safe(r['option'])}")
     if not r.get("ok") or not r.get("constraint_held"):
         sys.exit(1)

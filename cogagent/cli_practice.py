@@ -7,6 +7,8 @@ from collections import Counter
 
 import click
 
+from .terminal import safe
+
 
 @click.command()
 @click.option("--rules", default=None, help="A rules folder, or a shipped rule set by name "
@@ -40,5 +42,5 @@ def practice(rules: str | None, out: str, scene: str, attempts: int, seed: int,
     if as_json:
         click.echo(json.dumps(summary))
     else:
-        click.echo(f"{len(eps)} episodes ({', '.join(f'{k} {v}' for k, v in ended.items())}),"
-                   f" {summary['steps']} steps; utilities in {out}/utilities.json")
+        click.echo(safe(f"{len(eps)} episodes ({', '.join(f'{k} {v}' for k, v in ended.items())}"
+                        f"), {summary['steps']} steps; utilities in {out}/utilities.json"))

@@ -11,6 +11,7 @@ from .sim.kitchen import KitchenSim
 from .sim.scene_file import Scene, SceneError, load_scene, load_scene_file, shipped_scenes
 from .sim.types import Observation
 from .terminal import safe
+from .userfile import read_line
 
 
 @click.command()
@@ -82,7 +83,7 @@ def play(scene: str, seed: int | None, as_json: bool) -> None:
         if interactive and not as_json:
             click.echo("legal: " + "; ".join(env.legal_actions()))
             click.echo("> ", nl=False)
-        line = sys.stdin.readline()
+        line = read_line(sys.stdin, "standard input")
         if not line:
             break
         action = line.strip()
@@ -93,5 +94,5 @@ def play(scene: str, seed: int | None, as_json: bool) -> None:
             click.echo(json.dumps({"action": action, "success": res.success, "error": res.error,
                                    "observation": res.observation.to_dict()}))
         else:
-            click.echo(f"{action}: " + ("ok" if res.success else f"failed: {res.error}"))
+            click.echo(safe(f"{action}: " + ("ok" if res.success else f"failed: {res.error}")))
             click.echo(describe(res.observation))
