@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from ..userfile import read_text
 from .base import Backend, Completion, ConstraintViolation, GenerationParams, Message
 from .config import ModelConfig
 from .constraints import Constraint
@@ -124,8 +125,7 @@ class TokenLedger:
     @classmethod
     def load(cls, path: str | Path) -> TokenLedger:
         led = cls()
-        with open(path, encoding="utf-8") as f:
-            for line in f:
-                if line.strip():
-                    led.entries.append(LedgerEntry(**json.loads(line)))
+        for line in read_text(path, "token ledger").splitlines():
+            if line.strip():
+                led.entries.append(LedgerEntry(**json.loads(line)))
         return led

@@ -8,6 +8,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from .userfile import read_text
+
 
 def _plain_mode() -> int:
     """The mode open() would give a new file: 0666 less the process umask."""
@@ -63,9 +65,9 @@ def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
     if not p.exists():
         return []
     out = []
-    for line in p.read_text(encoding="utf-8").splitlines():
+    for line in read_text(p, "JSON lines file").splitlines():
         try:
             out.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue  # a line cut short by an interrupted run
+        except (ValueError, RecursionError):
+            continue  # a line cut short by an interrupted run (or no JSON cogagent wrote)
     return out

@@ -32,6 +32,7 @@ from ..atomic import read_jsonl, write_json, write_text
 from ..children import safe_path_for_children
 from ..sim.types import Environment
 from ..usage import Usage
+from ..userfile import UserFileError, read_json
 from .outcome import EpisodeOutcome
 from .protocol import EpisodeSpec
 from .stats import score
@@ -120,10 +121,11 @@ def load_record(out: str | Path, spec: EpisodeSpec, settings: EvalSettings) -> d
     if not path.exists():
         return None
     try:
-        rec = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
+        rec = read_json(path, "episode record")
+    except UserFileError:
         return None
-    if rec.get("config") != settings.fingerprint or rec.get("ended_by") == "error":
+    if (not isinstance(rec, dict) or rec.get("config") != settings.fingerprint
+            or rec.get("ended_by") == "error"):
         return None
     return rec
 

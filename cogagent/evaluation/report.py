@@ -355,8 +355,8 @@ def results_section(d: Path, results: dict[str, Any]) -> str:
     eps, traces = [], []
     for f in sorted((d / "episodes").rglob("*.json")) if (d / "episodes").is_dir() else []:
         try:
-            o = EpisodeOutcome.from_dict(json.loads(f.read_text(encoding="utf-8")))
-        except (OSError, json.JSONDecodeError, AttributeError, TypeError):
+            o = EpisodeOutcome.from_dict(read_json(f, "episode record"))
+        except (UserFileError, AttributeError, TypeError):
             continue  # not an episode record (or not one any more): nothing to list
         sp = o.spec
         row = [sp.agent, sp.task, Path(sp.scene).name, sp.trial, sp.seed,

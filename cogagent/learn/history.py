@@ -25,6 +25,7 @@ from ..knowledge.environment import (
 from ..knowledge.world import WorldKnowledge
 from ..productions.base import MOTOR_PREFIX, Situation
 from ..sim.actions import parse_action
+from ..userfile import read_text
 
 
 @dataclass
@@ -95,7 +96,8 @@ class DecisionHistory:
             self._load(self.path)
 
     def _load(self, path: Path) -> None:
-        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        lines = read_text(path, "decisions file").splitlines()
+        for n, line in enumerate(lines, 1):
             if not line.strip():
                 continue
             try:
@@ -105,7 +107,7 @@ class DecisionHistory:
                     continue
                 rec = DecisionRecord.from_dict(d)
             except (ValueError, KeyError, TypeError, AttributeError) as e:
-                if n == len(path.read_text(encoding="utf-8").splitlines()):
+                if n == len(lines):
                     break  # a line cut by a kill: the decision is made again on resume
                 raise HistoryError(f"{path}:{n}: not a decision record ({e})") from None
             if rec.key not in self._by_key:
