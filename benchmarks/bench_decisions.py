@@ -40,16 +40,10 @@ from cogagent.backends.replay import ReplayBackend
 
 from cogagent.learn.caller import ModelCaller
 from cogagent.learn.curriculum import load_curriculum, load_descriptions
-from cogagent.learn.decide import (
-    DecideConfig,
-    Scorer,
-    choose_action,
-    first_asks,
-    grouped,
-    messages_for,
-)
+from cogagent.learn.decide import DecideConfig, Scorer, choose_action, first_asks, grouped
 from cogagent.learn.decision_set import handwritten, item_request, load_items
 from cogagent.learn.selection import build_options
+from cogagent.learn.views import Achieved, messages_for
 from cogagent.productions.base import DONE, QUIT
 
 DEFAULT_SET = Path(__file__).resolve().parent / "data" / "decisions.jsonl"
@@ -90,11 +84,14 @@ def open_backend(model: str, record: str | None, replay: str | None,
 
 
 def run_way(backend: Any, way: DecideConfig, items: list[dict], steps: bool = False,
-            ending: Callable[[Any], str | None] | None = None) -> dict[str, Any]:
+            ending: Callable[[Any], str | None] | None = None,
+            achieved: Achieved | None = None) -> dict[str, Any]:
     """Ask every item once; per-item outcomes and the totals. `steps`: without done and
     quit among the options, as the learner asks once a family has its goal rules.
     `ending`: those rules (goal_rules) say done or quit where they hold, at no model
-    call, and the way is asked the step without done and quit wherever they do not."""
+    call, and the way is asked the step without done and quit wherever they do not;
+    `achieved`: the same rules read of a subtask (the listed prompts leave the subtasks
+    achieved already out; without goal rules they leave nothing out)."""
     ledger = TokenLedger()
     call = ModelCaller(backend, ledger)
     scorer = Scorer(call, way.normalise)
@@ -110,7 +107,8 @@ def run_way(backend: Any, way: DecideConfig, items: list[dict], steps: bool = Fa
         history = [(r.action, r.purpose) for r in req.agent.history]
         n0 = len(ledger.entries)
         choice = None if ended else choose_action(
-            call, req, history, {}, descriptions, way, scorer=scorer, fixed_sections=True)
+            call, req, history, {}, descriptions, way, scorer=scorer, fixed_sections=True,
+            achieved=achieved)
         call.take_usage()
         spent = ledger.entries[n0:]
         option = ended or (choice.option if choice is not None else None)
@@ -128,11 +126,12 @@ def run_way(backend: Any, way: DecideConfig, items: list[dict], steps: bool = Fa
     return {"way": way.label(), "rows": rows, "wall_seconds": time.perf_counter() - t0}
 
 
-def goal_rules(backend: Any, way: str) -> tuple[Callable[[Any], str | None], dict]:
+def goal_rules(backend: Any, way: str
+               ) -> tuple[Callable[[Any], str | None], Achieved, dict]:
     """The ending rules the model's goal conditions make (bench_goals.ask_goals: asked
     exactly as the bootstrap's first attempt asks them, `way` rank or state), as a
-    function of a request: done, quit, or None where neither rule holds; and what asking
-    cost per family."""
+    function of a request: done, quit, or None where neither rule holds; the goal rules
+    read of a subtask (GoalLearner.achieved); and what asking cost per family."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # also under PYTHONSAFEPATH
     from bench_goals import ask_goals, ends
 
@@ -144,7 +143,7 @@ def goal_rules(backend: Any, way: str) -> tuple[Callable[[Any], str | None], dic
     for family, g in learner.goals.items():
         print(f"  {way} goal of {family}: {g.condition!r} ({cost[family]['seconds']} s)",
               file=sys.stderr, flush=True)
-    return ending, cost
+    return ending, learner.achieved, cost
 
 
 def run_shared(backend: Any, ways: list[DecideConfig], items: list[dict]
@@ -315,11 +314,11 @@ def main(argv: list[str] | None = None) -> int:
     for model in args.models.split(","):
         backend = open_backend(model, args.record, args.replay, args.threads)
         done = run_shared(backend, ways, items) if args.shared_prompt else None
-        ending, goal_cost = (goal_rules(backend, args.ending) if args.ending != "model"
-                             else (None, {}))
+        ending, achieved, goal_cost = (goal_rules(backend, args.ending)
+                                       if args.ending != "model" else (None, None, {}))
         for k, way in enumerate(ways):
             res = (done[k] if done is not None
-                   else run_way(backend, way, items, args.steps, ending))
+                   else run_way(backend, way, items, args.steps, ending, achieved))
             if ending is not None:
                 res["way"] = f"{res['way']}, ends: {args.ending} goals"
                 res["goal_cost"] = goal_cost

@@ -31,15 +31,10 @@ from cogagent.learn.curriculum import (  # noqa: E402
     load_descriptions,
     start_options,
 )
-from cogagent.learn.decide import (  # noqa: E402
-    EXAMPLE_ANSWER,
-    EXAMPLE_SITUATION,
-    ShortIds,
-    messages_for,
-    option_kind,
-)
 from cogagent.learn.decision_set import item_request, short_family  # noqa: E402
+from cogagent.learn.ids import ShortIds, option_kind  # noqa: E402
 from cogagent.learn.selection import build_options  # noqa: E402
+from cogagent.learn.views import EXAMPLE_ANSWER, EXAMPLE_SITUATION, messages_for  # noqa: E402
 from cogagent.productions.base import DONE, QUIT  # noqa: E402
 
 SCENE = "home_kitchen"
@@ -121,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         blocks += [f"{EXAMPLE_SITUATION} ({family})\n{e}" for e in chosen]
     seeds = " ".join(map(str, args.seeds))
     header = ("# Worked examples shown before the `examples` prompt's own situation "
-              "(cogagent/learn/decide.py),\n# per family of the current task. Made by: "
+              "(cogagent/learn/views.py),\n# per family of the current task. Made by: "
               f"python benchmarks/make_examples.py --seeds {seeds}\n# (home kitchen; the "
               "reference policy's answers).\n")
     Path(args.out).write_text(header + "\n".join(blocks), encoding="utf-8")

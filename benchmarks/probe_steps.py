@@ -39,10 +39,12 @@ from bench_decisions import DEFAULT_SET, MEMORY, open_backend  # noqa: E402
 from cogagent.backends import Message  # noqa: E402
 
 from cogagent.learn.curriculum import describe_task, load_descriptions  # noqa: E402
-from cogagent.learn.decide import compact_user, grouped, kind_phrase, option_kind  # noqa: E402
+from cogagent.learn.decide import grouped, kind_phrase  # noqa: E402
 from cogagent.learn.decision_set import item_request, load_items  # noqa: E402
+from cogagent.learn.ids import option_kind  # noqa: E402
 from cogagent.learn.prompts import system_prompt  # noqa: E402
 from cogagent.learn.selection import build_options  # noqa: E402
+from cogagent.learn.views import compact_user  # noqa: E402
 from cogagent.productions.base import DONE, QUIT, task_variables  # noqa: E402
 from cogagent.sim.catalog import normalize_type  # noqa: E402
 from cogagent.sim.families import task_family  # noqa: E402

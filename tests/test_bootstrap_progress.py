@@ -16,7 +16,7 @@ from cogagent.cli import main
 from cogagent.learn.bootstrap import Bootstrap, Settings
 from cogagent.learn.budgets import BUDGETS
 from cogagent.learn.caller import ModelCaller
-from cogagent.learn.curriculum import load_curriculum
+from cogagent.learn.curriculum import load_curriculum, load_descriptions
 from cogagent.learn.decide import PAPERS_WAY
 from cogagent.learn.progress import LineWatch, LiveWatch, duration, event_line
 
@@ -37,7 +37,9 @@ class Clock:
 def test_the_replayed_bootstrap_reports_calls_rules_and_time_left(tmp_path):
     lines: list[str] = []
     watch = LineWatch(lines.append)
-    settings = Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(),
+    paper = DATA / "paper_run_curriculum.txt"  # the curriculum of the recording's day
+    settings = Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(paper),
+                        descriptions=load_descriptions(paper),
                         seed=0, max_attempts=1, max_steps=4, max_revisions=1)
     Bootstrap(tmp_path, replay_backend(DATA / f"{MODEL}.jsonl", MODEL, PAPERS_WAY), settings,
               progress=watch.line, watch=watch).run()

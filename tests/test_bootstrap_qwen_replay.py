@@ -22,7 +22,7 @@ import pytest
 from cogagent.backends import replay_backend
 
 from cogagent.learn.bootstrap import Bootstrap, Settings
-from cogagent.learn.curriculum import load_curriculum
+from cogagent.learn.curriculum import load_curriculum, load_descriptions
 from cogagent.learn.decide import PAPERS_WAY
 from cogagent.learn.runner import run_task
 from cogagent.productions.memory import ProceduralMemory
@@ -33,9 +33,15 @@ MODEL = "qwen2.5-coder-1.5b"
 SHIPPED = DATA / "paper_run"
 
 
+CURRICULUM = DATA / "paper_run_curriculum.txt"
+"""The default curriculum of the recording's day (its descriptions said when a task is
+achieved; the default's no longer do)."""
+
+
 def settings() -> Settings:
     """Exactly that run's command line (its README)."""
-    return Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(),
+    return Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(CURRICULUM),
+                    descriptions=load_descriptions(CURRICULUM),
                     seed=0, max_attempts=1, max_steps=4, max_revisions=1,
                     reward="env")  # made before the agent's own done was the default
 

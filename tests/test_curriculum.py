@@ -39,8 +39,8 @@ def test_curriculum_descriptions_explain_tasks_with_slots_filled(tmp_path):
     assert describe_task("clear the countertops", d) == ""
     default = load_descriptions()
     assert set(default) == set(load_curriculum())  # every default family explained
-    assert "Cabinet_1941c8ae has been explored" in describe_task(
-        "explore a/an Cabinet_1941c8ae", default)
+    assert describe_task("explore a/an Cabinet_1941c8ae", default) == (
+        "see what is inside Cabinet_1941c8ae")
 
 
 def test_parse_curriculum_errors():
@@ -125,3 +125,30 @@ def test_fill_rejects_unknown_slots_and_impossible_tasks(train_world):
     bare = WorldState({"CounterTop_1": "CounterTop"}, {}, None, frozenset())
     with pytest.raises(ValueError, match="no object"):
         fill_family("slice a/an <object>", bare, random.Random(0))
+
+
+def test_no_shipped_prompt_says_when_a_task_is_achieved():
+    """The paper's goal conditions are the evaluation's, never the agent's: no prompt and
+    no curriculum the package ships says when a task is achieved or impossible, and none
+    holds a family's goal condition as the hand-written rules state it (every condition
+    of one done rule, whatever its variables are called)."""
+    import re
+    from importlib import resources
+
+    texts = {p.name: p.read_text(encoding="utf-8")
+             for p in resources.files("cogagent.prompts").iterdir() if p.name.endswith(".txt")}
+    assert "curriculum.txt" in texts and "goal.txt" in texts and len(texts) > 8
+    for name, text in texts.items():
+        assert not re.search(r"\b(achieved|impossible) once\b", text), name
+    rules = resources.files("cogagent.rulesets").joinpath("handwritten")
+    blocks = [b for p in rules.iterdir() if p.name.endswith(".rule")
+              for b in p.read_text(encoding="utf-8").split("\nRULE ")]
+    goals = [[re.sub(r"^(IF|AND) ", "", ln) for ln in b.splitlines()
+              if ln.startswith(("IF ", "AND "))]
+             for b in blocks if "THEN special action: 'done'" in b]
+    assert len(goals) == 5 and all(goals)
+    for conditions in goals:
+        patterns = [re.sub(r"<[a-z_0-9]+>", "<[a-z_0-9]+>", re.escape(c).replace(r"\<", "<")
+                           .replace(r"\>", ">")) for c in conditions]
+        for name, text in texts.items():
+            assert not all(re.search(p, text) for p in patterns), (conditions, name)

@@ -12,18 +12,11 @@ from cogagent.backends import Backend, BackendError, Completion, ConfigError, To
 from cogagent.backends.config import parse_config
 
 from cogagent.learn.caller import ModelCaller
-from cogagent.learn.decide import (
-    CONTENT_FREE,
-    HASHED_ID,
-    DecideConfig,
-    Scorer,
-    ShortIds,
-    choose_action,
-    messages_for,
-    option_kind,
-)
+from cogagent.learn.decide import CONTENT_FREE, DecideConfig, Scorer, choose_action
 from cogagent.learn.decision_set import item_request, load_items
+from cogagent.learn.ids import HASHED_ID, ShortIds, option_kind
 from cogagent.learn.selection import build_options
+from cogagent.learn.views import messages_for
 from cogagent.productions.base import DONE, QUIT, SUBTASK_PREFIX
 
 DECISION_SET = Path(__file__).resolve().parents[1] / "benchmarks" / "data" / "decisions.jsonl"
@@ -300,7 +293,7 @@ def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     kinds; only those whose ids the view shows (a thing, where it lies, a receptacle)
     and whose types the task names, done and quit always. The reply may still be any
     legal option (the grammar offers them all), and it is read back to its real ids."""
-    from cogagent.learn.decide import achieved_already, namer
+    from cogagent.learn.views import namer
 
     seen = 0
     for it in items[::7]:
@@ -323,8 +316,7 @@ def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     req = item_request(it)
     name = namer(req, "listed")
     text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
-    left_out = [o for o in build_options(req, {}).legal if f" * {name(o)}\n" not in text
-                and not achieved_already(o, req.situation)]
+    left_out = [o for o in build_options(req, {}).legal if f" * {name(o)}\n" not in text]
     assert left_out
 
     class Replies(Backend):
@@ -338,58 +330,90 @@ def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     assert choice.option == left_out[0]
 
 
-def test_the_listed_prompt_leaves_out_subtasks_achieved_already(items):
-    """A subtask the knowledge shows achieved (exploring what is explored, finding a type
-    in view or held) is legal but would end at once: `listed` does not list it, and no
-    item of the set accepts one."""
-    from cogagent.learn.decide import achieved_already, namer
+GOALS = {"explore a/an <receptacle>": "IF explored(<receptacle>)",
+         "find a/an <object>": "IF is_a(<o>, <object>)\nAND in_gripper_or_view(<o>)"}
+"""Goal conditions as a model might state them (the agent's own goal rules)."""
 
-    kinds = set()
+
+def goal_learner(goals: dict[str, str] = GOALS):
+    """A GoalLearner holding `goals` as accepted goal rules, as a bootstrap would."""
+    from types import SimpleNamespace
+
+    from cogagent.knowledge.world import WorldKnowledge
+    from cogagent.learn.ending import FamilyGoal, GoalLearner, goal_rule
+    from cogagent.productions.memory import ProceduralMemory
+
+    memory = ProceduralMemory()
+    call = SimpleNamespace(backend=SimpleNamespace(can_score=False))
+    learner = GoalLearner(call, memory, WorldKnowledge(), {}, {})
+    for family, condition in goals.items():
+        rule = goal_rule(condition, family, family.split()[0] + "_goal")
+        memory.add(rule)
+        learner.goals[family] = FamilyGoal(condition, [rule.name])
+    return learner
+
+
+def test_the_listed_prompt_leaves_out_subtasks_the_agents_goal_rules_call_achieved(items):
+    """A subtask whose goal, by the agent's own goal rules, holds already is legal but
+    would end at once: `listed` does not list it and the grammar does not offer it, and
+    no item of the set accepts one. Without goal rules (no model has stated a goal)
+    nothing is left out as achieved: the prompt knows no goal the agent does not."""
+    from cogagent.learn.views import achieved_already, namer
+
+    achieved = goal_learner().achieved
+    kinds, unfiltered = set(), 0
     for it in items:
         req = item_request(it)
         legal = build_options(req, {}).legal
-        assert not any(achieved_already(a, req.situation) for a in it["acceptable"])
+        assert not any(achieved_already(a, req.situation, achieved)
+                       for a in it["acceptable"])
         name = namer(req, "listed")
-        text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
+        text = messages_for(req, [], build_options(req, {}), {}, "listed", name,
+                            achieved)[-1].content
+        bare = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
         for o in legal:
-            if achieved_already(o, req.situation):
+            assert not achieved_already(o, req.situation, None)
+            if achieved_already(o, req.situation, achieved):
                 assert f" * {name(o)}\n" not in text
                 kinds.add(o.split(" a/an ")[0])
+                unfiltered += f" * {name(o)}\n" in bare
     assert kinds == {"attend to subtask: explore", "attend to subtask: find"}
+    assert unfiltered > 10
     it = next(i for i in items if i["family"] == "find" and any(
-        achieved_already(o, item_request(i).situation)
+        achieved_already(o, item_request(i).situation, achieved)
         for o in build_options(item_request(i), {}).legal))
     req = item_request(it)
-    achieved = [o for o in build_options(req, {}).legal
-                if achieved_already(o, req.situation)]
+    done_already = [o for o in build_options(req, {}).legal
+                    if achieved_already(o, req.situation, achieved)]
 
     class Replies(Backend):  # the grammar of a listed prompt does not offer them either
         def generate_once(self, messages, constraint, params):
             offered = set(constraint.options)
             name = namer(req, "listed")
-            assert offered and not offered & {name(o) for o in achieved}
+            assert offered and not offered & {name(o) for o in done_already}
             return Completion(sorted(offered)[0], 10, 3, None, 0.1, "stop", "m")
     backend = Replies(parse_config({"id": "m", "backend": "replay",
                                     "options": {"path": "x"}}, "m"))
     for prompt in ("listed", "examples"):
         choice = choose_action(ModelCaller(backend), req, [], {}, {},
-                               DecideConfig("option", prompt))
-        assert choice.option not in achieved
+                               DecideConfig("option", prompt), achieved=achieved)
+        assert choice.option not in done_already
     it = next(i for i in items if i["family"] == "find" and i["history"])
     situation = item_request(it).situation
     env = situation.env
     explored = next(r for r in env.receptacles.values() if r.explored)
     unexplored = next(r for r in env.receptacles.values() if not r.explored)
-    assert achieved_already(f"attend to subtask: explore a/an {explored.id}", situation)
-    assert not achieved_already(f"attend to subtask: explore a/an {unexplored.id}", situation)
+    assert achieved(f"explore a/an {explored.id}", situation)
+    assert not achieved(f"explore a/an {unexplored.id}", situation)
     seen = next(o for o in env.objects.values() if o.visible)
-    assert achieved_already(f"attend to subtask: find a/an {seen.type.lower()}", situation)
-    assert not achieved_already("attend to subtask: find a/an unicorn", situation)
-    assert not achieved_already(f"motor action: move to {explored.id}", situation)
+    assert achieved(f"find a/an {seen.type.lower()}", situation)
+    assert not achieved("find a/an unicorn", situation)
+    assert not achieved("slice a/an apple", situation)  # a family with no goal rule
+    assert not achieved_already(f"motor action: move to {explored.id}", situation, achieved)
 
 
 def _listed(req):
-    from cogagent.learn.decide import namer
+    from cogagent.learn.views import namer
 
     name = namer(req, "listed")
     text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
@@ -487,62 +511,35 @@ def test_clearing_lists_the_things_on_the_countertops_and_where_most_things_go(i
     assert seen > 10
 
 
-def test_the_listed_prompt_leaves_out_subtasks_beside_the_point(items):
-    """Exploring a receptacle the current task is not about, where it is about some
-    (clearing's countertops, placing's destination, exploring's own), finding a type a
-    thing of which is known already, and picking and placing onto a type the task is
-    about are neither listed nor offered; no item of the set accepts one, and finding
-    still may explore any receptacle."""
-    from cogagent.learn.decide import beside_the_point, namer, places_of
-    from cogagent.sim.catalog import normalize_type
+def test_decide_names_no_task_family():
+    """The ways of asking, their views and ids treat every family alike: no family's
+    name, pattern or tool is a string in their code (docstrings aside), so a new family
+    gets the same prompts with no code."""
+    from cogagent.learn import decide, ids, views
+    from cogagent.sim.families import TASK_FAMILIES
 
-    left_out, finds = set(), 0
-    for it in items:
-        req = item_request(it)
-        legal = build_options(req, {}).legal
-        text, name, lines = _listed(req)
-        top = it["stack"][-1]
-        env = req.situation.env
-        about = {r.id for r in env.receptacles.values() if r.id in top
-                 or r.type.lower() in top.replace(" ", "").lower()}
-        explores = [o for o in legal if o.startswith(SUBTASK_PREFIX + "explore a/an ")]
-        for o in explores:
-            if about and o.split()[-1] not in about:
-                assert name(o) not in lines
-                left_out.add("explore")
-        for o in legal:
-            if o.startswith(SUBTASK_PREFIX + "find a/an ") and any(
-                    normalize_type(x.type) == normalize_type(o.split(" a/an ", 1)[1])
-                    for x in env.objects.values()):
-                assert name(o) not in lines
-                left_out.add("find")
-        kinds = {normalize_type(env.receptacles[r].type) for r in about}
-        for o in legal:  # onto a type of what the task is about (clearing's countertops)
-            if o.startswith(SUBTASK_PREFIX + "pick and place ") and normalize_type(
-                    o.rsplit(" a/an ", 1)[1]) in kinds:
-                assert name(o) not in lines
-                left_out.add("place")
-        assert not any(beside_the_point(a, req.situation, about) for a in it["acceptable"])
-        if top.startswith("find a/an ") and explores:
-            assert not about and not any(beside_the_point(o, req.situation, about)
-                                         for o in explores)
-            finds += 1
-    assert left_out == {"explore", "find", "place"} and finds > 10
+    words = {w for f in TASK_FAMILIES for w in (f.name, *f.tools, f.pattern.split()[0])}
+    words = (words | {"explore", "find", "slice", "clear", "pick", "knife", "countertop"}
+             ) - {"place"}  # "place unknown" is where a thing is; "pick" names placing
+    for module in (decide, ids, views):
+        assert said_in(module, words) == [], module.__name__
 
-    class Replies(Backend):  # nor does the grammar of a listed prompt offer them
-        def generate_once(self, messages, constraint, params):
-            assert constraint.options and not set(constraint.options) & beside
-            return Completion(sorted(constraint.options)[0], 10, 3, None, 0.1, "stop", "m")
-    backend = Replies(parse_config({"id": "m", "backend": "replay",
-                                    "options": {"path": "x"}}, "m"))
-    it = next(i for i in items if i["stack"] == ["clear the countertops"])
-    req = item_request(it)
-    name = namer(req, "listed")
-    beside = {name(o) for o in build_options(req, {}).legal
-              if beside_the_point(o, req.situation, places_of(req))}
-    assert beside
-    for prompt in ("listed", "examples"):
-        choose_action(ModelCaller(backend), req, [], {}, {}, DecideConfig("option", prompt))
+
+def said_in(module, words: set[str]) -> list[tuple[int, str]]:
+    """The strings of `module`'s code (not its docstrings) that say one of `words`."""
+    import ast
+
+    tree = ast.parse(Path(module.__file__).read_text())
+    docstrings = {id(n.body[0].value) for n in ast.walk(tree)
+                  if isinstance(n, (ast.Module, ast.FunctionDef, ast.ClassDef))
+                  and n.body and isinstance(n.body[0], ast.Expr)
+                  and isinstance(n.body[0].value, ast.Constant)}
+    docstrings |= {id(n.value) for n in ast.walk(tree) if isinstance(n, ast.Expr)
+                   and isinstance(n.value, ast.Constant)}  # attribute docstrings
+    said = [(n.lineno, n.value) for n in ast.walk(tree) if isinstance(n, ast.Constant)
+            and isinstance(n.value, str) and id(n) not in docstrings
+            and set(re.findall(r"[a-z]+", n.value.lower())) & words]
+    return said
 
 
 def test_the_examples_prompt_is_the_listed_one_after_its_familys_worked_examples(
@@ -555,8 +552,8 @@ def test_the_examples_prompt_is_the_listed_one_after_its_familys_worked_examples
     message is the listed prompt's."""
     import sys
 
-    from cogagent.learn.decide import examples
     from cogagent.learn.decision_set import short_family
+    from cogagent.learn.views import examples
 
     sys.path.insert(0, str(DECISION_SET.parents[1]))
     import make_examples
@@ -594,8 +591,8 @@ def test_the_examples_answering_done_are_left_out_where_done_is_not_legal(items)
     examples' options: an example would teach an answer the grammar then refuses."""
     import dataclasses
 
-    from cogagent.learn.decide import examples
     from cogagent.learn.decision_set import short_family
+    from cogagent.learn.views import examples
 
     it = next(i for i in items if DONE not in i["acceptable"])
     req = item_request(it)

@@ -123,4 +123,4 @@ def test_section_reply_from_the_options(options, kitchen):
     again = action_messages(req, [], o, c, load_descriptions())
     assert again[0].content == msgs[0].content
     # the curriculum's description of the family follows the task, its slot filled
-    assert "[Current Task] find a/an apple (get a/an apple into view;" in again[1].content
+    assert "[Current Task] find a/an apple (get a/an apple into view)" in again[1].content

@@ -204,7 +204,8 @@ class Bootstrap:
         return ModelDecider(self.call, s.curriculum, end_conditions=self.end_conditions,
                             descriptions=s.descriptions, scale=s.scale,
                             ending_families=self.goals.ending_families
-                            if self.goals is not None else set)
+                            if self.goals is not None else set,
+                            achieved=self.goals.achieved if self.goals is not None else None)
 
     def _writer(self) -> RuleWriter:
         """Who writes the rules (learn.writers), as the settings say."""

@@ -22,6 +22,7 @@ from ..productions.base import DONE, QUIT
 from .caller import ModelCaller
 from .decide import choose_action, configured
 from .rulegen import curriculum_family
+from .views import Achieved
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,8 @@ def as_answer(got: tuple[str, str, list[str]] | None) -> Answer | None:
 class ModelDecider:
     """The model decides, asked as its config's [decide] says. `ending_families`: the
     families whose done and quit come from their goal rules (learn.ending); for their
-    tasks the model is not offered done or quit."""
+    tasks the model is not offered done or quit. `achieved`: those goal rules read of a
+    subtask (learn.views.Achieved), to leave the subtasks achieved already unlisted."""
 
     free = False
     chunks_contents = False
@@ -78,13 +80,15 @@ class ModelDecider:
     def __init__(self, call: ModelCaller, families: list[str], *,
                  end_conditions: dict[str, str] | None = None,
                  descriptions: dict[str, str], scale: float = 1.0,
-                 ending_families: Callable[[], set[str]] = set):
+                 ending_families: Callable[[], set[str]] = set,
+                 achieved: Achieved | None = None):
         self.call = call
         self.families = families
         self.end_conditions = end_conditions if end_conditions is not None else {}
         self.descriptions = descriptions
         self.scale = scale
         self.ending_families = ending_families
+        self.achieved = achieved
         self.name = call.backend.config.id
 
     def decide(self, request: DecisionRequest) -> Answer:
@@ -92,7 +96,8 @@ class ModelDecider:
             request = replace(request, options=[o for o in request.options
                                                 if o not in (DONE, QUIT)])
         choice = choose_action(self.call, request, step_history(request), self.end_conditions,
-                               self.descriptions, configured(self.call), scale=self.scale)
+                               self.descriptions, configured(self.call), scale=self.scale,
+                               achieved=self.achieved)
         if choice is None:
             return Answer("", "the model's action selection broke its format on every "
                           "attempt", end="no_reply")

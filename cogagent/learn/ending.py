@@ -295,6 +295,16 @@ class GoalLearner:
         searches for it)."""
         return self._goal(family)
 
+    def achieved(self, task: str, situation: Situation) -> bool:
+        """Whether `task`'s goal, as its family's accepted goal rule states it, holds in
+        `situation` (False for a task of a family with none): the decision prompts leave
+        such subtasks out (learn.views.achieved_already)."""
+        for family in self.ending_families():
+            if task_match(task, family_regex(family)) is not None:
+                rule = self._goal(family)
+                return rule is not None and holds(rule, task, situation.env, situation.world)
+        return False
+
     def _goal(self, family: str) -> RuleProduction | None:
         g = self.goals.get(family)
         if g is None or not g.rules or g.rules[0] not in self.memory.productions:
