@@ -20,6 +20,7 @@ from ..userfile import UserFileError, check_plain_file, read_json, read_text
 from . import protocol as proto
 from .execute import (
     EvalSettings,
+    ExecutorError,
     ProgressFn,
     rules_fingerprint,
     run_episodes,
@@ -275,6 +276,8 @@ def evaluate(req: EvalRequest, progress: ProgressFn | None = None,
     except BrokenProcessPool as e:
         raise EvalError(f"a worker process ended abruptly ({e or 'no reason given'}); the "
                         f"finished episodes are kept in {out / 'episodes'}") from None
+    except ExecutorError as e:
+        raise EvalError(str(e)) from None
     results = write_results(out, records, meta)
     errors = sum(1 for r in records if r.get("ended_by") == "error")
     if errors:

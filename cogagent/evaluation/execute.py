@@ -18,7 +18,9 @@ import hashlib
 import json
 import multiprocessing
 import os
+import shutil
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -256,6 +258,10 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
 EXECUTORS = ("process", "ray")
 
 
+class ExecutorError(RuntimeError):
+    """The executor cannot run episodes here (Ray missing, or unable to start)."""
+
+
 def run_episodes(specs: Sequence[EpisodeSpec], settings: EvalSettings, *, workers: int = 1,
                  progress: ProgressFn | None = None, executor: str = "process",
                  address: str | None = None) -> list[dict]:
@@ -354,14 +360,23 @@ def _ray_records(todo: Sequence[EpisodeSpec], settings: EvalSettings, workers: i
     try:
         import ray
     except ImportError:
-        raise ImportError("--executor ray needs Ray: pip install \".[ray]\"") from None
+        raise ExecutorError("--executor ray needs Ray: pip install \".[ray]\"") from None
     started = not ray.is_initialized()
+    # a local Ray's session folder (logs, sockets) in a folder of its own, removed after
+    temp = None if address or not started else tempfile.mkdtemp(prefix="cogagent-ray-")
     if started:
         safe_path_for_children()  # Ray's local processes and workers inherit it
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False)
+        try:
+            if address:
+                ray.init(address=address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=max(workers, 1), include_dashboard=False,
+                         log_to_driver=False, _temp_dir=temp)
+        except Exception as e:  # Ray's own kinds (RuntimeError, ConnectionError, ...)
+            _shutdown_ray(ray, temp)
+            where = f"the Ray cluster at {address}" if address else "a local Ray"
+            raise ExecutorError(f"--executor ray: {where} cannot start: {type(e).__name__}: "
+                                f"{str(e).strip()[:300]}") from None
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(_ray_task())
         sd = asdict(settings)
@@ -376,4 +391,13 @@ def _ray_records(todo: Sequence[EpisodeSpec], settings: EvalSettings, workers: i
             raise
     finally:
         if started:
-            ray.shutdown()
+            _shutdown_ray(ray, temp)
+
+
+def _shutdown_ray(ray: Any, temp: str | None) -> None:
+    """Stop the Ray this process started, and remove its session folder `temp`."""
+    try:
+        ray.shutdown()
+    finally:
+        if temp is not None:
+            shutil.rmtree(temp, ignore_errors=True)
