@@ -291,8 +291,8 @@ def test_short_names_give_way_to_a_thing_whose_id_is_one():
 def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     """`listed`: the compact view with the legal options filled in instead of their
     kinds; only those whose ids the view shows (a thing, where it lies, a receptacle)
-    and whose types the task names, done and quit always. The reply may still be any
-    legal option (the grammar offers them all), and it is read back to its real ids."""
+    and whose types the task names, done and quit always. The reply is one of those
+    listed (the grammar offers no other), read back to its real ids."""
     from cogagent.learn.views import namer
 
     seen = 0
@@ -316,18 +316,19 @@ def test_the_listed_prompt_lists_filled_options_of_what_it_shows(items):
     req = item_request(it)
     name = namer(req, "listed")
     text = messages_for(req, [], build_options(req, {}), {}, "listed", name)[-1].content
-    left_out = [o for o in build_options(req, {}).legal if f" * {name(o)}\n" not in text]
-    assert left_out
+    listed = [x[3:] for x in text.split("\nOptions:\n")[1].splitlines() if x.startswith(" * ")]
+    left_out = [o for o in build_options(req, {}).legal if name(o) not in listed]
+    assert left_out and listed
 
-    class Replies(Backend):
+    class Replies(Backend):  # the grammar offers what the prompt lists, nothing else
         def generate_once(self, messages, constraint, params):
-            assert name(left_out[0]) in constraint.options
-            return Completion(name(left_out[0]), 10, 3, None, 0.1, "stop", "m")
+            assert sorted(constraint.options) == sorted(listed)
+            return Completion(listed[-1], 10, 3, None, 0.1, "stop", "m")
     backend = Replies(parse_config({"id": "m", "backend": "replay",
                                     "options": {"path": "x"}}, "m"))
     choice = choose_action(ModelCaller(backend), req, [], {}, {},
                            DecideConfig("option", "listed"))
-    assert choice.option == left_out[0]
+    assert name(choice.option) == listed[-1] and choice.option in build_options(req, {}).legal
 
 
 GOALS = {"explore a/an <receptacle>": "IF explored(<receptacle>)",

@@ -31,15 +31,7 @@ from ..usage import Usage
 from .caller import ModelCaller
 from .ids import option_kind, split_template
 from .selection import ActionChoice, Options, build_options, select_action
-from .views import (
-    LISTED_PROMPTS,
-    PROMPTS,
-    Achieved,
-    achieved_already,
-    messages_for,
-    namer,
-    same,
-)
+from .views import PROMPTS, Achieved, namer, prompt_view, same
 
 WAYS = ("sections", "option", "score")
 """The ways of asking: `sections` (the paper's), and those of ASKERS."""
@@ -307,22 +299,10 @@ def choose_action(call: ModelCaller, request: DecisionRequest, history: list[tup
     if not options.legal:
         return None
     name = namer(request, decide.prompt)
-    messages = messages_for(request, history, options, descriptions, decide.prompt, name,
-                            achieved)
+    messages, choices = prompt_view(request, history, options, descriptions, decide.prompt,
+                                    name, achieved)
     return ASKERS[decide.way](Asking(call, request, decide, purpose, options, messages,
-                                     offered(request, options.legal, decide.prompt,
-                                             achieved), name, scorer))
-
-
-def offered(request: DecisionRequest, legal: list[str], prompt: str,
-            achieved: Achieved | None = None) -> list[str]:
-    """The options a reply may name: every legal one, but on the listed prompts not the
-    subtasks achieved already by the agent's goal rules (Qwen named an explored
-    receptacle's explore, which the list leaves out, on 19 of its 21 wrong find steps),
-    unless nothing else is legal."""
-    if prompt not in LISTED_PROMPTS or achieved is None:
-        return legal
-    return [o for o in legal if not achieved_already(o, request.situation, achieved)] or legal
+                                     choices, name, scorer))
 
 
 __all__ = ["DecideConfig", "NORMALISATIONS", "PAPERS_WAY", "Scorer", "WAYS",

@@ -53,10 +53,18 @@ def namer(request: DecisionRequest, prompt: str) -> Any:
 def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal: list[str],
                  descriptions: dict[str, str], listed: bool = False,
                  achieved: Achieved | None = None) -> str:
+    """The compact view's text (compact_view)."""
+    return compact_view(request, history, legal, descriptions, listed, achieved)[0]
+
+
+def compact_view(request: DecisionRequest, history: list[tuple[str, str]], legal: list[str],
+                 descriptions: dict[str, str], listed: bool = False,
+                 achieved: Achieved | None = None) -> tuple[str, list[str]]:
     """The compact, relevance-ordered view (prompts/decide_user.txt): the task's things
     and where they are, the current place and the gripper, a count of the rest with the
     nearest unexplored receptacles, the last few actions, the option kinds (`listed`:
-    the legal options filled with what the view shows instead, listed_options)."""
+    the legal options filled with what the view shows instead, listed_options); and the
+    options it lists ([] where it shows kinds)."""
     sit = request.situation
     env = sit.env
     stack = [f.task for f in request.agent.stack.frames] or [sit.task]
@@ -149,15 +157,16 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     about = ([to_get(env, used or names), focus(env, names | used) | to_get(env, names),
               focus(env, wanted)] if named_types else
              [focus(env, set(), [i for i, _ in task_things]), focus(env, wanted)])
-    shown = (listed_options(request, legal, ids, wanted, bool(named_types), about, achieved)
-             if listed else kinds_shown(request, legal))
+    listing = (listed_options(request, legal, ids, wanted, bool(named_types), about, achieved)
+               if listed else [])
+    shown = [f" * {o}" for o in listing] if listed else kinds_shown(request, legal)
     return render("decide_user", task=sit.task + (f" ({desc})" if desc else ""),
                   stack=" > ".join(stack), place=place, gripper=gripper,
                   things=bullet(lines), receptacles=bullet(recs), rest=rest,
                   previous=bullet(prev), history=bullet(hist), options=bullet(shown),
                   blacklisted=("\nBlacklisted options (they lead in a circle):\n"
                                + bullet([f" * {b}" for b in request.blacklisted])
-                               if request.blacklisted else ""))
+                               if request.blacklisted else "")), listing
 
 
 def kinds_shown(request: DecisionRequest, legal: list[str]) -> list[str]:
@@ -229,8 +238,8 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
                 and not achieved_already(o, request.situation, achieved):
             rank = next((k for k, ids in enumerate(about) if any(
                 v in ids or normalize_type(v) in ids for v in values)), len(about))
-            keep.append((rank, f" * {o}"))
-    return [line for _, line in sorted(keep, key=lambda k: k[0])]
+            keep.append((rank, o))
+    return [o for _, o in sorted(keep, key=lambda k: k[0])]
 
 
 Achieved = Callable[[str, Situation], bool]
@@ -251,19 +260,32 @@ def achieved_already(option: str, situation: Situation, achieved: Achieved | Non
 def messages_for(request: DecisionRequest, history: list[tuple[str, str]], options: Options,
                  descriptions: dict[str, str], prompt: str, name: Any = None,
                  achieved: Achieved | None = None) -> list[Message]:
+    """The messages of a one-option reply (prompt_view)."""
+    return prompt_view(request, history, options, descriptions, prompt, name, achieved)[0]
+
+
+def prompt_view(request: DecisionRequest, history: list[tuple[str, str]], options: Options,
+                descriptions: dict[str, str], prompt: str, name: Any = None,
+                achieved: Achieved | None = None) -> tuple[list[Message], list[str]]:
     """System prompt (shared by every call) and the user message of a one-option reply
     (`name`: the compact prompt's ShortIds, when the caller has them already); the
     `examples` prompt puts the worked examples of the current task's family between them
     as earlier turns, the same for every decision of that family, so they stay in the
-    cached prefix while the agent works at one task."""
+    cached prefix while the agent works at one task. And the options a reply may name:
+    on the listed prompts those listed (the grammar offers what the prompt lists: Qwen,
+    offered every legal option, took unlisted ones over the listed right one), else every
+    legal one."""
+    choices = options.legal
     if prompt in SHORT_PROMPTS:
         name = name or ShortIds(request.situation.env)
-        user = name(compact_user(request, history, options.legal, descriptions,
-                                 listed=prompt in LISTED_PROMPTS, achieved=achieved))
+        text, listing = compact_view(request, history, options.legal, descriptions,
+                                     listed=prompt in LISTED_PROMPTS, achieved=achieved)
+        user = name(text)
+        choices = listing or options.legal
         if prompt == "examples":
             return [Message("system", system_prompt()),
                     *example_turns(request.situation.task, options.legal),
-                    Message("user", user)]
+                    Message("user", user)], choices
     else:
         fields = knowledge_fields(request.situation, history,
                                   describe_task(request.situation.task, descriptions))
@@ -271,7 +293,7 @@ def messages_for(request: DecisionRequest, history: list[tuple[str, str]], optio
                       blacklisted=bullet([f" * {b}" for b in request.blacklisted]),
                       format="the chosen option alone, copied exactly from [Possible "
                       "Options] with every <variable> filled")
-    return [Message("system", system_prompt()), Message("user", user)]
+    return [Message("system", system_prompt()), Message("user", user)], choices
 
 
 @cache
@@ -310,5 +332,5 @@ def example_turns(task: str, legal: list[str]) -> list[Message]:
 
 
 __all__ = ["LISTED_PROMPTS", "PROMPTS", "SHORT_PROMPTS", "Achieved", "achieved_already",
-           "compact_user", "example_turns", "examples", "listed_options", "messages_for",
-           "namer"]
+           "compact_user", "compact_view", "example_turns", "examples", "listed_options",
+           "messages_for", "namer", "prompt_view"]
