@@ -37,7 +37,7 @@ class Clock:
 def test_the_replayed_bootstrap_reports_calls_rules_and_time_left(tmp_path):
     lines: list[str] = []
     watch = LineWatch(lines.append)
-    paper = DATA / "paper_run_curriculum.txt"  # the curriculum of the recording's day
+    paper = DATA / "curriculum_with_goals.txt"  # the curriculum of the recording's day
     settings = Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(paper),
                         descriptions=load_descriptions(paper),
                         seed=0, max_attempts=1, max_steps=4, max_revisions=1)

@@ -33,7 +33,7 @@ MODEL = "qwen2.5-coder-1.5b"
 SHIPPED = DATA / "paper_run"
 
 
-CURRICULUM = DATA / "paper_run_curriculum.txt"
+CURRICULUM = DATA / "curriculum_with_goals.txt"
 """The default curriculum of the recording's day (its descriptions said when a task is
 achieved; the default's no longer do)."""
 
