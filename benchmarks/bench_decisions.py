@@ -1,6 +1,19 @@
 """Decision quality per model x way of asking, on the labelled decision set.
 
-Each item of benchmarks/data/decisions.jsonl (made by make_decisions.py) is asked once
+Two splits, both made by make_decisions.py (its docstring has the commands): `dev`
+(benchmarks/data/decisions.jsonl: the training and testing kitchens, tw-cooking seeds
+1-4; prompts, views and filters were chosen on it) and `test`
+(benchmarks/data/decisions_test.jsonl: the held-out kitchen and tw-cooking seeds 101-104,
+used for nothing else). Choose on `--split dev`, report `--split test`.
+
+Every table carries the no-model rows: the baselines (BASELINES: backends/baseline.py,
+no weights, a second or two a way) are asked the same items the same ways, after the
+models named, unless `--no-baselines`. So one command gives the model beside them:
+
+    python benchmarks/bench_decisions.py --split test --models qwen2.5-coder-1.5b \
+        --ways option:examples --ending rank
+
+Each item of the split is asked once
 through cogagent.learn.decide, exactly as the learner asks (same prompts, same legal
 options, same ledger); a decision is right when the chosen option is one of the item's
 acceptable ones. The table gives accuracy overall, per family, on done/quit items and on
@@ -17,7 +30,8 @@ tokens.
 
 A way is `sections`, `option[:PROMPT]` or `score:NORMALISE[:PROMPT]` (PROMPT: paper,
 compact, listed or examples; NORMALISE: sum, mean, pmi or yesno). `--replay` serves a
-recording made with `--record` instead of running the model (a miss is an error).
+recording made with `--record` instead of running the model (a miss is an error); the
+baselines are never recorded or replayed (they need neither).
 `--ending rank` asks each family's goal condition first, as the bootstrap does, and lets
 its done and quit rules end the tasks where they hold; `--steps` keeps only the items
 where neither done nor quit is right and asks them without.
@@ -35,7 +49,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from cogagent.backends import TokenLedger, get_config, load_backend
+from cogagent.backends import ConfigError, TokenLedger, get_config, load_backend
 from cogagent.backends.replay import ReplayBackend
 
 from cogagent.learn.caller import ModelCaller
@@ -46,8 +60,12 @@ from cogagent.learn.selection import build_options
 from cogagent.learn.views import Achieved, messages_for
 from cogagent.productions.base import DONE, QUIT
 
-DEFAULT_SET = Path(__file__).resolve().parent / "data" / "decisions.jsonl"
-"""Where make_decisions.py writes the set."""
+DATA = Path(__file__).resolve().parent / "data"
+SPLITS = {"dev": DATA / "decisions.jsonl", "test": DATA / "decisions_test.jsonl"}
+"""Where make_decisions.py writes each split (`--split`; `--set PATH` reads another)."""
+DEFAULT_SET = SPLITS["dev"]
+BASELINES = ("baseline-first", "baseline-random", "baseline-uniform", "baseline-overlap")
+"""The no-model rows of every table (models/baseline-*.toml)."""
 FAMILIES = ("explore", "find", "place", "slice", "clear")
 MEMORY = handwritten()
 """The reference rules an item's agent holds (its options come from their families)."""
@@ -66,10 +84,21 @@ def parse_way(text: str) -> DecideConfig:
     return DecideConfig.parse({}, parts[0])
 
 
+def is_baseline(model: str) -> bool:
+    """A no-model backend (backends/baseline.py): run, never recorded or replayed."""
+    try:
+        return get_config(model).backend == "baseline"
+    except ConfigError:  # an unknown id or a bad path: open_backend reports it
+        return False
+
+
 def open_backend(model: str, record: str | None, replay: str | None,
                  threads: int = 0) -> Any:
     """The model (`threads`: override the config's; on shared cores one thread is
-    several times faster than two, whose spin-waits stall), or its recording."""
+    several times faster than two, whose spin-waits stall), or its recording; a
+    baseline as itself."""
+    if is_baseline(model):
+        return load_backend(get_config(model))
     if replay:
         from cogagent.backends.config import parse_config
 
@@ -269,7 +298,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--models", default="smollm2-135m", help="model ids, comma-separated")
     p.add_argument("--ways", default=None,
                    help=f"ways, comma-separated (default with --quick: {QUICK_WAYS})")
-    p.add_argument("--set", default=str(DEFAULT_SET), help="the decision set (JSONL)")
+    p.add_argument("--split", choices=sorted(SPLITS), default="dev",
+                   help="dev: prompts are chosen on it; test: the held-out kitchen and "
+                   "games, reported, never tuned on")
+    p.add_argument("--set", default=None,
+                   help="another decision set (JSONL) in place of the split's")
+    p.add_argument("--no-baselines", action="store_true",
+                   help=f"leave out the no-model rows ({', '.join(BASELINES)}) that "
+                   "every table carries otherwise")
     p.add_argument("--quick", action="store_true", help="only the items marked quick")
     p.add_argument("--families", default="", help="only these families (comma-separated)")
     p.add_argument("--steps", action="store_true",
@@ -292,7 +328,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sizes", action="store_true", help="only the prompts' sizes in the "
                    "first model's tokens (no generation)")
     args = p.parse_args(argv)
-    items = load_items(args.set, quick=args.quick)
+    set_path = Path(args.set) if args.set else SPLITS[args.split]
+    split = "custom" if args.set else args.split
+    items = load_items(set_path, quick=args.quick)
     if args.families:
         items = [i for i in items if i["family"] in args.families.split(",")]
     if args.steps:
@@ -310,8 +348,11 @@ def main(argv: list[str] | None = None) -> int:
         print(prompt_sizes(open_backend(args.models.split(",")[0], None, None), items))
         return 0
     ways = [parse_way(w) for w in (args.ways or QUICK_WAYS).split(",")]
+    models = [m for m in args.models.split(",") if m]
+    if not args.no_baselines:
+        models += [b for b in BASELINES if b not in models]
     summaries, results = [], []
-    for model in args.models.split(","):
+    for model in models:
         backend = open_backend(model, args.record, args.replay, args.threads)
         done = run_shared(backend, ways, items) if args.shared_prompt else None
         ending, achieved, goal_cost = (goal_rules(backend, args.ending)
@@ -329,9 +370,11 @@ def main(argv: list[str] | None = None) -> int:
                   f"{s['seconds']} s/decision (wall {res['wall_seconds']:.0f} s)",
                   file=sys.stderr, flush=True)
         del backend
+    print(f"split {split} ({set_path.name}), {len(items)} items")
     print(table(summaries))
     if args.json:
-        Path(args.json).write_text(json.dumps({"summaries": summaries, "results": results},
+        Path(args.json).write_text(json.dumps({"split": split, "set": str(set_path),
+                                               "summaries": summaries, "results": results},
                                               indent=1) + "\n", encoding="utf-8")
     return 0
 

@@ -1,15 +1,36 @@
-"""Make the labelled decision set (benchmarks/data/decisions.jsonl).
+"""Make a labelled decision set: the `dev` or the `test` split of the decision benchmark.
 
-Runs the hand-written rules over the curriculum's five families in both shipped kitchens
-and in TextWorld games, and records every decision state with the reference policy's
+Runs the hand-written rules over the curriculum's five families in the given kitchens
+and TextWorld games, and records every decision state with the reference policy's
 labels (cogagent.learn.decision_set). To reach states off the reference trajectory, an
 episode sometimes takes a few random legal motor actions before the rules go on (those
 states are marked `off_trajectory`). Items whose every legal option is acceptable, and
 states where no rule of the task applies (no label), are dropped; duplicates too. A
 stratified `quick` subset is marked for `bench_decisions.py --quick`.
 
-    python -m cogagent.sim.tw_games --out /tmp/twgames --seeds 1 2 3 4
-    python benchmarks/make_decisions.py --games /tmp/twgames --out benchmarks/data/decisions.jsonl
+The two splits (`bench_decisions.py --split dev|test`), made by this script alone:
+
+* `dev`, benchmarks/data/decisions.jsonl: the training and testing kitchens (seeds 1-3)
+  and tw-cooking games of seeds 1-4. Prompts, views and option filters were chosen on it.
+
+      python -m cogagent.sim.tw_games --out /tmp/twgames --seeds 1 2 3 4
+      python benchmarks/make_decisions.py --games /tmp/twgames \
+          --out benchmarks/data/decisions.jsonl
+
+  The committed dev file was made so at c911e01 (2026-12-15; two labels fixed in
+  d864ee9) and is kept as it is, the set everything so far was chosen on: the code it
+  runs has changed since, so the same command now makes another sample of the same
+  kitchens, games and families (on 2026-12-24, 5 of its 350 items are the committed
+  ones). tests/test_decision_set.py recomputes every stored label with today's rules.
+
+* `test`, benchmarks/data/decisions_test.jsonl: the held-out kitchen (seeds 1-3; its file
+  is used nowhere else) and tw-cooking games of seeds 101-104 (no other part of the
+  project makes them; the TextWorld evaluation uses 1-20). Nothing is tuned on it:
+  report it, choose on dev.
+
+      python -m cogagent.sim.tw_games --out /tmp/twgames_test --seeds 101 102 103 104
+      python benchmarks/make_decisions.py --kitchens heldout_kitchen \
+          --games /tmp/twgames_test --out benchmarks/data/decisions_test.jsonl
 """
 
 from __future__ import annotations
@@ -28,6 +49,7 @@ from cogagent.learn.decision_set import capture, handwritten, kind_of, label, sh
 from cogagent.productions.base import MOTOR_PREFIX
 
 KITCHENS = ("train_kitchen", "test_kitchen")
+"""The dev split's kitchens (the default of --kitchens)."""
 QUICK_PER_BUCKET = 2
 """Quick items per (family, done/quit/other) bucket."""
 
@@ -79,12 +101,13 @@ def episode(env, scene: str, task: str, seed: int | None, wander: float, rng: ra
     return sink
 
 
-def kitchen_items(rng: random.Random, seeds: list[int]) -> list[dict]:
+def kitchen_items(rng: random.Random, seeds: list[int],
+                  kitchens: tuple[str, ...] = KITCHENS) -> list[dict]:
     from cogagent.sim.kitchen import KitchenSim
 
     families = load_curriculum()
     out: list[dict] = []
-    for scene in KITCHENS:
+    for scene in kitchens:
         env = KitchenSim()
         for seed in seeds:
             env.reset(scene, seed)
@@ -126,14 +149,18 @@ def key(item: dict) -> str:
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="benchmarks/data/decisions.jsonl")
+    p.add_argument("--kitchens", nargs="+", default=list(KITCHENS),
+                   help="shipped kitchens by name, or kitchen files (default: the dev "
+                   "split's)")
     p.add_argument("--games", type=Path, help="a folder of TextWorld games (tw_games)")
-    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3],
+                   help="seeds of each kitchen's shuffle")
     p.add_argument("--seed", type=int, default=0, help="seed of tasks and random actions")
     p.add_argument("--per-family", type=int, default=70,
                    help="most items kept per family (sampled, done/quit items first)")
     args = p.parse_args(argv)
     rng = random.Random(args.seed)
-    raw = kitchen_items(rng, args.seeds)
+    raw = kitchen_items(rng, args.seeds, tuple(args.kitchens))
     if args.games:
         raw += textworld_items(rng, args.games)
     seen: set[str] = set()

@@ -1,8 +1,10 @@
-"""The labelled decision set (benchmarks/data/decisions.jsonl): its labels are the reference
-policy's (recomputed here from the hand-written rules on each stored situation, not copied
-from any model), it covers what the benchmark reports on, and the two option defects it
-exposed stay fixed."""
+"""The labelled decision sets, the benchmark's `dev` split (benchmarks/data/decisions.jsonl)
+and its `test` split (decisions_test.jsonl): their labels are the reference policy's
+(recomputed here from the hand-written rules on each stored situation, not copied from
+any model), they cover what the benchmark reports on, the test split shares no kitchen,
+game or situation with dev, and the two option defects dev exposed stay fixed."""
 
+import re
 from collections import Counter
 from pathlib import Path
 
@@ -19,8 +21,14 @@ from cogagent.learn.selection import build_options
 from cogagent.productions.base import DONE, QUIT, SUBTASK_PREFIX
 from cogagent.sim.kitchen import KitchenSim
 
-DECISION_SET = Path(__file__).resolve().parents[1] / "benchmarks" / "data" / "decisions.jsonl"
-"""The set benchmarks/make_decisions.py writes (data of the source checkout, not installed)."""
+DATA = Path(__file__).resolve().parents[1] / "benchmarks" / "data"
+SPLITS = {"dev": DATA / "decisions.jsonl", "test": DATA / "decisions_test.jsonl"}
+"""The sets benchmarks/make_decisions.py writes (data of the source checkout, not installed)."""
+DECISION_SET = SPLITS["dev"]
+KITCHENS = {"dev": {"train_kitchen", "test_kitchen"}, "test": {"heldout_kitchen"}}
+GAME_SEEDS = {"dev": {1, 2, 3, 4}, "test": {101, 102, 103, 104}}
+"""The tw-cooking seeds of each split's games (make_decisions.py's docstring)."""
+GAME = re.compile(r"tw-cooking-[0-9a-f]{8}-s(\d+)\.z8")
 
 
 @pytest.fixture(scope="module")
@@ -28,9 +36,14 @@ def items():
     return load_items(DECISION_SET)
 
 
-def test_every_label_is_the_reference_policys(items):
+@pytest.fixture(scope="module", params=sorted(SPLITS))
+def split(request):
+    return request.param, load_items(SPLITS[request.param])
+
+
+def test_every_label_is_the_reference_policys(split):
     memory = handwritten()
-    for it in items:
+    for it in split[1]:
         got = label(item_request(it, memory))
         assert got["acceptable"] == it["acceptable"], it["id"]
         assert got["reference"] == it["reference"], it["id"]
@@ -41,7 +54,8 @@ def test_every_label_is_the_reference_policys(items):
         assert 0 < len(got["acceptable"]) < len(got["legal"]), it["id"]
 
 
-def test_the_set_covers_families_kitchens_textworld_and_endings(items):
+def test_each_split_covers_families_its_kitchens_textworld_and_endings(split):
+    name, items = split
     assert len(items) >= 200
     fams = Counter(i["family"] for i in items)
     assert set(fams) == {"explore", "find", "place", "slice", "clear"}
@@ -51,11 +65,40 @@ def test_the_set_covers_families_kitchens_textworld_and_endings(items):
     for it in items:
         assert (DONE in it["acceptable"]) == (it["kind"] == "done")
     scenes = Counter(i["scene"] for i in items if i["env"] == "kitchen")
-    assert scenes["train_kitchen"] >= 50 and scenes["test_kitchen"] >= 50
-    assert sum(i["env"] == "textworld" for i in items) >= 50
+    assert set(scenes) == KITCHENS[name] and min(scenes.values()) >= 50
+    games = Counter(i["scene"] for i in items if i["env"] == "textworld")
+    assert {int(GAME.fullmatch(g).group(1)) for g in games} == GAME_SEEDS[name]
+    assert sum(games.values()) >= 50
     assert sum(i["off_trajectory"] for i in items) >= 50
     quick = [i for i in items if i["quick"]]
     assert {i["family"] for i in quick} == set(fams) and 15 <= len(quick) <= 40
+
+
+def test_the_test_split_shares_no_kitchen_game_or_situation_with_dev():
+    """Nothing of the test split was seen while tuning on dev: its kitchen, its games and
+    its situations are others; the things its kitchen items know are the held-out
+    kitchen's alone (no id of a dev kitchen)."""
+    from cogagent.sim.scene_file import load_scene
+
+    dev, test = load_items(SPLITS["dev"]), load_items(SPLITS["test"])
+    assert {i["scene"] for i in dev}.isdisjoint({i["scene"] for i in test})
+    assert {i["id"] for i in dev}.isdisjoint({i["id"] for i in test})
+
+    def situation(it):
+        return repr((it["task"], it["stack"], it["knowledge"], it["options"]))
+    assert {situation(i) for i in dev}.isdisjoint({situation(i) for i in test})
+    held = load_scene("heldout_kitchen")
+    held_ids = {r.id for r in held.receptacles} | {o.id for o in held.objects}
+    dev_ids = {x for k in KITCHENS["dev"] for sc in [load_scene(k)]
+               for x in [r.id for r in sc.receptacles] + [o.id for o in sc.objects]}
+    for it in test:
+        if it["env"] != "kitchen":
+            continue
+        known = {r["id"] for r in it["knowledge"]["receptacles"]} | \
+            {o["id"] for o in it["knowledge"]["objects"]}
+        assert known and known.isdisjoint(dev_ids), it["id"]
+        # twins (the clearing start options) are made with new ids, of types it has
+        assert {r["id"] for r in it["knowledge"]["receptacles"]} <= held_ids, it["id"]
 
 
 def test_a_changed_label_is_caught(items):

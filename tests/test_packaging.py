@@ -127,4 +127,5 @@ def test_installed_wheel_imports_and_finds_its_data(wheel: Path, tmp_path: Path)
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                          timeout=120, cwd=tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
-    assert out.stdout.strip() == "ok ['home_kitchen', 'test_kitchen', 'train_kitchen']"
+    assert out.stdout.strip() == ("ok ['heldout_kitchen', 'home_kitchen', 'test_kitchen', "
+                                  "'train_kitchen']")

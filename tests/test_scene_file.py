@@ -211,7 +211,8 @@ def test_shipped_kitchens_differ_in_layout_receptacles_and_objects() -> None:
     assert fridge["train_kitchen"] != fridge["test_kitchen"]
 
 
-@pytest.mark.parametrize("name", ["train_kitchen", "test_kitchen", "home_kitchen"])
+@pytest.mark.parametrize("name", ["train_kitchen", "test_kitchen", "home_kitchen",
+                                  "heldout_kitchen"])
 def test_shipped_kitchen_is_solvable(name: str) -> None:
     """Every object can be brought into view by moving to and opening receptacles, a
     knife is there, and nothing is in view at the start (finding takes exploring)."""
@@ -248,6 +249,53 @@ def test_the_third_kitchen_has_what_the_others_lack() -> None:
     assert tg.find_present == ("Mug", "Bowl", "Plate", "SaltShaker")
     assert tg.find_absent == ("Lettuce",)
     assert tg != kitchen_targets("test_kitchen")
+
+
+HELDOUT = "heldout_kitchen"
+"""The decision benchmark's test split's kitchen (benchmarks/make_decisions.py)."""
+HELDOUT_MAY_NAME = {"cogagent/sim/scenes/heldout_kitchen.json", "cogagent/sim/scenes/README.md",
+                    "benchmarks/make_decisions.py", "benchmarks/data/decisions_test.jsonl",
+                    "benchmarks/RESULTS.md"}
+"""The only files outside tests/ (and the READMEs) that may name it or its things."""
+
+
+def test_the_heldout_kitchen_differs_from_every_other_in_layout_ids_and_placement() -> None:
+    held = load_scene(HELDOUT)
+    recs = Counter(r.type for r in held.receptacles)
+    def where(sc):  # what lies in what kind of place (Apple in a Bowl, ...)
+        return {(o.type, o.parent.split("_")[0]) for o in sc.objects
+                if catalog.OBJECT_TYPES[o.type].pickupable}
+
+    for other in ("train_kitchen", "test_kitchen", "home_kitchen"):
+        sc = load_scene(other)
+        assert recs != Counter(r.type for r in sc.receptacles), other
+        assert len(held.receptacles) != len(sc.receptacles), other
+        assert {r.id for r in held.receptacles}.isdisjoint({r.id for r in sc.receptacles})
+        assert {o.id for o in held.objects}.isdisjoint({o.id for o in sc.objects}), other
+        layout = {(r.type, r.position) for r in sc.receptacles}
+        assert layout.isdisjoint({(r.type, r.position) for r in held.receptacles}), other
+        assert held.robot_start != sc.robot_start, other
+        assert len(where(held) & where(sc)) < len(where(held)) / 2, other
+
+
+def test_the_heldout_kitchen_is_named_only_by_the_test_split() -> None:
+    """Nothing is tuned or trained in it: no code, prompt, model config, rule set or
+    other benchmark data names it or any of its things (the bootstrap, the examples, the
+    dev split never saw it); only its file, the split and the docs of them do."""
+    root = Path(__file__).resolve().parents[1]
+    held = load_scene(HELDOUT)
+    names = [HELDOUT, *(r.id for r in held.receptacles), *(o.id for o in held.objects)]
+    searched = 0
+    for top in ("cogagent", "backends", "benchmarks", "examples", "grammars", "models",
+                "prompts", "docs"):
+        for f in sorted((root / top).rglob("*")):
+            rel = f.relative_to(root).as_posix()
+            if not f.is_file() or rel in HELDOUT_MAY_NAME or "__pycache__" in rel:
+                continue
+            text = f.read_bytes().decode("utf-8", "replace")
+            searched += 1
+            assert not [n for n in names if n in text], rel
+    assert searched > 100
 
 
 def test_testing_kitchen_has_the_six_sliceable_foods() -> None:
