@@ -176,6 +176,15 @@ def test_decide_config_from_the_model_table_and_the_command_line():
     assert DecideConfig.parse({}) == DecideConfig("sections", "paper", "mean")
     with pytest.raises(ValueError, match="way 'guess'"):
         DecideConfig.parse({}, "guess")
+    # a spelling that one way would ignore is refused, not quietly taken as another
+    assert DecideConfig.parse(cfg.decide, "sections") == DecideConfig("sections", "paper",
+                                                                      "pmi")
+    for ignored in ("sections:compact", "option:mean:compact", "score:sum:paper:x",
+                    "sections:listed"):
+        with pytest.raises(ValueError, match="--decide|sections way"):
+            DecideConfig.parse({}, ignored)
+    with pytest.raises(ValueError, match="sections way asks the paper's prompt only"):
+        DecideConfig.parse({"way": "sections", "prompt": "examples"})
     with pytest.raises(ConfigError, match=r"\[decide\]"):
         parse_config({"id": "m", "backend": "replay", "decide": {"style": "x"}}, "m.toml")
 

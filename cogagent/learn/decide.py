@@ -65,12 +65,17 @@ class DecideConfig:
         if override:
             parts = override.split(":")
             d["way"] = parts[0]
+            if len(parts) > 3 or (d["way"] != "score" and len(parts) > 2):
+                raise ValueError(f"--decide {override!r}: write WAY, WAY:PROMPT or, for "
+                                 "score only, score:NORMALISATION:PROMPT")
             if d["way"] != "score" and len(parts) == 2:
                 parts = [parts[0], "", parts[1]]  # option:paper, as label() writes it
             if len(parts) > 1 and parts[1]:
                 d["normalise"] = parts[1]
             if len(parts) > 2 and parts[2]:
                 d["prompt"] = parts[2]
+            elif d["way"] == "sections":
+                d["prompt"] = "paper"  # the table's prompt is another way's
         unknown = sorted(set(d) - {"way", "prompt", "normalise"})
         if unknown:
             raise ValueError(f"unknown [decide] key(s) {unknown}; allowed: way, prompt, "
@@ -81,6 +86,10 @@ class DecideConfig:
                                      ("normalise", cfg.normalise, NORMALISATIONS)):
             if value not in allowed:
                 raise ValueError(f"[decide] {name} {value!r} is not one of {allowed}")
+        if cfg.way == "sections" and cfg.prompt != "paper":
+            raise ValueError(f"[decide] the sections way asks the paper's prompt only, not "
+                             f"{cfg.prompt!r} (ask option:{cfg.prompt} or "
+                             f"score:{cfg.normalise}:{cfg.prompt})")
         return cfg
 
     def label(self) -> str:
