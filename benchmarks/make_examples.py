@@ -4,9 +4,10 @@ A small model copies the form of what it has seen more readily than it follows a
 instruction, so the `examples` prompt shows it a few decisions answered the reference
 policy's way before its own: those of the current task's family (the steps of exploring
 differ from those of slicing; one set for all families taught Qwen to copy one answer).
-They come from the home kitchen, which the labelled decision set
-(benchmarks/data/decisions.jsonl: the training and testing kitchens, TextWorld) does not
-hold, so the benchmark is not asked what the examples answer. Each example is one state
+They come from the home kitchen, which neither split of the labelled decision set holds
+(dev, benchmarks/data/decisions.jsonl: the training and testing kitchens, TextWorld;
+test, decisions_test.jsonl: the held-out kitchen, other games), so the benchmark is not
+asked what the examples answer. Each example is one state
 the hand-written rules' agent met (make_decisions.Recorder), shown as the `listed` prompt
 shows it (short ids), answered with the option the engine fired.
 
