@@ -36,7 +36,7 @@ def model_part(got: dict, model: str) -> tuple[list[dict], list[dict]]:
 
 def test_the_benchmark_replays_a_recording_to_the_same_table(tmp_path):
     expected = json.loads((DATA / "smollm2_quick.json").read_text(encoding="utf-8"))
-    ways = ",".join(s["way"] for s in expected["summaries"])
+    ways = ",".join(s["way"] for s in model_part(expected, "smollm2-135m")[0])
     out = tmp_path / "out.json"
     p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_decisions.py"),
                         "--quick", "--models", "smollm2-135m", "--ways", ways,
@@ -45,8 +45,9 @@ def test_the_benchmark_replays_a_recording_to_the_same_table(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     got = json.loads(out.read_text(encoding="utf-8"))
     summaries, results = model_part(got, "smollm2-135m")
-    assert summaries == expected["summaries"]
-    for g, e in zip(results, expected["results"], strict=True):
+    expected_summaries, expected_results = model_part(expected, "smollm2-135m")
+    assert summaries == expected_summaries
+    for g, e in zip(results, expected_results, strict=True):
         assert [r["option"] for r in g["rows"]] == [r["option"] for r in e["rows"]]
     assert "| smollm2-135m | " in p.stdout and "accuracy" in p.stdout
     assert all(s["illegal"] == 0 for s in got["summaries"])
@@ -73,10 +74,11 @@ def test_goal_rules_end_the_tasks_and_the_way_is_asked_only_the_steps(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     got = json.loads(out.read_text(encoding="utf-8"))
     summaries, results = model_part(got, "smollm2-135m")
-    assert summaries == expected["summaries"]
+    expected_summaries, expected_results = model_part(expected, "smollm2-135m")
+    assert summaries == expected_summaries
     assert {s["model"] for s in got["summaries"]} == {"smollm2-135m", *BASELINES}
     rows = results[0]["rows"]
-    assert [r["option"] for r in rows] == [r["option"] for r in expected["results"][0]["rows"]]
+    assert [r["option"] for r in rows] == [r["option"] for r in expected_results[0]["rows"]]
     ended = [r for r in rows if r["option"] in (DONE, QUIT)]
     asked = [r for r in rows if r["option"] not in (DONE, QUIT)]
     assert ended and asked and all(r["calls"] == 0 and r["seconds"] == 0 for r in ended)
