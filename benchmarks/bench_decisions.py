@@ -13,12 +13,11 @@ models named, unless `--no-baselines`. So one command gives the model beside the
     python benchmarks/bench_decisions.py --split test --models qwen2.5-coder-1.5b \
         --ways option:examples --ending rank
 
-Each item of the split is asked once
-through cogagent.learn.decide, exactly as the learner asks (same prompts, same legal
-options, same ledger); a decision is right when the chosen option is one of the item's
-acceptable ones. The table gives accuracy overall, per family, on done/quit items and on
-the others, and per decision the model seconds (the ledger's), prompt and completion
-tokens.
+Each item of the split is asked once through cogagent.learn.decide, exactly as the
+learner asks (same prompts, same legal options, same ledger); a decision is right when
+the chosen option is one of the item's acceptable ones. The table gives accuracy
+overall, per family, on done/quit items and on the others, and per decision the model
+seconds (the ledger's), prompt and completion tokens.
 
     python benchmarks/bench_decisions.py --quick                 # SmolLM2, a few minutes
     python benchmarks/bench_decisions.py --models qwen2.5-coder-1.5b --ways option:compact
