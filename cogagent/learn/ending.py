@@ -1,35 +1,26 @@
-"""Ending rules: each family's goal condition, stated once by the model in the rule
-language, and the quit rule that follows from it.
+"""Ending rules: each family's goal condition, given once by the model in the rule
+language, and the quit rules that follow from it.
 
-`done` and `quit` are the decisions a small model gets most wrong (benchmarks/RESULTS.md,
-decision quality), and a `done` rule induced from its choices inherits their errors.
-Stating a goal is a translation instead: the family's description says in English when a
-task is achieved, and the model writes it as `IF <condition>` / `AND <condition>` lines
-over the task's <slots>, in a grammar that admits nothing else (a few dozen tokens, once
-per family). The condition becomes the rule `IF <goal> THEN special action: 'done'`,
-kept while the evidence agrees with it:
-* it must be false where an episode of the family starts (a goal met before anything is
-  done tells the agent nothing);
-* it must not end an episode that the training kitchen's goal checker then scores as not
-  reached, and it must hold where an episode ended with the goal reached.
-The training kitchen's goal checker is the learner's reward signal for this one purpose
-(the agent never sees it; evaluation kitchens are never used to learn). A rejected
-condition is asked again with the counter-example, at most MAX_ASKS times per family.
-
-Two ways of getting the condition (GOAL_WAYS): `state`, the model writes it (above), and
-`rank`, for models that can score: goal_candidates lists the conditions the predicate
-vocabulary can state about the task's things (each unary predicate of a slot's thing,
-how two slots' things relate, what holds of every thing of a type the family names),
-the model answers "is the task achieved when <that>?" for each, scored as log P(yes) -
-log P(no) with no generation, and the candidates are tried best first under the same
-checks. Qwen2.5-Coder-1.5B wrote wrong goals for four of five families when asked to
-state them (benchmarks/RESULTS.md, goal conditions).
+`done` and `quit` are the decisions a small model gets most wrong, and a `done` rule
+induced from its choices inherits their errors. So the model is asked the goal instead,
+from the family's description, which says what the task is and never when it is
+achieved (the paper: the LLM infers the goal condition from the task description):
+`state`, it writes `IF <condition>` / `AND <condition>` lines over the task's <slots> in
+a grammar that admits nothing else; `rank` (for models that can score), goal_candidates
+lists what the predicate vocabulary can state about the task's things, by a rule that
+names no family, and the model answers "is the task achieved when <that>?" for each
+(log P(yes) - log P(no), no generation), tried best first. The condition becomes
+`IF <goal> THEN special action: 'done'`; it must be false where an episode starts, and
+with `--reward env` (the training kitchen's goal checker as the reward) it must also
+agree with the checker at every episode's end, or it is asked again with the
+counter-example, at most MAX_ASKS times.
 
 For each type <slot> the goal needs a thing of (`is_a(<o>, <slot>)`), the target cannot
 be anywhere unexplored once every receptacle is explored and none has been seen:
 `IF NOT is_a(<x>, <slot>) AND NOT (receptacle(<r>) AND NOT explored(<r>)) THEN
-special action: 'quit'` (checked the same way). While a family has its ending rules the
-model is not offered `done` or `quit` for its tasks (sources.LearningSource).
+special action: 'quit'`. While a family has its ending rules the model is not offered
+`done` or `quit` for its tasks, and the listed prompts leave out the subtasks its goal
+rule says are achieved (GoalLearner.achieved).
 """
 
 from __future__ import annotations

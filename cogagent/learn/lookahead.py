@@ -1,45 +1,21 @@
-"""Look-ahead in the training kitchen: a decider for the steps that needs no model.
+"""Look-ahead in the training kitchen: a teacher for the steps that needs no model.
 
 Soar, when it cannot choose, searches in a selection space: it tries each option on a
-copy of its state and chunks what the search found. Here the learner's steps are chosen
-that way: at a decision in a task whose family has a goal rule (learn.ending: the model
-states goals well and chooses steps badly, benchmarks/RESULTS.md), candidate options are
-simulated on copies of the training kitchen and of the agent's knowledge, breadth-first,
-and the decision is the first option of a shortest sequence after which the goal rule
-holds on the simulated knowledge. A motor option is one step of the kitchen; a subtask
-of a family with learned rules is run on those rules by a model-free Agent. No answer
-(None, as the rules teacher gives) where nothing reaches the goal within the bounds and
-no option shows anything new; where nothing reaches it but some options do show what the
-robot has not seen (the target is absent, or further than the bounds), those are the
-answer: in a kitchen the agent's knowledge cannot tell from this one, the thing it needs
-lies where they look.
+copy of its state and chunks what the search found. At a decision in a task whose family
+has a goal rule (learn.ending), the options about the task's things (candidate_ids: what
+its slots name, the family's tools, where those lie, the unexplored receptacles where it
+names no receptacle) are simulated on copies of the training kitchen and of the agent's
+knowledge, breadth-first; the answer is the first option of a shortest sequence after
+which the goal rule holds. A subtask of a family with rules runs on those rules. Where
+nothing reaches the goal, options that show what the robot has not seen are the answer;
+where the goal is beyond the bounds (a goal that says what must not be, as clearing's),
+a sequence that undoes one of its violations is (a subgoal).
 
-The candidates are the options about the task's things (candidate_ids): what its slots
-name, the family's tools (a knife to slice), where those lie, and, where the task names
-no receptacle and no subtask on offer is about its things, the unexplored receptacles.
-
-The search sees the kitchen's hidden state: exploring the one cabinet that holds the fork
-reaches the goal at once, for a reason the agent cannot know. So the acceptable options
-(what the history check takes as agreeing with the decision) are every first option of a
-shortest sequence, and every option the agent cannot tell apart from one of those by its
-own knowledge: the same step on things its knowledge describes alike (signature: their
-ids, positions and receptacle types left out, since none of them says what a receptacle
-holds that has not been explored). Exploring any unexplored receptacle is then as good as
-exploring the right one, and the induced find rule is not specialised to the fork's
-cabinet (`is_a(<r>, Drawer)`).
-
-A goal that says only what must not be (clearing: no countertop unexplored, none holding
-a thing that can be picked up) is often beyond the bounds: five put-aways and the
-countertops' exploration deep. Then a shortest sequence that undoes one of its
-violations (violations: the bindings that make a NOT false), adding none among things
-known before, is the answer: a subgoal reached. Such a sequence, and the goal itself,
-must leave the gripper as it found it (a thing held is not put anywhere, and the done
-rule would end the task there). A task about receptacles only (clearing names the
-countertops, no object and no other receptacle) is made of put-aways, which name what
-it does not: `pick and place a/an <object> in/on a/an <receptacle>` is offered filled
-with the types of things lying on its receptacles and the known receptacle types it does
-not name (puts_away), as the family's description says (to a receptacle that is not a
-countertop).
+The search sees the kitchen's hidden state (which cabinet holds the fork), so it is a
+teacher, never the default learner, and a set it taught says so. Its acceptable options
+are every first option of a shortest sequence and every option the agent's own knowledge
+cannot tell apart from one of those (signature), so that induction does not specialise a
+rule to what only the search could see.
 """
 
 from __future__ import annotations
