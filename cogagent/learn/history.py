@@ -106,7 +106,7 @@ class DecisionHistory:
                     self._mark(str(d["failed_key"]))
                     continue
                 rec = DecisionRecord.from_dict(d)
-            except (ValueError, KeyError, TypeError, AttributeError) as e:
+            except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as e:
                 if n == len(lines):
                     break  # a line cut by a kill: the decision is made again on resume
                 raise HistoryError(f"{path}:{n}: not a decision record ({e})") from None
