@@ -13,6 +13,10 @@ from .envs import ENV_KINDS
 from .terminal import MAX_MESSAGE_CHARS, safe
 from .usage import Usage
 
+MAX_TRIALS = 1000
+"""The most shuffles per target: the paper's protocol is 3, and every episode is listed
+before the first runs (100,000,000 trials ran out of memory listing them)."""
+
 
 def _split(text: str) -> list[str]:
     return [x.strip() for x in text.split(",") if x.strip()]
@@ -79,7 +83,8 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
 @click.option("--tasks", default=None,
               help="Comma-separated families to run: find, slice, clear (and place on "
                    "TextWorld) [default: all of the protocol].")
-@click.option("--trials", type=click.IntRange(min=1), default=3, show_default=True,
+@click.option("--trials", type=click.IntRange(min=1, max=MAX_TRIALS), default=3,
+              show_default=True,
               help="Shuffles per target (kitchen). The paper's protocol is 3.")
 @click.option("--max-steps", type=click.IntRange(min=1), default=150, show_default=True)
 @click.option("--allow-python", is_flag=True, help="Run the rules folder's Python rules "
