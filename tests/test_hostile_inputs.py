@@ -528,6 +528,8 @@ def _generated(tmp: Path, line: dict) -> dict[str, list[str]]:
         "models check: an escaped id": ["models", "check", f"m{ESC}"],
         "eval: --replay /dev/zero": ["eval", "--model", "baseline-first", "--replay",
                                      "/dev/zero", "--out", str(tmp / "ev")],
+        "eval: --trials 100000000": ["eval", "--out", str(tmp / "ev"), "--trials",
+                                     "100000000"],
         f"an escaped command {ESC!r}": [f"x{ESC}"],
     })
     return cases
