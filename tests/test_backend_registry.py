@@ -132,6 +132,7 @@ def test_cogagent_models_reads_the_registry(monkeypatch):
 def test_every_shipped_entry_loads_and_names_a_real_extra():
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
         "optional-dependencies"]
+    assert BACKENDS
     for name, entry in BACKENDS.items():
         assert entry.extra is None or entry.extra in extras, name
         if not entry.missing_modules():

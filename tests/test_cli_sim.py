@@ -109,7 +109,7 @@ def test_scenes_json_lists_both_kitchens() -> None:
         sc = load_scene(name)
         assert [r["id"] for r in s["receptacles"]] == [r.id for r in sc.receptacles]
         assert [(o["id"], o["in"]) for o in s["objects"]] == [(o.id, o.parent) for o in sc.objects]
-        assert all(len(r["position"]) == 3 for r in s["receptacles"])
+        assert s["receptacles"] and all(len(r["position"]) == 3 for r in s["receptacles"])
 
 
 def test_scenes_text() -> None:

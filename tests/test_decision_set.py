@@ -43,6 +43,7 @@ def split(request):
 
 def test_every_label_is_the_reference_policys(split):
     memory = handwritten()
+    assert split[1]
     for it in split[1]:
         got = label(item_request(it, memory))
         assert got["acceptable"] == it["acceptable"], it["id"]
@@ -91,14 +92,17 @@ def test_the_test_split_shares_no_kitchen_game_or_situation_with_dev():
     held_ids = {r.id for r in held.receptacles} | {o.id for o in held.objects}
     dev_ids = {x for k in KITCHENS["dev"] for sc in [load_scene(k)]
                for x in [r.id for r in sc.receptacles] + [o.id for o in sc.objects]}
+    kitchen_items = 0
     for it in test:
         if it["env"] != "kitchen":
             continue
+        kitchen_items += 1
         known = {r["id"] for r in it["knowledge"]["receptacles"]} | \
             {o["id"] for o in it["knowledge"]["objects"]}
         assert known and known.isdisjoint(dev_ids), it["id"]
         # twins (the clearing start options) are made with new ids, of types it has
         assert {r["id"] for r in it["knowledge"]["receptacles"]} <= held_ids, it["id"]
+    assert kitchen_items  # the held-out kitchen's items were there to check
 
 
 def test_a_changed_label_is_caught(items):

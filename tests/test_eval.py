@@ -206,7 +206,7 @@ def test_kitchen_protocol_is_the_papers():
                for s in by_fam["find"] + by_fam["slice"])
     thor = kitchen_protocol("FloorPlan1", ["bootstrapped"], types=["Apple", "Mug"],
                             clear_objects=None, env="ai2thor")
-    assert all(s.reset == {} for s in thor)  # AI2THOR's reset takes no options
+    assert thor and all(s.reset == {} for s in thor)  # AI2THOR's reset takes no options
     assert len({s.key for s in specs}) == len(specs)
     # the same arguments, the same episodes
     assert kitchen_protocol("test_kitchen", ["bootstrapped", "action-only"], seed=7) == specs

@@ -140,6 +140,7 @@ def test_interrupted_eval_resumes(full, tmp_path):
     fresh = [x for x in lines if not x.endswith("(already done)")]
     assert len(lines) == 33 and len(fresh) == 1 and "slice a/an lettuce (trial 1" in fresh[0]
     assert victim.exists()
+    assert len(stamps) == 32  # the 33 episodes but the victim
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())  # nothing else reran
     assert untimed(records(out)) == untimed(before)
 

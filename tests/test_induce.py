@@ -119,6 +119,7 @@ def test_a_rule_with_no_condition_never_survives_a_choice_against_it():
     d2 = decision(EXPLORE, "explore a/an Cabinet_aaaaaaaa",
                   f"{MOTOR_PREFIX}move to Cabinet_aaaaaaaa", knowledge(None, [CAB_A, CAB_B]))
     ind, memory, _events = learn_all([d1, d2])
+    assert memory
     for p in memory:
         assert p.rule.conditions, p.source_text()
         for d in (d1, d2):

@@ -703,7 +703,9 @@ def test_shuffle_obeys_placement_rules(scene: str, seed: int) -> None:
     sc = load_scene(scene)
     rtype = {r.id: r.type for r in sc.receptacles}
     fixed = {o.id: o.parent for o in sc.objects if not catalog.OBJECT_TYPES[o.type].pickupable}
-    for oid, parent in _placement(scene, seed).items():
+    placement = _placement(scene, seed)
+    assert placement.keys() - fixed  # things that were shuffled, to check
+    for oid, parent in placement.items():
         otype = catalog.type_of(oid)
         if oid in fixed:
             assert parent == fixed[oid]  # faucets and knobs do not move

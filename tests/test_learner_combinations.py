@@ -130,6 +130,7 @@ def test_the_goal_checker_is_asked_in_training_only_with_environment_reward(
     assert summary["reward"] == (reward or "agent")
     assert bool(calls) == asked and summary["episodes"] == 4
     state = json.loads((tmp_path / "state.json").read_text())
+    assert len(state["episodes"]) == 4
     assert all((e["success"] is None) != asked for e in state["episodes"])
     assert state["settings"].get("reward") == (None if asked else "agent")
 

@@ -382,7 +382,7 @@ def test_a_bootstrap_learns_every_family_and_its_rules_clear_the_testing_kitchen
     assert all(summary["families"][f] == {"result": "learned"} for f in families[:4])
     state = json.loads((tmp_path / "state.json").read_text())
     slices = [e for e in state["episodes"] if e["family"] == families[3]]
-    assert all(e["success"] for e in slices)
+    assert slices and all(e["success"] for e in slices)
     clears = [e for e in state["episodes"] if e["family"] == CLEAR]
     assert sum(e["success"] for e in clears) >= 5  # 6 / 6 measured; 0 / 6 before the
     # look-ahead's clearing work

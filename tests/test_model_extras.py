@@ -3,6 +3,7 @@ pyproject.toml lists exactly its weights packages, and a missing-weights error n
 missing package and the command that installs them all. Installs nothing: "not installed"
 and cogagent's metadata are stood in for."""
 
+import importlib.util
 import json
 import tomllib
 from pathlib import Path
@@ -84,8 +85,12 @@ def test_cogagent_models_says_the_command(nothing_installed):
     r = CliRunner().invoke(main, ["models", "--json"])
     assert r.exit_code == 0, r.output
     rows = {row["id"]: row for row in json.loads(r.stdout)}
+    assert MODEL_EXTRAS
+    checked = 0
     for model, extra in MODEL_EXTRAS.items():
         if rows[model]["detail"].startswith("missing Python module"):
             continue  # no llama.cpp here: that is said first
         assert rows[model]["runnable"] is False
         assert rows[model]["detail"].endswith(install_command(extra))
+        checked += 1
+    assert checked or importlib.util.find_spec("llama_cpp") is None

@@ -67,7 +67,9 @@ def test_every_source_package_and_data_file_is_in_the_wheel(names: set[str]) -> 
     missing only from installs; catch it here. Code folders must ship every module, the
     data folders every file, the kitchens every .json."""
     data_folders = {"prompts", "grammars", "models", "examples/rules"}  # rule sets whole
+    assert MAPPED
     for folder, dest in MAPPED.items():
+        checked = 0
         for f in sorted((ROOT / folder).rglob("*")):
             rel = f.relative_to(ROOT / folder)
             if f.is_dir() or "__pycache__" in rel.parts or f.suffix == ".pyc":
@@ -76,6 +78,8 @@ def test_every_source_package_and_data_file_is_in_the_wheel(names: set[str]) -> 
                       or (rel.parts[:2] == ("sim", "scenes") and f.suffix == ".json"))
             if wanted:
                 assert f"{dest}/{rel.as_posix()}" in names, f"{folder}/{rel} is not in the wheel"
+                checked += 1
+        assert checked, f"{folder} has no file to ship"
 
 
 def test_wheel_declares_the_cogagent_command(wheel: Path, names: set[str]) -> None:

@@ -133,7 +133,7 @@ def test_an_r_argument_holds_only_of_a_receptacle():
     """Matching builds an R predicate's truth set from the receptacles alone."""
     from cogagent.productions.predicates import PREDICATES
 
-    fridge = None
+    fridge, tested = None, 0
     for actions in ((), ("move to CounterTop_1715b6aa",)):
         sit, env = situation("find a/an apple", actions)
         fridge = fridge or ids(env, "Fridge")[0]
@@ -147,6 +147,8 @@ def test_an_r_argument_holds_only_of_a_receptacle():
                     values = ["Apple"] * len(p.kinds)
                     values[k] = x
                     assert not p.test(sit, tuple(values)), (p.name, x)
+                    tested += 1
+    assert tested  # some predicate takes an R argument
 
 
 def test_negated_group_and_type_binding():

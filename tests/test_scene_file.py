@@ -307,6 +307,7 @@ def test_testing_kitchen_has_the_six_sliceable_foods() -> None:
 def test_shipped_files_use_only_documented_fields() -> None:
     """The README documents every field; the shipped files use nothing else."""
     readme = (Path(load_scene("test_kitchen").path).parent / "README.md").read_text()
+    assert shipped_scenes()
     for name, path in shipped_scenes().items():
         data = json.loads(path.read_text())
         keys = set(data)

@@ -78,7 +78,7 @@ def test_concrete_fills_are_legal_and_blacklisted_ones_are_not(options, kitchen)
         assert b not in o.legal
     assert not any("<" in x for x in o.legal)  # no unfilled parameter is choosable
     assert len(o.legal) == len(set(o.legal))
-    assert not any("find a/an bowl" in s for s in o.shown)  # fills are not listed
+    assert o.shown and not any("find a/an bowl" in s for s in o.shown)  # fills are not listed
 
 
 def test_moves_are_shown_once_but_each_is_legal(options, kitchen):

@@ -71,6 +71,7 @@ def test_the_table_is_left_as_it_was():
 
 
 def test_every_family_names_a_goal_checker_there_is():
+    assert families.TASK_FAMILIES
     for f in families.TASK_FAMILIES:
         assert f.goal in GOALS, f.name
     assert score_episode("explore a/an Fridge_1", "done", *[WorldState({}, {}, None,

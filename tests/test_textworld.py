@@ -213,6 +213,7 @@ def test_game_cache_and_valid_tasks(game: Path) -> None:
 
 
 def test_every_posed_slice_task_can_be_done_without_losing(env: TextWorldEnv, game: Path) -> None:
+    assert game_tasks(game).slice
     for task in game_tasks(game).slice:
         env.reset(str(game))
         n = ids(env)

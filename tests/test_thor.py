@@ -64,6 +64,7 @@ def test_fake_returns_real_events_with_the_5_0_metadata_shape() -> None:
     e = fake.step(action="GetInteractablePoses", objectId=next(iter(fake.objects)))
     assert isinstance(e, Event)
     assert set(METADATA_KEYS) <= set(e.metadata)
+    assert e.metadata["objects"]
     for o in e.metadata["objects"]:
         assert set(OBJECT_KEYS) <= set(o)
     with pytest.raises(ValueError):

@@ -233,6 +233,7 @@ def test_twin_matching_equals_trying_the_conditions_as_written(scene, seed, twin
                     assert list(every) == list(islice(_naive(s, p.rule.conditions,
                                                              dict(p._start)), 300))
                     held.setdefault(p.name, set()).add(ok)
+    assert held  # some rule's precondition was compared
     if scene == "crowded":  # the twin rules both held and did not, on sets of apples
         assert most > _SMALL
         for name in ("clear_put_away", "clear_put_away_twin", "t_plain", "t_reversed",
