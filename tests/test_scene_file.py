@@ -255,7 +255,7 @@ HELDOUT = "heldout_kitchen"
 """The decision benchmark's test split's kitchen (benchmarks/make_decisions.py)."""
 HELDOUT_MAY_NAME = {"cogagent/sim/scenes/heldout_kitchen.json", "cogagent/sim/scenes/README.md",
                     "benchmarks/make_decisions.py", "benchmarks/data/decisions_test.jsonl",
-                    "benchmarks/RESULTS.md"}
+                    "benchmarks/RESULTS.md", "benchmarks/notes/decision-quality.md"}
 """The only files outside tests/ (and the READMEs) that may name it or its things."""
 
 
