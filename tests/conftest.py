@@ -31,3 +31,31 @@ def kitchen():
     from learn_helpers import kitchen_situation
 
     return kitchen_situation()
+
+
+@pytest.fixture
+def env():
+    """The testing kitchen, just reset (test_textworld.py's `env` is a TextWorld game)."""
+    from cogagent.sim.kitchen import KitchenSim
+
+    e = KitchenSim()
+    e.reset("test_kitchen")
+    return e
+
+
+@pytest.fixture(scope="module")
+def items():
+    """The decision benchmark's dev set (benchmarks/data/decisions.jsonl), its items."""
+    from learn_helpers import DECISION_SETS
+
+    from cogagent.learn.decision_set import load_items
+
+    return load_items(DECISION_SETS["dev"])
+
+
+@pytest.fixture(scope="module")
+def smol():
+    """The real SmolLM2-135M GGUF on llama.cpp, loaded once a module (`model` tests)."""
+    from cogagent.backends import load_backend
+
+    return load_backend("smollm2-135m")

@@ -1,10 +1,17 @@
-"""What the learner's unit tests share: the paper's curriculum, a kitchen situation, grammar
-checkers (llguidance) and scripted-model replies."""
+"""What the tests share: the learner's (the paper's curriculum, a kitchen situation, grammar
+checkers (llguidance), scripted-model replies), the decision benchmark's sets, running the
+CLI in a subprocess, an evaluation's records without their timings, and the real-model
+tests' prompt. Fixtures are in conftest.py."""
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
-from cogagent.backends import TokenLedger
+from cogagent.backends import Message, TokenLedger
 from scripted import ScriptedBackend
 
 from cogagent.engine.agent import Agent
@@ -29,6 +36,47 @@ PAPER_CURRICULUM = [
 
 
 FIND = "find a/an <object>"
+
+DECISION_SETS = {split: Path(__file__).resolve().parents[1] / "benchmarks" / "data" / name
+                 for split, name in (("dev", "decisions.jsonl"),
+                                     ("test", "decisions_test.jsonl"))}
+"""The sets benchmarks/make_decisions.py writes (data of the source checkout, not installed)."""
+
+
+def cli(*args: str, stdin: str = "", timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    """`python -m cogagent.cli ARGS` in a subprocess, as a user's shell runs it."""
+    return subprocess.run([sys.executable, "-m", "cogagent.cli", *args], input=stdin,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+TIMING = {"mean_seconds", "seconds"}
+
+
+def untimed(x):
+    """Drop wall-clock figures, the only thing allowed to differ between two runs."""
+    if isinstance(x, dict):
+        return {k: untimed(v) for k, v in x.items() if k not in TIMING}
+    if isinstance(x, list):
+        return [untimed(v) for v in x]
+    return x
+
+
+def records(out: Path) -> dict[str, dict]:
+    """An evaluation folder's episode records, by path under it."""
+    return {str(p.relative_to(out)): json.loads(p.read_text())
+            for p in sorted((out / "episodes").rglob("*.json"))}
+
+
+OPTION_PREFIXES = ["motor action: ", "special action: ", "attend to subtask: ", ""]
+ROBOT_SYSTEM = ("You control a kitchen robot. Choose one of the possible options and reply "
+                "in the required format.")
+
+
+def action_prompt(opts: list[str], constraint, thing: str) -> list[Message]:
+    """The system prompt with the constraint's format hint, and a task slicing `thing`."""
+    return [Message("system", ROBOT_SYSTEM + "\n" + constraint.format_hint()),
+            Message("user", f"[Current Task] slice a/an {thing}\n[Possible Options]\n"
+                    + "\n".join(f" * {o}" for o in opts))]
 
 
 def kitchen_situation(task: str = "find a/an apple", seed: int = 0):

@@ -15,9 +15,9 @@ from cogagent.backends import (
     Message,
     SectionReply,
     TriState,
-    load_backend,
 )
 from cogagent.backends.chat import render_gemma
+from learn_helpers import OPTION_PREFIXES, ROBOT_SYSTEM, action_prompt
 
 pytest.importorskip("llama_cpp")
 pytestmark = pytest.mark.model
@@ -25,28 +25,14 @@ pytestmark = pytest.mark.model
 PIECES = ["open", "pick up", "put", "slice", "Fridge_683c888d", "Egg_113844f2",
           "CounterTop4", "'done'", '"quoted"', "a/an <object>", "<receptacle>", "x/y\\z",
           "Lettuce_895e9ec5", "it's", "[Knife]", "café", "on", "#1", "&amp;"]
-PREFIXES = ["motor action: ", "special action: ", "attend to subtask: ", ""]
-SYSTEM = ("You control a kitchen robot. Choose one of the possible options and reply in "
-          "the required format.")
 
 
 def random_options(rng: random.Random) -> list[str]:
     opts: set[str] = set()
     while len(opts) < rng.randint(2, 7):
         words = " ".join(rng.sample(PIECES, rng.randint(1, 3)))
-        opts.add(rng.choice(PREFIXES) + words)
+        opts.add(rng.choice(OPTION_PREFIXES) + words)
     return sorted(opts, key=lambda _: rng.random())
-
-
-@pytest.fixture(scope="module")
-def smol():
-    return load_backend("smollm2-135m")
-
-
-def action_prompt(opts: list[str], constraint) -> list[Message]:
-    return [Message("system", SYSTEM + "\n" + constraint.format_hint()),
-            Message("user", "[Current Task] slice a/an lettuce\n[Possible Options]\n"
-                    + "\n".join(f" * {o}" for o in opts))]
 
 
 def test_section_reply_always_names_a_legal_option(smol):
@@ -56,7 +42,7 @@ def test_section_reply_always_names_a_legal_option(smol):
         opts = random_options(rng)
         c = SectionReply([("Current Task", 40), ("Option Suggestion", 1), ("Purpose", 40)],
                          "Option Suggestion", opts)
-        r = smol.complete(action_prompt(opts, c), c, params)
+        r = smol.complete(action_prompt(opts, c, "lettuce"), c, params)
         assert r.attempts == 1 and r.finish_reason == "stop", r.text
         assert r.parsed.option in opts
         assert c.parse(r.text).option == r.parsed.option
@@ -75,7 +61,7 @@ def test_choice_and_tristate_over_random_lists(smol):
 
 
 def test_prefix_cache_reuses_the_system_prompt(smol):
-    sys_msg = Message("system", SYSTEM + " " + "Remember the kitchen layout. " * 10)
+    sys_msg = Message("system", ROBOT_SYSTEM + " " + "Remember the kitchen layout. " * 10)
     p = GenerationParams(max_tokens=8)
     smol.complete([sys_msg, Message("user", "first question")], None, p)
     r = smol.complete([sys_msg, Message("user", "second, different question")], None, p)
@@ -98,7 +84,8 @@ def test_gbnf_fallback_engine(smol, monkeypatch):
     opts = ["motor action: open Fridge_1", 'say "hi"', "attend to subtask: find a/an <object>"]
     c = SectionReply([("Current Task", 30), ("Option Suggestion", 1), ("Purpose", 30)],
                      "Option Suggestion", opts)
-    r = smol.complete(action_prompt(opts, c), c, GenerationParams(max_tokens=100, max_retries=0))
+    r = smol.complete(action_prompt(opts, c, "lettuce"), c,
+                      GenerationParams(max_tokens=100, max_retries=0))
     assert r.parsed.option in opts and r.extra["engine"] == "gbnf"
 
 

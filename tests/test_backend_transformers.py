@@ -20,6 +20,7 @@ from cogagent.backends import (
     load_backend,
 )
 from cogagent.backends.config import parse_config
+from learn_helpers import OPTION_PREFIXES, ROBOT_SYSTEM, action_prompt
 
 _NEEDED = ("torch", "transformers", "gguf", "accelerate", "llguidance")
 _MISSING = [m for m in _NEEDED if importlib.util.find_spec(m) is None]
@@ -32,27 +33,18 @@ pytestmark = [
 MODEL = "smollm2-135m-transformers"
 PIECES = ["open", "pick up", "put", "slice", "Fridge_683c888d", "Egg_113844f2", "'done'",
           '"quoted"', "a/an <object>", "x/y\\z", "[Knife]", "café", "#1"]
-PREFIXES = ["motor action: ", "special action: ", "attend to subtask: ", ""]
-SYSTEM = ("You control a kitchen robot. Choose one of the possible options and reply in "
-          "the required format.")
 
 
 def random_options(rng: random.Random) -> list[str]:
     opts: set[str] = set()
     while len(opts) < rng.randint(2, 5):
-        opts.add(rng.choice(PREFIXES) + " ".join(rng.sample(PIECES, rng.randint(1, 2))))
+        opts.add(rng.choice(OPTION_PREFIXES) + " ".join(rng.sample(PIECES, rng.randint(1, 2))))
     return sorted(opts, key=lambda _: rng.random())
 
 
 def section(opts: list[str]) -> SectionReply:
     return SectionReply([("Current Task", 20), ("Option Suggestion", 1), ("Purpose", 20)],
                         "Option Suggestion", opts)
-
-
-def action_prompt(opts: list[str], c: SectionReply) -> list[Message]:
-    return [Message("system", SYSTEM + "\n" + c.format_hint()),
-            Message("user", "[Current Task] slice a/an apple\n[Possible Options]\n"
-                    + "\n".join(f" * {o}" for o in opts))]
 
 
 @pytest.fixture(scope="module")
@@ -92,14 +84,15 @@ def test_section_reply_always_names_a_legal_option(tf):
     for _ in range(2):
         opts = random_options(rng)
         c = section(opts)
-        r = tf.complete(action_prompt(opts, c), c, GenerationParams(max_tokens=90, max_retries=0))
+        r = tf.complete(action_prompt(opts, c, "apple"), c,
+                        GenerationParams(max_tokens=90, max_retries=0))
         assert r.attempts == 1, r.text
         assert r.parsed.option in opts and c.parse(r.text).option == r.parsed.option
         check_usage(r)
 
 
 def test_prefix_cache_and_determinism(tf):
-    sys_msg = Message("system", SYSTEM + " " + "Remember the kitchen layout. " * 10)
+    sys_msg = Message("system", ROBOT_SYSTEM + " " + "Remember the kitchen layout. " * 10)
     p = GenerationParams(max_tokens=6)
     a = tf.complete([sys_msg, Message("user", "first question")], None, p)
     b = tf.complete([sys_msg, Message("user", "second, different question")], None, p)

@@ -4,20 +4,12 @@ piped into standard input."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from learn_helpers import cli
 
 from cogagent.sim.scene_file import load_scene
-
-
-def cli(*args: str, stdin: str = "") -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "cogagent.cli", *args],
-        input=stdin, capture_output=True, text=True, timeout=60,
-    )
 
 
 def first(scene: str, type_: str) -> tuple[str, str]:

@@ -6,9 +6,9 @@ game or situation with dev, and the two option defects dev exposed stay fixed.""
 
 import re
 from collections import Counter
-from pathlib import Path
 
 import pytest
+from learn_helpers import DECISION_SETS
 
 from cogagent.engine.agent import Agent, DecisionRequest
 from cogagent.learn.decision_set import (
@@ -21,19 +21,12 @@ from cogagent.learn.selection import build_options
 from cogagent.productions.base import DONE, QUIT, SUBTASK_PREFIX
 from cogagent.sim.kitchen import KitchenSim
 
-DATA = Path(__file__).resolve().parents[1] / "benchmarks" / "data"
-SPLITS = {"dev": DATA / "decisions.jsonl", "test": DATA / "decisions_test.jsonl"}
-"""The sets benchmarks/make_decisions.py writes (data of the source checkout, not installed)."""
+SPLITS = DECISION_SETS
 DECISION_SET = SPLITS["dev"]
 KITCHENS = {"dev": {"train_kitchen", "test_kitchen"}, "test": {"heldout_kitchen"}}
 GAME_SEEDS = {"dev": {1, 2, 3, 4}, "test": {101, 102, 103, 104}}
 """The tw-cooking seeds of each split's games (make_decisions.py's docstring)."""
 GAME = re.compile(r"tw-cooking-[0-9a-f]{8}-s(\d+)\.z8")
-
-
-@pytest.fixture(scope="module")
-def items():
-    return load_items(DECISION_SET)
 
 
 @pytest.fixture(scope="module", params=sorted(SPLITS))

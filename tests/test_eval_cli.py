@@ -9,10 +9,9 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from learn_helpers import records, untimed
 
 from cogagent.cli_eval import eval_cmd, report
-
-TIMING = {"mean_seconds", "seconds"}
 
 
 def runner() -> CliRunner:
@@ -25,20 +24,6 @@ def runner() -> CliRunner:
 def run_eval(*args: str):
     r = runner().invoke(eval_cmd, list(args), catch_exceptions=False)
     return r
-
-
-def untimed(x):
-    """Drop wall-clock figures, the only thing allowed to differ between two runs."""
-    if isinstance(x, dict):
-        return {k: untimed(v) for k, v in x.items() if k not in TIMING}
-    if isinstance(x, list):
-        return [untimed(v) for v in x]
-    return x
-
-
-def records(out: Path) -> dict[str, dict]:
-    return {str(p.relative_to(out)): json.loads(p.read_text())
-            for p in sorted((out / "episodes").rglob("*.json"))}
 
 
 @pytest.fixture(scope="module")

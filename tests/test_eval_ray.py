@@ -8,16 +8,11 @@ import json
 
 import pytest
 from click.testing import CliRunner
-from test_eval_cli import untimed
+from learn_helpers import records, untimed
 
 from cogagent.cli import main
 from cogagent.evaluation import execute
 from cogagent.evaluation.api import EvalRequest, evaluate
-
-
-def records(out) -> dict[str, dict]:
-    return {str(p.relative_to(out)): json.loads(p.read_text())
-            for p in sorted((out / "episodes").rglob("*.json"))}
 
 
 @pytest.mark.slow

@@ -32,13 +32,6 @@ def run(env: KitchenSim, *actions: str) -> WorldState:
     return env.world_state()
 
 
-@pytest.fixture
-def env() -> KitchenSim:
-    e = KitchenSim()
-    e.reset("test_kitchen")
-    return e
-
-
 def test_find_needs_the_object_in_view(env: KitchenSim) -> None:
     start = env.world_state()
     assert not check_goal("find a/an apple", start, start).success

@@ -3,10 +3,9 @@ kitchens, for several objects and seeds, with zero LLM calls. This proves engine
 simulator together; it is not the learned agent."""
 
 import json
-import subprocess
-import sys
 
 import pytest
+from learn_helpers import cli
 
 from cogagent.engine.episode import run_episode
 from cogagent.productions.memory import ProceduralMemory, ruleset_path
@@ -57,11 +56,6 @@ def test_same_seed_same_run():
                                               ProceduralMemory.load(MEM_DIR), seed=7,
                                               agent_seed=agent_seed).trace]
     assert trace(0) == trace(0)
-
-
-def cli(*args, stdin=""):
-    return subprocess.run([sys.executable, "-m", "cogagent.cli", *args], input=stdin,
-                          capture_output=True, text=True, timeout=120)
 
 
 def test_cli_run_json_summary():

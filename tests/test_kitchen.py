@@ -112,13 +112,6 @@ def mini_scene(**overrides: object) -> Scene:
     return parse_scene(data, "mini.json")
 
 
-@pytest.fixture
-def env() -> KitchenSim:
-    e = KitchenSim()
-    e.reset("test_kitchen")
-    return e
-
-
 # ------------------------------------------------------------------ whole tasks
 @pytest.mark.parametrize("scene", SCENES)
 def test_whole_slice_task_by_action_strings(scene: str) -> None:

@@ -5,7 +5,7 @@ each candidate from scratch gives, and the cache it leaves serves the next reque
 from __future__ import annotations
 
 import pytest
-from cogagent.backends import GenerationParams, Message, load_backend
+from cogagent.backends import GenerationParams, Message
 
 pytest.importorskip("llama_cpp")
 pytestmark = pytest.mark.model
@@ -18,16 +18,11 @@ CANDIDATES = ["motor action: open Fridge_683c888d", "motor action: move to Count
               "special action: 'done'", "special action: 'quit'"]
 
 
-@pytest.fixture(scope="module")
-def backend():
-    return load_backend("smollm2-135m")
-
-
 @pytest.mark.parametrize("prefix", ["", "motor action: "])
-def test_prefix_reuse_gives_the_scores_of_scoring_from_scratch(backend, prefix):
+def test_prefix_reuse_gives_the_scores_of_scoring_from_scratch(smol, prefix):
     cands = [c.removeprefix(prefix) for c in CANDIDATES if c.startswith(prefix)]
-    reused = backend.score(MESSAGES, prefix, cands)
-    scratch = backend.score(MESSAGES, prefix, cands, reuse=False)
+    reused = smol.score(MESSAGES, prefix, cands)
+    scratch = smol.score(MESSAGES, prefix, cands, reuse=False)
     a, b = reused.extra["logprobs"], scratch.extra["logprobs"]
     assert [len(x) for x in a] == [len(x) for x in b]
     for x, y in zip(a, b, strict=True):
@@ -38,14 +33,14 @@ def test_prefix_reuse_gives_the_scores_of_scoring_from_scratch(backend, prefix):
     assert len({round(sum(x), 3) for x in a}) == len(a)
 
 
-def test_a_second_scoring_reuses_the_cached_prompt(backend):
-    backend.score(MESSAGES, "", CANDIDATES)
-    again = backend.score(MESSAGES, "", CANDIDATES)
+def test_a_second_scoring_reuses_the_cached_prompt(smol):
+    smol.score(MESSAGES, "", CANDIDATES)
+    again = smol.score(MESSAGES, "", CANDIDATES)
     assert again.cached_tokens >= again.extra["shared_tokens"] - 1
 
 
-def test_generation_after_scoring_is_unchanged(backend):
-    first = backend.complete(MESSAGES, params=GenerationParams(max_tokens=24))
-    backend.score(MESSAGES, "motor action: ", ["open Fridge_683c888d", "move to CounterTop_1"])
-    after = backend.complete(MESSAGES, params=GenerationParams(max_tokens=24))
+def test_generation_after_scoring_is_unchanged(smol):
+    first = smol.complete(MESSAGES, params=GenerationParams(max_tokens=24))
+    smol.score(MESSAGES, "motor action: ", ["open Fridge_683c888d", "move to CounterTop_1"])
+    after = smol.complete(MESSAGES, params=GenerationParams(max_tokens=24))
     assert after.text == first.text and after.cached_tokens > 0
