@@ -15,6 +15,7 @@ DATA = ROOT / "tests" / "data" / "decisions"
 BENCH = ROOT / "benchmarks" / "bench_decisions.py"
 SPLITS = {"dev": ROOT / "benchmarks" / "data" / "decisions.jsonl",
           "test": ROOT / "benchmarks" / "data" / "decisions_test.jsonl"}
+MODEL = "smollm2-135m"
 BASELINES = ["baseline-first", "baseline-random", "baseline-uniform", "baseline-overlap"]
 
 
@@ -34,29 +35,39 @@ def model_part(got: dict, model: str) -> tuple[list[dict], list[dict]]:
             [r for r in got["results"] if r["model"] == model])
 
 
-def test_the_benchmark_replays_a_recording_to_the_same_table(tmp_path):
-    expected = json.loads((DATA / "smollm2_quick.json").read_text(encoding="utf-8"))
-    ways = ",".join(s["way"] for s in model_part(expected, "smollm2-135m")[0])
+def recorded(name: str) -> dict:
+    """The table a real SmolLM2 run wrote (tests/data/decisions/NAME.json)."""
+    return json.loads((DATA / f"{name}.json").read_text(encoding="utf-8"))
+
+
+def replay(name: str, tmp_path: Path, *args: str):
+    """The quick benchmark on SmolLM2, replayed from NAME.jsonl with ARGS: its output, what
+    it printed, and the model's results and the recorded ones, its summaries checked equal
+    to the recorded (NAME.json's)."""
     out = tmp_path / "out.json"
-    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_decisions.py"),
-                        "--quick", "--models", "smollm2-135m", "--ways", ways,
-                        "--replay", str(DATA / "smollm2_quick.jsonl"), "--json", str(out)],
-                       capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, p.stderr[-3000:]
+    p = bench("--quick", "--models", MODEL, *args, "--replay", str(DATA / f"{name}.jsonl"),
+              "--json", str(out))
     got = json.loads(out.read_text(encoding="utf-8"))
-    summaries, results = model_part(got, "smollm2-135m")
-    expected_summaries, expected_results = model_part(expected, "smollm2-135m")
-    assert summaries == expected_summaries
+    summaries, results = model_part(got, MODEL)
+    expected_summaries, expected_results = model_part(recorded(name), MODEL)
+    assert summaries and summaries == expected_summaries
+    return got, p.stdout, summaries, results, expected_results
+
+
+def test_the_benchmark_replays_a_recording_to_the_same_table(tmp_path):
+    ways = ",".join(s["way"] for s in model_part(recorded("smollm2_quick"), MODEL)[0])
+    got, stdout, summaries, results, expected_results = replay(
+        "smollm2_quick", tmp_path, "--ways", ways)
     for g, e in zip(results, expected_results, strict=True):
         assert [r["option"] for r in g["rows"]] == [r["option"] for r in e["rows"]]
-    assert "| smollm2-135m | " in p.stdout and "accuracy" in p.stdout
+    assert f"| {MODEL} | " in stdout and "accuracy" in stdout
     assert all(s["illegal"] == 0 for s in got["summaries"])
     # the no-model rows beside it, asked the same ways on the same items
     assert [s["model"] for s in got["summaries"]] == \
-        ["smollm2-135m"] * len(summaries) + [b for b in BASELINES for _ in summaries]
+        [MODEL] * len(summaries) + [b for b in BASELINES for _ in summaries]
     for b in BASELINES:
         assert [s["way"] for s in model_part(got, b)[0]] == [s["way"] for s in summaries]
-        assert f"| {b} | " in p.stdout
+        assert f"| {b} | " in stdout
 
 
 def test_goal_rules_end_the_tasks_and_the_way_is_asked_only_the_steps(tmp_path):
@@ -64,19 +75,9 @@ def test_goal_rules_end_the_tasks_and_the_way_is_asked_only_the_steps(tmp_path):
     done or quit where they hold, at no model call, and the way is asked the others
     without done and quit among its options (the learner with goal rules); replayed
     from a real run to the same table."""
-    expected = json.loads((DATA / "smollm2_quick_ending.json").read_text(encoding="utf-8"))
-    out = tmp_path / "out.json"
-    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_decisions.py"),
-                        "--quick", "--models", "smollm2-135m", "--ways", "option:compact",
-                        "--ending", "rank", "--replay",
-                        str(DATA / "smollm2_quick_ending.jsonl"), "--json", str(out)],
-                       capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, p.stderr[-3000:]
-    got = json.loads(out.read_text(encoding="utf-8"))
-    summaries, results = model_part(got, "smollm2-135m")
-    expected_summaries, expected_results = model_part(expected, "smollm2-135m")
-    assert summaries == expected_summaries
-    assert {s["model"] for s in got["summaries"]} == {"smollm2-135m", *BASELINES}
+    got, _, _, results, expected_results = replay(
+        "smollm2_quick_ending", tmp_path, "--ways", "option:compact", "--ending", "rank")
+    assert {s["model"] for s in got["summaries"]} == {MODEL, *BASELINES}
     rows = results[0]["rows"]
     assert [r["option"] for r in rows] == [r["option"] for r in expected_results[0]["rows"]]
     ended = [r for r in rows if r["option"] in (DONE, QUIT)]
