@@ -151,6 +151,14 @@ def kitchen() -> tuple[list[dict[str, Any]], dict[str, str]]:
     return objects, placed
 
 
+class _Refused(Exception):
+    """Raised by a handler that cannot act: `step` returns its failed event."""
+
+    def __init__(self, event: Event) -> None:
+        super().__init__(event.metadata["errorMessage"])
+        self.event = event
+
+
 class FakeController:
     """Stands in for `ai2thor.controller.Controller` (what ThorEnv calls of it)."""
 
@@ -277,7 +285,10 @@ class FakeController:
         if handler is None:
             event = self._event(action, False, f"Invalid action: {action}", "InvalidAction")
         else:
-            event = handler(**args)
+            try:
+                event = handler(**args)
+            except _Refused as refused:
+                event = refused.event
         self.last_event = event
         code = event.metadata["errorCode"]
         if not event.metadata["lastActionSuccess"] and code in (
@@ -289,19 +300,19 @@ class FakeController:
     def _fail(self, action: str, error: str) -> Event:
         return self._event(action, False, error)
 
-    def _target(
-        self, action: str, objectId: str | None
-    ) -> tuple[dict[str, Any] | None, Event | None]:
+    def _target(self, action: str, objectId: str | None) -> dict[str, Any]:
+        """The object an action names; if there is none it can act on, _Refused with the
+        failed event AI2THOR returns."""
         if objectId is None:
-            return None, self._event(action, False, f"{action} requires objectId",
-                                     "MissingArguments")
+            raise _Refused(self._event(action, False, f"{action} requires objectId",
+                                       "MissingArguments"))
         if objectId not in self.objects:
-            return None, self._fail(action, f"Object ID {objectId} appears to be invalid.")
+            raise _Refused(self._fail(action, f"Object ID {objectId} appears to be invalid."))
         if not self._visible(objectId):
-            return None, self._fail(
+            raise _Refused(self._fail(
                 action, f"{objectId} is not interactable and (perhaps it is occluded by something)."
-            )
-        return self.objects[objectId], None
+            ))
+        return self.objects[objectId]
 
     def _do_GetInteractablePoses(self, objectId: str, standings: list[bool] | None = None,
                                  **_: Any) -> Event:
@@ -342,10 +353,7 @@ class FakeController:
         return self._open("CloseObject", objectId, False)
 
     def _open(self, action: str, objectId: str | None, is_open: bool) -> Event:
-        o, err = self._target(action, objectId)
-        if err is not None:
-            return err
-        assert o is not None
+        o = self._target(action, objectId)
         if not o["openable"]:
             return self._fail(action, f"{objectId} is not an Openable object")
         o["isOpen"] = is_open
@@ -353,10 +361,7 @@ class FakeController:
 
     def _do_PickupObject(self, objectId: str | None = None, forceAction: bool = False,
                          manualInteract: bool = False) -> Event:
-        o, err = self._target("PickupObject", objectId)
-        if err is not None:
-            return err
-        assert o is not None and objectId is not None
+        o = self._target("PickupObject", objectId)
         if self.held is not None:
             return self._fail("PickupObject", "Agent hand must be empty to pick up an object.")
         if not o["pickupable"]:
@@ -368,10 +373,7 @@ class FakeController:
 
     def _do_PutObject(self, objectId: str | None = None, forceAction: bool = False,
                       placeStationary: bool = True) -> Event:
-        r, err = self._target("PutObject", objectId)
-        if err is not None:
-            return err
-        assert r is not None and objectId is not None
+        r = self._target("PutObject", objectId)
         if self.held is None:
             return self._fail("PutObject", "No Object held")
         if not r["receptacle"]:
@@ -387,10 +389,7 @@ class FakeController:
         return self._event("PutObject", True)
 
     def _do_SliceObject(self, objectId: str | None = None, forceAction: bool = False) -> Event:
-        o, err = self._target("SliceObject", objectId)
-        if err is not None:
-            return err
-        assert o is not None and objectId is not None
+        o = self._target("SliceObject", objectId)
         if not o["sliceable"]:
             return self._fail("SliceObject", f"{objectId} is not sliceable")
         if o["isSliced"]:
@@ -418,10 +417,7 @@ class FakeController:
         return self._toggle("ToggleObjectOff", objectId, False)
 
     def _toggle(self, action: str, objectId: str | None, on: bool) -> Event:
-        o, err = self._target(action, objectId)
-        if err is not None:
-            return err
-        assert o is not None
+        o = self._target(action, objectId)
         if not o["toggleable"]:
             return self._fail(action, f"{objectId} is not toggleable")
         if o["isToggled"] == on:
