@@ -144,32 +144,30 @@ class SectionReply(Constraint):
 
     # -- compilers -------------------------------------------------------------------
     def lark(self) -> str:
-        body, terms = [], []
-        for i, (n, m) in enumerate(self.sections):
-            body.append(lark_literal(self.header(n)))
-            if n == self.option_section:
-                body.append("OPTION")
-            else:
-                body.append(f"TEXT{i}")
-                terms.append(section_text_term(f"TEXT{i}", m, "lark"))
-        body.append(lark_literal(self.END))
-        opts = " | ".join(lark_literal(f'"{o}"\n') for o in self.options)
-        head = [f"start: {' '.join(body)}"] + ([f"OPTION: {opts}"] if self.options else [])
-        return "\n".join([*head, *terms]) + "\n"
+        return self._grammar("lark")
 
     def gbnf(self) -> str:
-        body, rules = [], []
+        return self._grammar("gbnf")
+
+    def _grammar(self, form: str) -> str:
+        """The same rules in Lark (llguidance) or GBNF (llama.cpp), which name and define
+        a rule differently."""
+        literal = lark_literal if form == "lark" else gbnf_literal
+        start, option, text, defined = (("start", "OPTION", "TEXT", ":") if form == "lark"
+                                        else ("root", "option", "text", " ::="))
+        body, terms = [], []
         for i, (n, m) in enumerate(self.sections):
-            body.append(gbnf_literal(self.header(n)))
+            body.append(literal(self.header(n)))
             if n == self.option_section:
-                body.append("option")
+                body.append(option)
             else:
-                body.append(f"text{i}")
-                rules.append(section_text_term(f"text{i}", m, "gbnf"))
-        body.append(gbnf_literal(self.END))
-        opts = " | ".join(gbnf_literal(f'"{o}"\n') for o in self.options)
-        head = [f"root ::= {' '.join(body)}"] + ([f"option ::= {opts}"] if self.options else [])
-        return "\n".join([*head, *rules]) + "\n"
+                body.append(f"{text}{i}")
+                terms.append(section_text_term(f"{text}{i}", m, form))
+        body.append(literal(self.END))
+        opts = " | ".join(literal(f'"{o}"\n') for o in self.options)
+        head = [f"{start}{defined} {' '.join(body)}"] + (
+            [f"{option}{defined} {opts}"] if self.options else [])
+        return "\n".join([*head, *terms]) + "\n"
 
     def json_schema(self) -> dict[str, Any]:
         props: dict[str, Any] = {}
