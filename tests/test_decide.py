@@ -13,7 +13,7 @@ from cogagent.backends.config import parse_config
 
 from cogagent.learn.caller import ModelCaller
 from cogagent.learn.decide import CONTENT_FREE, DecideConfig, Scorer, choose_action
-from cogagent.learn.decision_set import item_request, load_items
+from cogagent.learn.decision_set import item_request
 from cogagent.learn.ids import HASHED_ID, ShortIds, option_kind
 from cogagent.learn.selection import build_options
 from cogagent.learn.views import messages_for
@@ -55,11 +55,6 @@ def preferences(free, prefix, cand):
              EXPLORE: ([-0.5] * 6, [-1.0] * 6)}
     normal, prior = table.get(cand, ([-3.0] * 4, [-3.0] * 4))
     return prior if free else normal
-
-
-@pytest.fixture(scope="module")
-def items():
-    return load_items(DECISION_SET)
 
 
 def _explore_item(items):
@@ -105,6 +100,7 @@ def test_the_pmi_prior_is_asked_once_per_candidate(items):
     assert len(asked) == len(set(asked)) > 0
     choose_action(scorer.call, req, [], {}, {}, DecideConfig("score", "compact", "pmi"),
                   scorer=scorer)
+    assert len(backend.calls) > n  # the second decision was scored
     assert not any(free for free, _, _ in backend.calls[n:])
 
 
@@ -114,6 +110,7 @@ def test_the_chosen_option_is_always_legal(items):
     def noise(_free, _prefix, cand):
         return [rng.uniform(-9, 0) for _ in range(1 + len(cand) % 5)]
     call = ModelCaller(ScriptedScores(noise))
+    assert items
     for it in items[::7]:
         req = item_request(it)
         legal = build_options(req, {}).legal
