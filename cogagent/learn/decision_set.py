@@ -13,7 +13,6 @@ ground truth. Items are made by benchmarks/make_decisions.py and read back with
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,7 @@ from ..productions.rule_lang import MAX_BINDINGS, RuleProduction
 from ..sim.actions import parse_action, same_motor_action
 from ..sim.catalog import normalize_type
 from ..sim.families import TASK_FAMILIES, task_family
+from ..userfile import parse_json, read_text
 from .prompts import HISTORY_SHOWN
 from .selection import build_options
 
@@ -134,8 +134,9 @@ def handwritten() -> ProceduralMemory:
 
 
 def load_items(path: str | Path, quick: bool = False) -> list[dict[str, Any]]:
-    with open(path, encoding="utf-8") as f:
-        items = [json.loads(line) for line in f if line.strip()]
+    """A decision set's items (JSON lines), read through the size-limited reader."""
+    text = read_text(path, "decision set")
+    items = [parse_json(line, str(path)) for line in text.splitlines() if line.strip()]
     return [i for i in items if i.get("quick")] if quick else items
 
 
