@@ -225,6 +225,7 @@ class LookAhead:
     name = "lookahead"
     free = True
     chunks_contents = True
+    trusted = True
 
     def __init__(self, env: Environment,
                  goal_of: Callable[[str], RuleProduction | None], families: list[str], *,
