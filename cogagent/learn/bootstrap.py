@@ -213,8 +213,7 @@ class Bootstrap:
         if s.rule_writer == "induce":
             inducer = Inducer(self.memory, s.curriculum, self.out / "induced.json",
                               own_first=self.decider.chunks_contents, edits=self.edits)
-            return InductionWriter(inducer, self.history, self.log,
-                                   tentative=not self.decider.trusted)
+            return InductionWriter(inducer, self.history, self.log)
         assert self.call is not None
         return ModelWriter(self.call, s.curriculum, self.history, self.log, scale=s.scale,
                            max_revisions=s.max_revisions)

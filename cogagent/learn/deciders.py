@@ -49,10 +49,6 @@ class Decider(Protocol):
     chunks_contents: bool
     """Whether its decisions follow from what closed receptacles hold (the look-ahead
     sees it): induced rules may then say what a receptacle holds (Inducer.own_first)."""
-    trusted: bool
-    """Whether its answers are right by construction (a teacher): rules induced from them
-    fire at once. A model's are tentative: induced once their episode reached its goal
-    (InductionWriter, `tentative`)."""
 
     def decide(self, request: DecisionRequest) -> Answer | None:
         """The answer to `request`, or None where this decider has none."""
@@ -80,7 +76,6 @@ class ModelDecider:
 
     free = False
     chunks_contents = False
-    trusted = False
 
     def __init__(self, call: ModelCaller, families: list[str], *,
                  end_conditions: dict[str, str] | None = None,

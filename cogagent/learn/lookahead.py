@@ -225,7 +225,6 @@ class LookAhead:
     name = "lookahead"
     free = True
     chunks_contents = True
-    trusted = True
 
     def __init__(self, env: Environment,
                  goal_of: Callable[[str], RuleProduction | None], families: list[str], *,

@@ -93,15 +93,11 @@ class LearningSource:
         return self(request, got)
 
     def episode_ended(self, reached: bool | None) -> None:
-        """After an episode: the writer writes what it held back (a tentative writer's
-        rules from this episode's decisions, where the goal was reached); where its
-        reward says the goal was not reached (False; None: no verdict), the episode's
-        decisions are no evidence (marked as failed ones are), and the induced rules only
-        they supported are removed. Rules are chunked from problem solving that worked,
-        as Soar chunks a subgoal's result."""
+        """After an episode: where its reward says the goal was not reached (False; None:
+        no verdict), the episode's decisions are no evidence (marked as failed ones are),
+        and the induced rules only they supported are removed. Rules are chunked from
+        problem solving that worked, as Soar chunks a subgoal's result."""
         made, self._made = self._made, []
-        if self.writer is not None:
-            self.outcomes.extend(self.writer.settle(reached))
         if reached is not False or not made:
             return
         for _agent, rec in made:

@@ -26,7 +26,6 @@ class RulesTeacher:
 
     free = True
     chunks_contents = False
-    trusted = True
 
     def __init__(self, rules: str | Path):
         self.memory, self.world, _ends = load_ruleset(rules)

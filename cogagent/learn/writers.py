@@ -41,52 +41,27 @@ class RuleWriter(Protocol):
         """Drop decisions from the rules' support: (kind, rule, family, why) of each
         change."""
 
-    def settle(self, reached: bool | None) -> list[str]:
-        """At an episode's end (`reached`: its reward; None: no verdict): write what was
-        held back until then; the kinds of what it did."""
-
 
 class InductionWriter:
-    """Chunking from the decisions. `tentative` (a decider that is no teacher: a model):
-    an episode's decisions are induced only when it ends having reached its goal, so
-    that a rule from one wrong choice does not fire, unasked, for the rest of the
-    episode it was made in (Qwen's `move to` rules from wandering looped); otherwise
-    each decision is induced at once and its rule fires from the next matching state."""
-
     name = "induce"
     needs_model = False
 
-    def __init__(self, inducer: Inducer, history: DecisionHistory, log: RunLog, *,
-                 tentative: bool = False):
+    def __init__(self, inducer: Inducer, history: DecisionHistory, log: RunLog):
         self.inducer = inducer
         self.history = history
         self.log = log
-        self.tentative = tentative
-        self.held: list[tuple[DecisionRecord, str]] = []
-        """This episode's decisions, with why they were asked, while tentative."""
 
     def write(self, request: DecisionRequest, rec: DecisionRecord, answer: Answer
               ) -> tuple[list[str], None]:
-        if self.tentative:
-            self.held.append((rec, request.reason))
-            return [], None
-        return self._induce(rec, request.reason), None
-
-    def _induce(self, rec: DecisionRecord, reason: str) -> list[str]:
         kinds = []
         for ev in self.inducer.learn(rec, self.history.records,
-                                     {"decided_by": rec.decided_by, "reason": reason}):
+                                     {"decided_by": rec.decided_by,
+                                      "reason": request.reason}):
             kinds.append(ev.kind)
             self.log.event(f"rule_{ev.kind}", task=rec.task, family=rec.family,
                            action=rec.action, rule_name=ev.rule, detail=ev.detail,
                            rule=ev.text or None)
-        return kinds
-
-    def settle(self, reached: bool | None) -> list[str]:
-        held, self.held = self.held, []
-        if reached is False:
-            return []
-        return [k for rec, reason in held if not rec.failed for k in self._induce(rec, reason)]
+        return kinds, None  # the rule fires from the next matching state on
 
     def forget(self, keys: set[str]) -> list[tuple[str, str, str, str]]:
         return [(ev.kind, ev.rule, ev.family, ev.detail) for ev in self.inducer.forget(keys)]
@@ -135,9 +110,6 @@ class ModelWriter:
 
     def forget(self, keys: set[str]) -> list[tuple[str, str, str, str]]:
         return []  # the model's rules stand on their own decision
-
-    def settle(self, reached: bool | None) -> list[str]:
-        return []  # the model's rule is written, and checked, at its decision
 
 
 __all__ = ["InductionWriter", "ModelWriter", "RULE_WRITERS", "RuleWriter"]
