@@ -50,7 +50,8 @@ def check_no_links(out: Path) -> None:
 
 def made_by(out: Path) -> str | None:
     """The command that made `out`: its marker, else (a folder made before markers) what
-    its files say: a checkpoint is a bootstrap's, results or episodes an evaluation's."""
+    its files say: a checkpoint is a bootstrap's, results or episodes an evaluation's,
+    rules with neither someone's rules folder ("rules", which no command writes into)."""
     marker = out / MARKER
     if marker.is_file():
         with marker.open("rb") as f:
@@ -63,6 +64,8 @@ def made_by(out: Path) -> str | None:
         return "bootstrap"
     if any((out / n).exists() for n in ("eval.json", "results.json", "episodes")):
         return "eval"
+    if (out / "rules").is_dir() or any(out.glob("*.rule")):
+        return "rules"  # someone's rules folder: writing there would replace its rules
     return None
 
 
@@ -76,6 +79,11 @@ def claim(out: str | Path, kind: str) -> Path:
     if out.is_dir():
         check_no_links(out)
         made = made_by(out)
+        if made == "rules":
+            raise OutputFolderError(
+                f"{out}: a rules folder no cogagent command marked as its own; `cogagent "
+                f"{kind}` will not write into it (use another --out; for a folder an older "
+                f"cogagent {kind} made, write `{kind}` into {out / MARKER})")
         if made is not None and made != kind:
             raise OutputFolderError(
                 f"{out}: a folder `cogagent {made}` made; `cogagent {kind}` will not write "

@@ -122,6 +122,23 @@ def test_another_command_refuses_a_bootstrap_folder(bootstrap_folder):
     assert snapshot(bootstrap_folder) == before  # its learned rules are still there
 
 
+def test_no_command_writes_into_someones_rules_folder(tmp_path):
+    """A hand-written rules folder given as --out (no marker, no checkpoint) is refused by
+    every command: practice would replace its rules, bootstrap mix its own in."""
+    import shutil
+
+    from cogagent.productions.memory import ruleset_path
+
+    mine = tmp_path / "mine"
+    shutil.copytree(ruleset_path("handwritten"), mine)
+    before = snapshot(mine)
+    for args in (["practice", "--attempts", "1"], ["eval", *EVAL_ARGS],
+                 ["bootstrap", *TEACHER_ARGS]):
+        last = assert_one_line_error([*args, "--out", str(mine)])
+        assert "a rules folder no cogagent command marked as its own" in last, args
+    assert snapshot(mine) == before
+
+
 def test_bootstrap_refuses_an_eval_folder_and_eval_resumes_it(tmp_path):
     out = tmp_path / "e"
     code, text = invoke(["eval", *EVAL_ARGS, "--out", str(out)])
