@@ -29,7 +29,7 @@ BUDGETS = {
                     "and the critic: 51 min, 81 calls; --teacher lookahead: 47 s, 30 "
                     "calls)"),
     "default": Budget(6, 60, DEFAULT_MAX_REVISIONS,
-                      "44 min 44 s, measured on shared cores (309 model calls; its set "
+                      "about 30 min, measured on shared cores (243 model calls; its set "
                       "solves 15 / 45 of the testing kitchen; --teacher lookahead: 2 min "
                       "42 s, 30 calls)"),
     "paper": Budget(10, 150, DEFAULT_MAX_REVISIONS,
