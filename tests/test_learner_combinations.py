@@ -154,3 +154,10 @@ def test_rules_show_says_where_every_rule_came_from():
                if x["provenance"]["source"] == "induce")
     hand = CliRunner().invoke(main, ["rules", "show", "handwritten"]).output
     assert "from: hand-written" in hand and "from: induced" not in hand
+
+
+def test_the_lookahead_teacher_with_the_model_deciding_is_refused():
+    """`--teacher lookahead --decider model` took the teacher and said nothing."""
+    with pytest.raises(BootstrapError, match="give one of them"):
+        _config(teacher="lookahead", decider="model").resolved(True, LEARN)
+    assert _config(teacher="lookahead").resolved(True, LEARN).decider == "lookahead"

@@ -73,6 +73,10 @@ class LearnerConfig:
         """The settings with every default filled in: `has_model`, whether a model is
         given; `learn`, its config's [learn] table."""
         if self.teacher == "lookahead":  # a teacher by name: the look-ahead decider
+            if self.decider not in (None, "lookahead"):
+                raise BootstrapError("--teacher lookahead is the look-ahead deciding; "
+                                     f"--decider {self.decider or 'model'} says the "
+                                     "model decides: give one of them")
             return replace(self, teacher="", decider="lookahead").resolved(has_model, learn)
         learn = (learn or {}) if has_model and not self.teacher else {}
         decider = learn.get("decider", "") if self.decider is None else self.decider
