@@ -51,7 +51,8 @@ def check_no_links(out: Path) -> None:
 def made_by(out: Path) -> str | None:
     """The command that made `out`: its marker, else (a folder made before markers) what
     its files say: a checkpoint is a bootstrap's, results or episodes an evaluation's,
-    rules with neither someone's rules folder ("rules", which no command writes into)."""
+    rules with neither someone's rules folder ("rules": a bootstrap may start from its
+    rules, learning on them; practice and eval would replace or mix into them)."""
     marker = out / MARKER
     if marker.is_file():
         with marker.open("rb") as f:
@@ -79,12 +80,12 @@ def claim(out: str | Path, kind: str) -> Path:
     if out.is_dir():
         check_no_links(out)
         made = made_by(out)
-        if made == "rules":
+        if made == "rules" and kind != "bootstrap":  # a bootstrap may be seeded with rules
             raise OutputFolderError(
                 f"{out}: a rules folder no cogagent command marked as its own; `cogagent "
                 f"{kind}` will not write into it (use another --out; for a folder an older "
                 f"cogagent {kind} made, write `{kind}` into {out / MARKER})")
-        if made is not None and made != kind:
+        if made is not None and made not in (kind, "rules"):
             raise OutputFolderError(
                 f"{out}: a folder `cogagent {made}` made; `cogagent {kind}` will not write "
                 "into it (use another --out)")

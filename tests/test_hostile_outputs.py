@@ -124,7 +124,8 @@ def test_another_command_refuses_a_bootstrap_folder(bootstrap_folder):
 
 def test_no_command_writes_into_someones_rules_folder(tmp_path):
     """A hand-written rules folder given as --out (no marker, no checkpoint) is refused by
-    every command: practice would replace its rules, bootstrap mix its own in."""
+    practice (it would replace its rules) and eval; a bootstrap may be seeded with rules
+    (it learns on them, tests/test_bootstrap_units.py)."""
     import shutil
 
     from cogagent.productions.memory import ruleset_path
@@ -132,8 +133,7 @@ def test_no_command_writes_into_someones_rules_folder(tmp_path):
     mine = tmp_path / "mine"
     shutil.copytree(ruleset_path("handwritten"), mine)
     before = snapshot(mine)
-    for args in (["practice", "--attempts", "1"], ["eval", *EVAL_ARGS],
-                 ["bootstrap", *TEACHER_ARGS]):
+    for args in (["practice", "--attempts", "1"], ["eval", *EVAL_ARGS]):
         last = assert_one_line_error([*args, "--out", str(mine)])
         assert "a rules folder no cogagent command marked as its own" in last, args
     assert snapshot(mine) == before
