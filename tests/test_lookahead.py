@@ -298,6 +298,10 @@ def test_the_look_ahead_needs_goal_rules_and_the_induce_writer(tmp_path):
 
 # ------------------------------------------------------------- bootstrap
 DATA = Path(__file__).parent / "data" / "goals" / "rank.jsonl"
+WITH_GOALS = (Path(__file__).parent / "data" / "goals" / "rank_with_goals.jsonl",
+              Path(__file__).parent / "data" / "bootstrap" / "curriculum_with_goals.txt")
+"""Qwen's goal scores recorded while the descriptions said when a task is achieved, and
+that curriculum: with them Qwen ranks slicing's goal `sliced` (today's: `near`)."""
 TASK_RE = re.compile(r'The robot\'s task is "(.+?)":')
 
 
@@ -306,14 +310,14 @@ class RecordedGoals(Backend):
     as the recording answered it about the task benchmarks/bench_goals.py posed for the
     same family (the bootstrap poses other instances)."""
 
-    def __init__(self):
+    def __init__(self, recording: Path = DATA, curriculum: Path | None = None):
         cfg = parse_config({"id": "replay:qwen2.5-coder-1.5b", "backend": "replay",
-                            "options": {"path": str(DATA), "model": "qwen2.5-coder-1.5b"}},
-                           "test")
+                            "options": {"path": str(recording),
+                                        "model": "qwen2.5-coder-1.5b"}}, "test")
         super().__init__(cfg)
         self.inner = ReplayBackend(cfg)
         self.families = load_curriculum()
-        self.meanings = load_descriptions()
+        self.meanings = load_descriptions(curriculum)
         env = KitchenSim()
         self.posed = {}
         for fi, family in enumerate(self.families):  # as bench_goals.ask_goals does
@@ -336,11 +340,12 @@ class RecordedGoals(Backend):
         raise AssertionError(f"not a goal question: {messages[-1].content[:200]}")
 
 
-def bootstrap(out: Path, families: list[str], attempts: int) -> tuple[dict, RecordedGoals]:
-    backend = RecordedGoals()
+def bootstrap(out: Path, families: list[str], attempts: int,
+              goals: tuple[Path, Path | None] = (DATA, None)) -> tuple[dict, RecordedGoals]:
+    backend = RecordedGoals(*goals)
     s = Settings(scene="train_kitchen", curriculum=families, seed=0, max_attempts=attempts,
                  rule_writer="induce", goal_rules="rank", decider="lookahead", critic=False,
-                 reward="env")
+                 reward="env", descriptions=load_descriptions(goals[1]))
     return Bootstrap(out, backend, s).run(), backend
 
 
@@ -378,7 +383,7 @@ def test_a_bootstrap_learns_explore_and_find_with_no_step_from_the_model(tmp_pat
 @pytest.mark.slow
 def test_a_bootstrap_learns_every_family_and_its_rules_clear_the_testing_kitchen(tmp_path):
     families = load_curriculum()
-    summary, _backend = bootstrap(tmp_path, families, 6)
+    summary, _backend = bootstrap(tmp_path, families, 6, WITH_GOALS)  # the right goals
     assert all(summary["families"][f] == {"result": "learned"} for f in families[:4])
     state = json.loads((tmp_path / "state.json").read_text())
     slices = [e for e in state["episodes"] if e["family"] == families[3]]
