@@ -218,7 +218,7 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
     already by the agent's goal rules (achieved_already); those acting on what the
     current task is about first, then on what the stack's others are about (`about`, in
     that order: Qwen moved to the first receptacle listed on half the explore steps it
-    got wrong). The reply may be any option `offered`."""
+    got wrong). The reply is one of these (prompt_view: the grammar offers no other)."""
     env = request.situation.env
     types = set(wanted)
     if not names_types:  # the things on what the task uses, and the receptacles shown
