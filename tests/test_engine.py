@@ -365,3 +365,43 @@ def test_a_rule_binds_the_nearest_thing_whose_action_can_be_taken_now():
     res = agent.run(env, "t", max_steps=1)
     assert [(r.action, r.success) for r in res.trace[-1:]] == [
         (f"motor action: move to {nearest[1]}", True)]
+
+
+def test_no_rule_attends_to_a_subtask_its_goal_rule_says_is_achieved():
+    """A subtask whose family's goal rule holds now would end at once: no rule attends to
+    it; a rule binds the nearest thing whose subtask is not achieved yet (the induced
+    clearing rule re-attended an explored countertop), and the source is asked where
+    none is left."""
+    rules = compile_rules(
+        'RULE explore_goal\nFAMILY "explore a/an <receptacle>"\n'
+        "IF explored(<receptacle>)\nTHEN special action: 'done'\n"
+        'RULE explore_move\nFAMILY "explore a/an <receptacle>"\n'
+        "IF NOT at(<receptacle>)\nTHEN motor action: move to <receptacle>\n"
+        'RULE clear_explore\nFAMILY "clear the countertops"\n'
+        "IF is_a(<c>, CounterTop)\nTHEN attend to subtask: explore a/an <c>\n")
+    asked = []
+
+    def source(req):
+        asked.append(req)
+        return Decision("", "stop", end="failed")
+
+    def run(goal_source):
+        rules[0].provenance = {"source": goal_source}
+        env = KitchenSim()
+        agent = Agent(ProceduralMemory(rules), source=source)
+        res = agent.run(env, "clear the countertops", observation=env.reset("train_kitchen"),
+                        max_steps=12)
+        return agent, res, [r.action.split(": ", 1)[1] for r in res.trace
+                            if r.action.startswith("attend")]
+
+    agent, res, attended = run("goal")
+    assert attended == [f"explore a/an {c}" for c in counters()]  # each once, nearest first
+    assert res.ended_by == "failed" and [r.reason for r in asked] == ["no_rule"]
+    sit = agent.situation()
+    assert all(agent.achieved(t, sit) for t in attended)
+    # a done rule that is not a goal rule (provenance) says nothing of what is achieved:
+    # the clearing rule attends to the explored countertop again (the cycle check's job)
+    asked.clear()
+    agent, res, attended = run("induce")
+    assert not agent.achieved(attended[0], agent.situation())
+    assert len(attended) > len(set(attended))

@@ -240,13 +240,15 @@ class Agent:
         legal actions less those the cycle check blacklisted here. A rule-language rule
         binds the nearest things whose action is possible; any other rule whose action is
         not possible is dropped (it would only fail in the environment, and that step
-        would then be a cycle). Subtasks must not be blacklisted or refused."""
+        would then be a cycle). Subtasks must not be blacklisted, refused or achieved
+        already (`achieved`)."""
         legal = env.legal_actions()
         if blocked:
             legal = [a for a in legal if MOTOR_PREFIX + a not in blocked]
         sit.legal, sit.possible = legal, None  # parsed if a rule's motor action is asked about
+        sit.refused = lambda a: self._refused_subtask(a, sit)
         return [(p, a) for p, a in self.memory.applicable(sit)
-                if a not in blocked and not self._refused_subtask(a) and sit.can_take(a)]
+                if a not in blocked and not self._refused_subtask(a, sit) and sit.can_take(a)]
 
     def _no_family(self, task: str) -> str:
         """Where no rule at all serves the task, what the rules do serve (a rules folder
@@ -257,9 +259,25 @@ class Agent:
         return ("; no rule is for this kind of task (the rules' task families: "
                 + "; ".join(families) + ")" if families else "; there are no rules")
 
-    def _refused_subtask(self, action: str) -> bool:
-        return action.startswith(SUBTASK_PREFIX) and self.stack.blacklisted_subtask(
-            action[len(SUBTASK_PREFIX):])
+    def _refused_subtask(self, action: str, sit: Situation | None = None) -> bool:
+        """A subtask the task stack refuses, or (given `sit`) one already achieved."""
+        if not action.startswith(SUBTASK_PREFIX):
+            return False
+        sub = action[len(SUBTASK_PREFIX):].strip()
+        return self.stack.blacklisted_subtask(sub) or (
+            sit is not None and self.achieved(sub, sit))
+
+    def achieved(self, task: str, sit: Situation) -> bool:
+        """Whether one of the agent's goal rules (a `done` rule whose provenance source is
+        "goal") holds for `task` in `sit`'s knowledge: attending to it would end at once,
+        so no rule attends to it (the agent knows it is a no-op; the cycle check would
+        only see it afterwards, and only where nothing else changed)."""
+        goals = [p for p in self.memory.candidates(task)
+                 if p.provenance.get("source") == "goal" and p.apply() == DONE]
+        if not goals:
+            return False
+        there = Situation(task, sit.env, sit.world, sit.previous_tasks)
+        return any(p.holds(there) for p in goals)
 
     def _execute(self, env: Environment, result: EpisodeResult, state: tuple,
                  production: Production | None, action: str, purpose: str, llm: bool) -> bool:

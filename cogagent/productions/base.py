@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 from bisect import bisect_left, bisect_right
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from itertools import chain, groupby
@@ -41,12 +42,16 @@ class Situation:
     """Or the environment's legal actions as it words them, parsed into `possible` when a
     motor action is first asked about: many decisions ask about none, and a big kitchen
     has ~5,000 (parsing them into a set took ~1.5 ms a decision)."""
+    refused: Callable[[str], bool] | None = None
+    """The options other than motor actions that may not be chosen now (the engine's:
+    a subtask blacklisted or achieved already); None: every one may."""
 
     def can_take(self, action: str) -> bool:
-        """Whether `action` may be chosen now: any option but a motor action outside
-        `possible` (compared parsed, so `put X on Y` is the environment's `put X in Y`)."""
+        """Whether `action` may be chosen now: a motor action inside `possible` (compared
+        parsed, so `put X on Y` is the environment's `put X in Y`), any other option that
+        `refused` does not refuse. A rule binds the nearest things it may take."""
         if not action.startswith(MOTOR_PREFIX):
-            return True
+            return self.refused is None or not self.refused(action)
         if self.possible is None and self.legal is not None:
             self.possible = frozenset(map(parse_action, self.legal))
         if self.possible is None:
