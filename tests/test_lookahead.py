@@ -373,11 +373,13 @@ def test_a_bootstrap_learns_explore_and_find_with_no_step_from_the_model(tmp_pat
     assert [e["success"] for e in finds] == [True] * 4
     assert finds[2]["ended_by"] == "quit"  # the third attempt's target is absent
     assert finds[3]["decisions"] == 0  # the rules alone
-    # the induced find rule explores what is unexplored, of whatever type
+    # the induced find rule explores receptacles of whatever type; what is explored
+    # already it skips by a condition or because explore's goal rule holds there (the
+    # engine refuses an achieved subtask): the fourth attempt took no decision
     (explore,) = [p for p in ProceduralMemory.load(tmp_path)
                   if p.family == FIND and p.rule.action.startswith(SUBTASK_PREFIX)]
     text = explore.source_text()
-    assert "NOT explored(" in text and "Drawer" not in text and "Cabinet" not in text
+    assert "receptacle(<a1>)" in text and "Drawer" not in text and "Cabinet" not in text
 
 
 @pytest.mark.slow
