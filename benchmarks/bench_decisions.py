@@ -310,10 +310,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", action="store_true",
                    help="only items where neither done nor quit is right, asked without "
                    "them among the options (the learner's steps once goal rules end tasks)")
-    p.add_argument("--ending", choices=("model", "rank", "state"), default="model",
+    p.add_argument("--ending", choices=("model", "rank", "compare", "state"), default="model",
                    help="what ends a task: the way itself (model: done and quit among its "
                    "options), or the goal rules made from the model's goal conditions "
-                   "(rank, state: learn.ending, asked once a family as the bootstrap asks; "
+                   "(rank, compare, state: learn.ending, asked once a family as the bootstrap asks; "
                    "the way is then asked only the steps, as the learner with goal rules)")
     p.add_argument("--limit", type=int, default=0, help="at most N items (every k-th)")
     p.add_argument("--record", help="record every model call to this JSONL file")

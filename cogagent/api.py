@@ -130,7 +130,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     an id or a loaded backend (default: the bootstrap model; none with a `teacher`, a
     rules folder that decides instead). `budget` names the limits (learn.budgets.BUDGETS);
     `max_*` override one. The seams and their defaults are learn.config.LearnerConfig's:
-    `goal_rules` ("state", "rank" or "" for none), `decider` ("model" or "lookahead"),
+    `goal_rules` ("state", "rank", "compare" or "" for none), `decider` ("model" or "lookahead"),
     `rule_writer` ("llm" or "induce"), `critic`, `reward` ("agent": the agent's own
     done, the paper's; "env": the training kitchen's goal checker); None leaves each to
     its default (the model config's [learn] table, what was measured for that model).

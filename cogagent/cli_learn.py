@@ -35,12 +35,14 @@ from .terminal import safe
               help="Who writes a rule from a decision: the model (the paper's two steps) or "
               "induction from the decisions [default: induce with --teacher, else the "
               "model config's [learn] rule_writer, else llm].")
-@click.option("--goal-rules", type=click.Choice(["rank", "state", "none"]), default=None,
+@click.option("--goal-rules", type=click.Choice(["compare", "rank", "state", "none"]),
+              default=None,
               help="Each family's done and quit rules from a goal condition the model gives "
               "once: `rank` scores the candidate goals the rule vocabulary offers by "
-              "P(yes) to 'is the task achieved when ...?', `state` has the model write "
+              "P(yes) to 'is the task achieved when ...?', `compare` then asks a close "
+              "call again as one question among its candidates, `state` has the model write "
               "it; the model is then no longer offered done or quit for the family "
-              "[default: rank with --rule-writer induce and a model deciding, else none].")
+              "[default: compare with --rule-writer induce and a model deciding, else none].")
 @click.option("--decider", type=click.Choice(["model", "lookahead"]), default=None,
               help="Who decides the steps: the model, or `lookahead`: a search in copies of "
               "the training kitchen for each family's goal rule, no tokens (needs goal "

@@ -205,6 +205,60 @@ def test_the_rank_way_tries_the_candidates_the_model_prefers_first():
     assert {e.purpose for e in call.ledger.entries} == {"goal"}
 
 
+class ChoiceScores(YesNoScores):
+    """YesNoScores, and for a lettered question the letter of the line saying `right`,
+    with a pull towards the letter A (a small model's habit)."""
+
+    def __init__(self, prefer, right: str):
+        super().__init__(prefer)
+        self.right = right
+        self.choices: list[str] = []
+
+    def score(self, messages, prefix, candidates):
+        if candidates == ["yes", "no"]:
+            return super().score(messages, prefix, candidates)
+        q = messages[-1].content
+        self.choices.append(q)
+        lines = {ln[0]: ln for ln in q.splitlines() if ln[:2] in ("A.", "B.", "C.", "D.")}
+        lps = [[(2.0 if self.right in lines[c] else 0.0) + (1.5 if c == "A" else 0.0)]
+               for c in candidates]
+        return Completion("", 50, 0, 40, 0.01, "score", "scorer", "scripted",
+                          extra={"logprobs": lps})
+
+
+def test_the_compare_way_asks_a_close_call_again_as_one_question():
+    """Yes/no margins within CLOSE of the best are a close call: one lettered question
+    among them, once in each order, reorders them; a clear lead is asked nothing more."""
+    slice_ = "slice a/an <object>"
+    prefer = {"field of view or gripper": 0.30, "within 1.6 meters": 0.25,
+              "has been sliced": 0.1}
+    backend = ChoiceScores(prefer, "has been sliced")
+    call = ModelCaller(backend, TokenLedger())
+    gl = GoalLearner(call, ProceduralMemory(), WorldKnowledge(), load_descriptions(), {},
+                     way="compare")
+    gl.before_episode(slice_, "slice a/an apple", start_knowledge())
+    g = gl.goals[slice_]
+    assert g.condition == "IF is_a(<o>, <object>)\nAND sliced(<o>)"
+    assert len(backend.choices) == 3  # three candidates within CLOSE, each order once
+    assert all("Which of these says that the task has been achieved?" in q
+               and "A. " in q and "C. " in q and "D. " not in q for q in backend.choices)
+    firsts = {q.split("A. ", 1)[1].splitlines()[0] for q in backend.choices}
+    assert len(firsts) == 3  # every candidate stood first once
+    assert g.asks == len(goal_rank_candidates(slice_)) + 3
+    # the rank way keeps the yes/no order
+    rank = GoalLearner(ModelCaller(ChoiceScores(prefer, "has been sliced"), TokenLedger()),
+                       ProceduralMemory(), WorldKnowledge(), load_descriptions(), {},
+                       way="rank")
+    rank.before_episode(slice_, "slice a/an apple", start_knowledge())
+    assert rank.goals[slice_].condition == "IF is_a(<o>, <object>)\nAND in_gripper_or_view(<o>)"
+    # a clear lead: no question
+    clear = ChoiceScores({"field of view or gripper": 4.0}, "has been sliced")
+    gl = GoalLearner(ModelCaller(clear, TokenLedger()), ProceduralMemory(), WorldKnowledge(),
+                     load_descriptions(), {}, way="compare")
+    gl.before_episode(FIND, "find a/an apple", start_knowledge())
+    assert clear.choices == [] and gl.goals[FIND].condition == FIND_GOAL.strip()
+
+
 def test_a_backend_that_cannot_score_states_the_goal_instead():
     gl = GoalLearner(ModelCaller(ScriptedBackend([FIND_GOAL]), TokenLedger()),
                      ProceduralMemory(), WorldKnowledge(), load_descriptions(), {}, way="rank")

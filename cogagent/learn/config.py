@@ -58,9 +58,10 @@ class LearnerConfig:
     teacher: str = ""
     """A rules folder or shipped set that decides instead of the model ("" = none)."""
     goal_rules: str | None = None
-    """"state" or "rank" (learn.ending.GOAL_WAYS): each family's done and quit rules from
-    a goal condition the model gives, after which it is not offered done or quit for the
-    family; "" for none [default: rank with the induce writer and a model, else none]."""
+    """"state", "rank" or "compare" (learn.ending.GOAL_WAYS): each family's done and quit
+    rules from a goal condition the model gives, after which it is not offered done or
+    quit for the family; "" for none [default: compare with the induce writer and a
+    model, else none]."""
     decider: str | None = None
     """Who decides the steps: "" the model (or `teacher`), or "lookahead" (learn.lookahead:
     a search in copies of the training kitchen for the family's goal rule; no tokens)
@@ -85,7 +86,7 @@ class LearnerConfig:
             else self.critic
         writer = self.rule_writer or learn.get("rule_writer") or (
             "induce" if self.teacher or decider else "llm")
-        goals = (("rank" if writer == "induce" and has_model and not self.teacher else "")
+        goals = (("compare" if writer == "induce" and has_model and not self.teacher else "")
                  if self.goal_rules is None else self.goal_rules)
         return replace(self, decider=decider, critic=critic, rule_writer=writer,
                        goal_rules=goals, reward=self.reward or "agent")

@@ -9,7 +9,9 @@ achieved (the paper: the LLM infers the goal condition from the task description
 a grammar that admits nothing else; `rank` (for models that can score), goal_candidates
 lists what the predicate vocabulary can state about the task's things, by a rule that
 names no family, and the model answers "is the task achieved when <that>?" for each
-(log P(yes) - log P(no), no generation), tried best first. The condition becomes
+(log P(yes) - log P(no), no generation), tried best first; `compare` (the default)
+ranks so, then asks a close call once more as one question among its candidates ("which
+of these says the task is achieved? A. ... B. ...", once in each order of them). The condition becomes
 `IF <goal> THEN special action: 'done'`; it must be false where an episode starts, and
 with `--reward env` (the training kitchen's goal checker as the reward) it must also
 agree with the checker at every episode's end, or it is asked again with the
@@ -25,6 +27,7 @@ rule says are achieved (GoalLearner.achieved).
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 
@@ -62,7 +65,15 @@ def _slots_line(family: str) -> str:
     return "\n".join(lines) or "The task names no thing."
 
 
-GOAL_WAYS = ("state", "rank")
+GOAL_WAYS = ("state", "rank", "compare")
+CLOSE = 0.3
+"""`compare`: ranked candidates whose yes/no margin is within this of the best one's are a
+close call, asked again as one question among them (explore's `explored` and
+`fully_explored` were 0.04 apart and swapped between two machines; slicing's
+`in_gripper_or_view`, `near` and `sliced` lay within 0.25)."""
+MOST_COMPARED = 4
+"""At most this many candidates in the question (each order of them is one call)."""
+LETTERS = "ABCD"
 ONE_THING = ("E", "O", "R")
 """Predicate argument kinds a thing fills (an entity, an object, a receptacle)."""
 
@@ -148,6 +159,13 @@ def _phrase(cond: str, names: dict[str, str]) -> str:
 
 def goal_question(family: str, meaning: str, task: str, condition: str) -> list[Message]:
     """'Is <task> achieved when <condition>?', the task's own words filled in."""
+    return [Message("system", system_prompt()),
+            Message("user", render("goal_question", task=task, meaning=meaning or family,
+                                   condition=_said(family, task, condition)))]
+
+
+def _said(family: str, task: str, condition: str) -> str:
+    """A goal condition in words, the task's things named as the task names them."""
     values = task_match(task, family_regex(family)) or {}
     names: dict[str, str] = {}
     for line in condition.splitlines():
@@ -157,11 +175,18 @@ def goal_question(family: str, meaning: str, task: str, condition: str) -> list[
     for slot, value in values.items():
         names.setdefault(f"<{slot}>", value)
     conds = [ln.split(" ", 1)[1] for ln in condition.splitlines()]
-    said = " and ".join(_phrase(c, names) for c in conds if not re.fullmatch(
+    return " and ".join(_phrase(c, names) for c in conds if not re.fullmatch(
         r"is_a\(<[a-z0-9_]+>, <[a-z_][a-z0-9_]*>\)", c))
+
+
+def goal_choice(family: str, meaning: str, task: str, conditions: list[str]
+                ) -> list[Message]:
+    """'Which of these says <task> is achieved? A. ... B. ...', in the order given."""
+    choices = "\n".join(f"{LETTERS[i]}. {_said(family, task, c)}"
+                        for i, c in enumerate(conditions))
     return [Message("system", system_prompt()),
-            Message("user", render("goal_question", task=task, meaning=meaning or family,
-                                   condition=said))]
+            Message("user", render("goal_choice", task=task, meaning=meaning or family,
+                                   choices=choices))]
 
 
 def goal_messages(family: str, meaning: str, tried: list[dict[str, str]]) -> list[Message]:
@@ -246,7 +271,8 @@ class FamilyGoal:
     tried: list[dict[str, str]] = field(default_factory=list)
     """Rejected conditions and why (shown to the model when it is asked again)."""
     ranked: list[list] = field(default_factory=list)
-    """The `rank` way's candidates, [condition, log P(yes) - log P(no)], best first."""
+    """The `rank` and `compare` ways' candidates, [condition, log P(yes) - log P(no)], in
+    the order they are tried (`compare` reorders a close call)."""
 
     def to_dict(self) -> dict:
         return {"condition": self.condition, "rules": self.rules, "asks": self.asks,
@@ -261,8 +287,8 @@ class FamilyGoal:
 
 class GoalLearner:
     """Asks, checks and keeps each family's ending rules (in `memory`, saved with it).
-    `way`: `state` or `rank` (GOAL_WAYS); `rank` needs a backend that can score, and
-    falls back to `state` where it cannot."""
+    `way`: GOAL_WAYS; `rank` and `compare` need a backend that can score, and fall back
+    to `state` where it cannot."""
 
     def __init__(self, call: ModelCaller, memory: ProceduralMemory, world: WorldKnowledge,
                  descriptions: dict[str, str], goals: dict[str, FamilyGoal],
@@ -321,9 +347,11 @@ class GoalLearner:
         rule = self._goal(family)
         if rule is not None and holds(rule, task, start, self.world):
             self._reject(family, f"true at the start of {task!r}, before anything was done")
-        if self.way == "rank":
+        if self.way in ("rank", "compare"):
             if not g.ranked:
                 self._rank(family, task)
+                if self.way == "compare":
+                    self._compare(family, task)
             tried = {t["condition"] for t in g.tried}
             for cond, _margin in g.ranked:
                 if g.condition:
@@ -349,6 +377,39 @@ class GoalLearner:
         g.asks += len(scored)
         g.ranked = sorted(scored, key=lambda cm: -cm[1])
         self.call.log.event("goal_ranked", family=family, ranked=g.ranked)
+
+    def _compare(self, family: str, task: str) -> None:
+        """A close call (CLOSE) asked again as one question among its candidates, once in
+        each order of them (a small model favours a letter); the group is reordered by
+        the answer's log-probability per candidate, summed over the orders."""
+        from .decide import Scorer
+
+        g = self.goals[family]
+        if not g.ranked:
+            return
+        best = g.ranked[0][1]
+        group = [c for c, m in g.ranked if m >= best - CLOSE][:MOST_COMPARED]
+        if len(group) < 2:
+            return
+        scorer = Scorer(self.call, "sum")
+        meaning = self.descriptions.get(family, "")
+        letters = list(LETTERS[:len(group)])
+        total = dict.fromkeys(group, 0.0)
+        for shift in range(len(group)):
+            order = group[shift:] + group[:shift]
+            lps = scorer._score("goal", family, goal_choice(family, meaning, task, order), "",
+                                letters)
+            sums = [sum(lp) for lp in lps]
+            top = max(sums)
+            norm = top + math.log(sum(math.exp(x - top) for x in sums))
+            for cond, lp in zip(order, sums, strict=True):
+                total[cond] += lp - norm  # log P(this letter | one of the letters)
+        g.asks += len(group)
+        ranked = sorted(group, key=lambda c: -total[c])
+        rest = [cm for cm in g.ranked if cm[0] not in total]
+        g.ranked = [[c, m] for c in ranked for cc, m in g.ranked if cc == c] + rest
+        self.call.log.event("goal_compared", family=family,
+                            compared=[[c, round(total[c], 3)] for c in ranked])
 
     def _ask(self, family: str, task: str, start: EnvironmentKnowledge) -> None:
         g = self.goals[family]
