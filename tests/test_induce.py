@@ -4,6 +4,7 @@ by hand (states written out as the agent would know them), with no model."""
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 
 from cogagent.knowledge.environment import (
     EnvironmentKnowledge,
@@ -140,7 +141,7 @@ def test_the_history_check_rejects_the_recorded_over_general_find_rule():
                      f"{SUBTASK_PREFIX}{EXPLORE}")
     assert check_history(rule, [own], own) is None  # its own state alone: it passes
     assert check_history(rule, [own, later], own) is later
-    failed = DecisionRecord(**{**later.__dict__, "failed": True})
+    failed = replace(later, failed=True)
     assert check_history(rule, [own, failed], own) is None  # a failed choice is no evidence
 
 
@@ -159,7 +160,7 @@ def test_a_put_in_rule_agrees_with_a_put_on_of_the_same_things():
     on = f"{MOTOR_PREFIX}put Plate_dddddddd on CounterTop_aaaaaaaa"
     d = DecisionRecord(place, "pick and place a/an plate in/on a/an countertop", on,
                        options(k, on), [], k, decided_by="test")
-    other = DecisionRecord(**{**d.__dict__, "action": f"{MOTOR_PREFIX}move to Cabinet_bbbbbbbb"})
+    other = replace(d, action=f"{MOTOR_PREFIX}move to Cabinet_bbbbbbbb")
     assert check_history(rule, [d], other) is None
     assert check_history(rule, [other], d) is other
 
@@ -242,3 +243,36 @@ def test_with_own_first_a_rule_may_say_its_receptacle_holds_a_thing_of_the_tasks
     for d in decisions:
         ok, _ = rule.precondition(ind._sit(d))
         assert ok and rule.apply() == d.action
+
+
+def test_a_specific_rule_fires_only_where_the_task_had_got_as_far_as_its_decision():
+    """Inducer.specific (the model decides, nothing checks a rule as it fires): a rule
+    from one decision keeps what the robot knew of the task's things there, so it does
+    not fire once the task has moved on (the target in view); a second decision of its
+    shape in another state generalises it. The fewest-conditions rule fires anywhere."""
+    find = "find a/an apple"
+    unknown = knowledge(None, [CAB_A, CAB_B])
+    first = decision(FIND, find, f"{MOTOR_PREFIX}move to Cabinet_aaaaaaaa", unknown)
+    seen = knowledge(None, [CAB_A, CAB_B], [("Apple_dddddddd", "Apple", "Cabinet_aaaaaaaa",
+                                             True)])
+    probe = decision(FIND, find, f"{MOTOR_PREFIX}move to Cabinet_aaaaaaaa", seen)
+
+    def rule_after(specific, *decisions):
+        memory = ProceduralMemory()
+        ind = Inducer(memory, FAMILIES, specific=specific)
+        for i, d in enumerate(decisions):
+            ind.learn(d, list(decisions[:i + 1]))
+        (p,) = list(memory)
+        return p
+
+    general = rule_after(False, first)
+    assert general.precondition(probe.situation())[0]  # fires with the apple in view
+    specific = rule_after(True, first)
+    text = specific.source_text()
+    assert "NOT (is_a(" in text and "in_gripper_or_view(" in text and ID_RE.search(
+        text.split("THEN")[0]) is None
+    assert specific.precondition(first.situation())[0]
+    assert not specific.precondition(probe.situation())[0]
+    # the model moving there with the apple in view too: one rule, the difference dropped
+    both = rule_after(True, first, probe)
+    assert both.precondition(probe.situation())[0] and both.precondition(first.situation())[0]

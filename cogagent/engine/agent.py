@@ -268,16 +268,11 @@ class Agent:
             sit is not None and self.achieved(sub, sit))
 
     def achieved(self, task: str, sit: Situation) -> bool:
-        """Whether one of the agent's goal rules (a `done` rule whose provenance source is
-        "goal") holds for `task` in `sit`'s knowledge: attending to it would end at once,
-        so no rule attends to it (the agent knows it is a no-op; the cycle check would
-        only see it afterwards, and only where nothing else changed)."""
-        goals = [p for p in self.memory.candidates(task)
-                 if p.provenance.get("source") == "goal" and p.apply() == DONE]
-        if not goals:
-            return False
-        there = Situation(task, sit.env, sit.world, sit.previous_tasks)
-        return any(p.holds(there) for p in goals)
+        """Whether the agent's goal rules say `task` is achieved in `sit` (memory.achieved):
+        attending to it would end at once, so no rule attends to it (the agent knows it
+        is a no-op; the cycle check would only see it afterwards, where nothing else
+        changed)."""
+        return self.memory.achieved(task, sit)
 
     def _execute(self, env: Environment, result: EpisodeResult, state: tuple,
                  production: Production | None, action: str, purpose: str, llm: bool) -> bool:

@@ -212,7 +212,8 @@ class Bootstrap:
         s = self.settings
         if s.rule_writer == "induce":
             inducer = Inducer(self.memory, s.curriculum, self.out / "induced.json",
-                              own_first=self.decider.chunks_contents, edits=self.edits)
+                              own_first=self.decider.chunks_contents,
+                              specific=not self.decider.free, edits=self.edits)
             return InductionWriter(inducer, self.history, self.log)
         assert self.call is not None
         return ModelWriter(self.call, s.curriculum, self.history, self.log, scale=s.scale,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -50,9 +51,11 @@ class DecisionRecord:
     def accepts(self, action: str) -> bool:
         return action == self.action or action in self.acceptable
 
-    @property
+    @cached_property
     def key(self) -> str:
-        """Identity for de-duplication: the same family, state, options and choice."""
+        """Identity for de-duplication: the same family, state, options and choice (none
+        of which changes once recorded: kept, the induction asks it ~1,000 times a
+        decision)."""
         text = json.dumps([self.family, self.task, self.action, sorted(self.options),
                            knowledge_to_dict(self.env), self.previous], sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:20]

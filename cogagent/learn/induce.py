@@ -44,6 +44,7 @@ from ..productions.base import (
     DONE,
     MOTOR_PREFIX,
     QUIT,
+    SUBTASK_PREFIX,
     Situation,
     family_regex,
     task_match,
@@ -51,7 +52,7 @@ from ..productions.base import (
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import Rule, RuleError, RuleProduction, compile_rules
 from ..sim.actions import same_motor_action
-from ..sim.families import task_family
+from ..sim.families import slot_of, task_family
 from ..sim.types import GRIPPER
 from ..userfile import UserFileError, read_json
 from .curriculum import named_by_id
@@ -138,6 +139,27 @@ def same_action(a: str, b: str) -> bool:
 
 
 SEEN = ("visible", "in_gripper_or_view", "holding", "near")
+KEPT_OF = {"object": ("holding(<q>)", "in_gripper_or_view(<q>)", "location_known(<q>)",
+                      "sliced(<q>)"),
+           "receptacle": ("at(<q>)", "visible(<q>) AND is_open(<q>)")}
+"""Beside the state of a decision's own things (rank 0), what Inducer.specific keeps of a
+decision: whether the gripper is empty, and for each type the task names whether a thing
+of it is known and, for an object, held, in view, known where, sliced; for a receptacle,
+stood at, open in view (the task's progress as the robot knows it)."""
+
+
+def kept(f: Feature, family: str) -> bool:
+    """A condition Inducer.specific keeps until a decision of the rule's shape differs."""
+    if f.rank == 0 or f.key in ("gripper_empty()", "NOT gripper_empty()"):
+        return True
+    for slot in re.findall(r"<([a-z_][a-z0-9_]*)>", family):
+        of = f"is_a(<q>, <{slot}>)"
+        forms = {of, f"NOT {of}"}
+        for prop in KEPT_OF.get(slot_of(family, slot).kind, ()):
+            forms |= {f"{of} AND {prop}", f"NOT ({of} AND {prop})"}
+        if f.key in forms:
+            return True
+    return False
 
 
 def robot_centred(f: Feature) -> bool:
@@ -157,7 +179,7 @@ class Inducer:
 
     def __init__(self, memory: ProceduralMemory, families: list[str],
                  state_path: str | Path | None = None, *, own_first: bool = False,
-                 edits: MemoryEdits | None = None):
+                 specific: bool = False, edits: MemoryEdits | None = None):
         self.memory = memory
         self.edits = edits if edits is not None else MemoryEdits(memory)
         """Where every change to the rules goes (learn.edits)."""
@@ -167,6 +189,12 @@ class Inducer:
         acceptable options are those the robot tells apart by what it knows of the
         option's own things (learn.lookahead.signature). A rules teacher's decisions
         follow hand-written conditions of any kind; for them induction is as before."""
+        self.specific = specific
+        """A step rule keeps every `kept` fact common to its decisions (the most specific
+        rule, as Soar's chunks are) rather than the fewest that agree with the family's
+        decisions: for a decider whose choices are not checked as rules fire (the model),
+        so that a rule from one decision fires only where the task had got as far as
+        there, and is asked elsewhere; another decision of its shape generalises it."""
         self.families = families
         self.state_path = Path(state_path) if state_path is not None else None
         self.rules: dict[str, InducedRule] = {}
@@ -193,9 +221,14 @@ class Inducer:
 
     # ---------------------------------------------------------------- helpers
     def _sit(self, d: DecisionRecord) -> Situation:
+        """The decision's situation, where a rule attends to no subtask the goal rules say
+        is achieved there (as the engine fires it)."""
         s = self._sits.get(d.key)
         if s is None:
             s = self._sits[d.key] = d.situation(self.world)
+            memory, sit = self.memory, s
+            s.refused = lambda a: a.startswith(SUBTASK_PREFIX) and memory.achieved(
+                a[len(SUBTASK_PREFIX):].strip(), sit)
         return s
 
     def _slots(self, d: DecisionRecord) -> dict[str, str]:
@@ -377,6 +410,10 @@ class Inducer:
             cands = [f for f in cands if not robot_centred(f)]
         by_key = {f.key: f for f in cands}
         chosen = [by_key[k] for k in start if k in by_key]
+        keep: list[Feature] = []
+        if self.specific and rule.key not in (DONE, QUIT):
+            keep = [f for f in cands if kept(f, rule.family)]
+            chosen = [*keep, *(f for f in chosen if f not in keep)]
         if self.own_first:  # every choice of a few conditions about its own things first
             own = [f"<{t.value}>" for t in rule.terms if t.kind in ("var", "tvar")]
             own_things = [f for f in cands if f not in chosen and f.rank <= OWN_RANK
@@ -386,12 +423,14 @@ class Inducer:
                     q = self.compose(rule, [*chosen, *extra], binders)
                     if q is not None and (chosen or binders or extra) \
                             and not self._wrong(q, rule, decisions):
-                        return self._prune(rule, [*chosen, *extra], binders, decisions, q)
-        return self._greedy(rule, cands, chosen, binders, history, decisions)
+                        return self._prune(rule, [*chosen, *extra], binders, decisions, q,
+                                           keep)
+        return self._greedy(rule, cands, chosen, binders, history, decisions, keep)
 
     def _greedy(self, rule: InducedRule, cands: list[Feature], chosen: list[Feature],
                 binders: list[str], history: dict[str, DecisionRecord],
-                decisions: list[DecisionRecord]) -> tuple[list[str], RuleProduction] | None:
+                decisions: list[DecisionRecord], keep: list[Feature] = ()
+                ) -> tuple[list[str], RuleProduction] | None:
         """Conditions from `cands` added one at a time (fit), each the one that settles
         most of the decisions the rule still gets wrong; None when they cannot make it
         agree with every decision."""
@@ -402,7 +441,7 @@ class Inducer:
                 return None
             wrong = self._wrong(p, rule, decisions)
             if not wrong and (chosen or binders):
-                return self._prune(rule, chosen, binders, decisions, p)
+                return self._prune(rule, chosen, binders, decisions, p, keep)
             pool = wrong or [history[k] for k in rule.support]
             best, best_score = None, -1
             for f in cands:
@@ -415,17 +454,20 @@ class Inducer:
                 score = sum(self.consistent(q, d, d.key in own) for d in pool)
                 if score > best_score:
                     best, best_score = f, score
-            if best is None or (wrong and best_score == 0) or len(chosen) >= MAX_CONDITIONS:
+            if best is None or (wrong and best_score == 0) \
+                    or len(chosen) - len(keep) >= MAX_CONDITIONS:
                 return None
             chosen.append(best)
         return None
 
     def _prune(self, rule: InducedRule, chosen: list[Feature], binders: list[str],
-               decisions: list[DecisionRecord], p: RuleProduction
+               decisions: list[DecisionRecord], p: RuleProduction, keep: list[Feature] = ()
                ) -> tuple[list[str], RuleProduction]:
         """Drop every condition the rule still agrees with all decisions without (the
-        earliest chosen first: those were picked when little was known)."""
+        earliest chosen first: those were picked when little was known), but `keep`."""
         for f in list(chosen):
+            if f in keep:
+                continue
             if len(chosen) == 1 and not binders:
                 break
             rest = [g for g in chosen if g is not f]

@@ -23,7 +23,7 @@ from pathlib import Path
 from ..atomic import write_json, write_text
 from ..knowledge.world import WorldKnowledge
 from ..userfile import UserFileError, finite, read_json, read_text, shown
-from .base import FamilyPattern, Production, Situation, family_regex
+from .base import DONE, FamilyPattern, Production, Situation, family_regex
 from .rule_lang import RuleError, RuleProduction, compile_rules
 
 
@@ -79,6 +79,17 @@ class ProceduralMemory:
             if p.holds(situation):
                 out.append((p, p.apply()))
         return out
+
+    def achieved(self, task: str, situation: Situation) -> bool:
+        """Whether one of the goal rules of `task`'s family (a `done` rule whose provenance
+        source is "goal") holds for `task` in `situation`'s knowledge: attending to it as a
+        subtask would end it at once."""
+        goals = [p for p in self.candidates(task)
+                 if p.provenance.get("source") == "goal" and p.apply() == DONE]
+        if not goals:
+            return False
+        there = Situation(task, situation.env, situation.world, situation.previous_tasks)
+        return any(p.holds(there) for p in goals)
 
     def unique_name(self, base: str) -> str:
         base = re.sub(r"[^a-z0-9_]+", "_", base.lower()).strip("_")[:56] or "rule"
