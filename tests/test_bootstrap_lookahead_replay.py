@@ -41,7 +41,8 @@ def replayed(tmp_path_factory) -> Path:
     r = CliRunner().invoke(main, ["bootstrap", "--scene", "train_kitchen", "--model",
                                   str(cfg), "--out", str(out), "--seed", "0",
                                   "--curriculum", str(DATA / "curriculum_with_goals.txt"),
-                                  "--teacher", "lookahead", "--reward", "env"])
+                                  "--teacher", "lookahead", "--reward", "env",
+                                  "--goal-rules", "rank"])
     assert r.exit_code == 0, r.output
     return out
 
