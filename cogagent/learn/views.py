@@ -88,17 +88,8 @@ def compact_view(request: DecisionRequest, history: list[tuple[str, str]], legal
         r = env.receptacles.get(o.location) if not named_types else None
         return r is not None and named(r.id, r.type)
 
-    def where(o) -> str:
-        if o.location == "RobotGripper":
-            return "in the gripper"
-        return f"in/on {o.location}" if o.location else "place unknown"
-
     here = env.location
-    place = (f"in front of {here}" if here else "at the starting position")
-    if here and here in env.receptacles:
-        r = env.receptacles[here]
-        if r.openable and r.is_open is not None:
-            place += " (open)" if r.is_open else " (closed)"
+    place = place_of(env)
     held = env.gripper
     gripper = held or "nothing"  # an id begins with its type
     task_things, in_view = [], []
@@ -129,23 +120,13 @@ def compact_view(request: DecisionRequest, history: list[tuple[str, str]], legal
     for r in by_distance:
         if r not in picked:
             continue
-        state = "explored" if r.explored else "not explored"
-        if r.openable and r.is_open is not None:
-            state += ", open" if r.is_open else ", closed"
-        if r.explored:
-            held_here = sorted(r.contents)
-            state += (": holds " + ", ".join(held_here[:CONTENTS_SHOWN])
-                      + (f" and {len(held_here) - CONTENTS_SHOWN} more"
-                         if len(held_here) > CONTENTS_SHOWN else "")) if held_here \
-                else ": empty"
-        recs.append(f" * {r.id} {env.distance_to(r.id):.1f} m, {state}")
+        recs.append(f" * {r.id} {env.distance_to(r.id):.1f} m, {receptacle_state(r)}")
     n_explored = sum(1 for r in env.receptacles.values() if r.explored)
     rest = (f"{len(env.receptacles)} receptacles known: {n_explored} explored, "
             f"{len(env.receptacles) - n_explored} not explored.")
     hist = []
     for rec in request.agent.history[-HISTORY_COMPACT:]:
-        ok = "ok" if rec.success else f"failed: {rec.error[:50]}"
-        hist.append(f" * {rec.action} ({ok})")
+        hist.append(step_line(rec))
     if not hist and history:
         hist = [f" * {a}" for a, _ in history[-HISTORY_COMPACT:]]
     prev = [f" * {t}: {'done' if ok else 'quit'}" for t, ok in sit.previous_tasks[-1:]]
@@ -164,9 +145,52 @@ def compact_view(request: DecisionRequest, history: list[tuple[str, str]], legal
                   stack=" > ".join(stack), place=place, gripper=gripper,
                   things=bullet(lines), receptacles=bullet(recs), rest=rest,
                   previous=bullet(prev), history=bullet(hist), options=bullet(shown),
-                  blacklisted=("\nBlacklisted options (they lead in a circle):\n"
-                               + bullet([f" * {b}" for b in request.blacklisted])
-                               if request.blacklisted else "")), listing
+                  blacklisted=blacklisted_lines(request)), listing
+
+
+def where(o: Any) -> str:
+    """Where the view says a thing is."""
+    if o.location == "RobotGripper":
+        return "in the gripper"
+    return f"in/on {o.location}" if o.location else "place unknown"
+
+
+def place_of(env: Any) -> str:
+    """Where the robot stands, as the view says it (with the door of what it faces)."""
+    here = env.location
+    place = (f"in front of {here}" if here else "at the starting position")
+    if here and here in env.receptacles:
+        r = env.receptacles[here]
+        if r.openable and r.is_open is not None:
+            place += " (open)" if r.is_open else " (closed)"
+    return place
+
+
+def receptacle_state(r: Any) -> str:
+    """A receptacle's state as the view lists it: explored or not, open or closed, and
+    the first few things it holds."""
+    state = "explored" if r.explored else "not explored"
+    if r.openable and r.is_open is not None:
+        state += ", open" if r.is_open else ", closed"
+    if r.explored:
+        held_here = sorted(r.contents)
+        state += (": holds " + ", ".join(held_here[:CONTENTS_SHOWN])
+                  + (f" and {len(held_here) - CONTENTS_SHOWN} more"
+                     if len(held_here) > CONTENTS_SHOWN else "")) if held_here \
+            else ": empty"
+    return state
+
+
+def blacklisted_lines(request: DecisionRequest) -> str:
+    """The options the cycle check blacklisted, under their heading ("" for none)."""
+    return ("\nBlacklisted options (they lead in a circle):\n"
+            + bullet([f" * {b}" for b in request.blacklisted]) if request.blacklisted else "")
+
+
+def step_line(rec: Any) -> str:
+    """One step of the agent's history (engine.agent.StepRecord) and how it went."""
+    ok = "ok" if rec.success else f"failed: {rec.error[:50]}"
+    return f" * {rec.action} ({ok})"
 
 
 def kinds_shown(request: DecisionRequest, legal: list[str]) -> list[str]:
