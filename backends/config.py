@@ -264,10 +264,11 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
 
 
 def _decide_table(source: str, d: Any) -> dict[str, Any]:
-    """[decide] way / prompt / normalise, checked where the learner reads them."""
+    """[decide] way / prompt / normalise / conversation, checked where the learner
+    reads them."""
     if not isinstance(d, dict):
         raise _err(source, "[decide] must be a table")
-    _check_keys(source, "decide", d, {"way", "prompt", "normalise"})
+    _check_keys(source, "decide", d, {"way", "prompt", "normalise", "conversation"})
     return dict(d)
 
 

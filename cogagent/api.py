@@ -186,8 +186,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     if backend is not None:
         settings.model = backend.config.id
         if way is not None:
-            backend.config = replace(backend.config, decide={
-                "way": way.way, "prompt": way.prompt, "normalise": way.normalise})
+            backend.config = replace(backend.config, decide=way.table())
     s = Bootstrap(out, backend, settings, progress=progress, watch=watch).run()
     return BootstrapSummary(out=Path(s["out"]), rules=s["rules"], reward=s["reward"],
                             decider=s["decider"], families=s["families"],

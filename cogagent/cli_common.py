@@ -8,8 +8,9 @@ from .backends import BackendError
 
 DECIDE_HELP = ("How the model is asked for an option: sections (the paper's reply), option, "
                "or score, optionally :NORMALISE (sum, mean, pmi, yesno) and :PROMPT (paper, "
-               "compact, listed, examples), e.g. score:pmi:compact or option:paper "
-               "[default: the model config's [decide]].")
+               "compact, listed, examples), e.g. score:pmi:compact or option:paper, and "
+               "on the listed prompts :conversation (the episode as one growing chat), "
+               "e.g. option:examples:conversation [default: the model config's [decide]].")
 
 
 def open_backend(model: str, record: str | None = None, decide: str | None = None):
@@ -29,6 +30,5 @@ def open_backend(model: str, record: str | None = None, decide: str | None = Non
             d = DecideConfig.parse(backend.config.decide, decide)
         except ValueError as e:
             raise click.BadParameter(str(e), param_hint="--decide") from None
-        backend.config = dataclasses.replace(backend.config, decide={
-            "way": d.way, "prompt": d.prompt, "normalise": d.normalise})
+        backend.config = dataclasses.replace(backend.config, decide=d.table())
     return backend

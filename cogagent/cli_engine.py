@@ -89,7 +89,8 @@ def _unknown_ids(task: str, scene: str) -> list[str]:
               "models`). Without it the bootstrapped agent runs on rules alone.")
 @click.option("--record", default=None, help="Record every model call to this JSONL file.")
 @click.option("--decide", default=None, help="How the model is asked for an option: "
-              "sections, option or score[:sum|mean|pmi|yesno[:paper|compact|listed|examples]] "
+              "sections, option or score[:sum|mean|pmi|yesno[:paper|compact|listed|examples]], "
+              "optionally :conversation (option:examples:conversation) "
               "[default: the model config's [decide]].")
 @click.option("--allow-python", is_flag=True, help="Run the rules folder's Python rules "
               "(python/*.py): code, so only for a folder you trust (or list the folder in "

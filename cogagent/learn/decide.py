@@ -29,9 +29,10 @@ from ..backends import Choice, Completion, Message
 from ..engine.agent import DecisionRequest
 from ..usage import Usage
 from .caller import ModelCaller
+from .conversation import MARGIN, Conversation
 from .ids import option_kind, split_template
 from .selection import ActionChoice, Options, build_options, select_action
-from .views import PROMPTS, Achieved, namer, prompt_view, same
+from .views import LISTED_PROMPTS, PROMPTS, Achieved, namer, prompt_view, same
 
 WAYS = ("sections", "option", "score")
 """The ways of asking: `sections` (the paper's), and those of ASKERS."""
@@ -50,20 +51,32 @@ PAPERS_WAY = {"way": "sections", "prompt": "paper"}
 paper-path recordings in tests/data were made, which their replays name."""
 
 
+CONVERSATION = "conversation"
+"""The last part of a --decide value that asks for the episode as one conversation
+(option:examples:conversation; `conversation = true` in [decide]; learn.conversation)."""
+
+
 @dataclass(frozen=True)
 class DecideConfig:
     way: str = "sections"
     prompt: str = "paper"
     normalise: str = "mean"
+    conversation: bool = False
+    """Each decision of an episode after its first appends what changed to the last one's
+    exchange (learn.conversation); the listed prompts, `option` and `score`, only."""
 
     @classmethod
     def parse(cls, table: dict[str, Any] | None, override: str | None = None) -> DecideConfig:
         """From a model config's [decide] table; `override` is --decide's value:
         `way`, `way:normalise` or `way:normalise:prompt` (score:pmi:compact), or for the
-        ways that do not score `way:prompt` (option:paper)."""
+        ways that do not score `way:prompt` (option:paper); any of them followed by
+        `:conversation` for the conversation, which a --decide without it turns off."""
         d = dict(table or {})
         if override:
             parts = override.split(":")
+            d["conversation"] = len(parts) > 1 and parts[-1] == CONVERSATION
+            if d["conversation"]:
+                parts = parts[:-1]
             d["way"] = parts[0]
             if len(parts) > 3 or (d["way"] != "score" and len(parts) > 2):
                 raise ValueError(f"--decide {override!r}: write WAY, WAY:PROMPT or, for "
@@ -76,12 +89,15 @@ class DecideConfig:
                 d["prompt"] = parts[2]
             elif d["way"] == "sections":
                 d["prompt"] = "paper"  # the table's prompt is another way's
-        unknown = sorted(set(d) - {"way", "prompt", "normalise"})
+        unknown = sorted(set(d) - {"way", "prompt", "normalise", CONVERSATION})
         if unknown:
             raise ValueError(f"unknown [decide] key(s) {unknown}; allowed: way, prompt, "
-                             "normalise")
+                             "normalise, conversation")
+        if not isinstance(d.get(CONVERSATION, False), bool):
+            raise ValueError(f"[decide] conversation must be true or false, got "
+                             f"{d[CONVERSATION]!r}")
         cfg = cls(str(d.get("way", "sections")), str(d.get("prompt", "paper")),
-                  str(d.get("normalise", "mean")))
+                  str(d.get("normalise", "mean")), d.get(CONVERSATION, False))
         for name, value, allowed in (("way", cfg.way, WAYS), ("prompt", cfg.prompt, PROMPTS),
                                      ("normalise", cfg.normalise, NORMALISATIONS)):
             if value not in allowed:
@@ -90,12 +106,23 @@ class DecideConfig:
             raise ValueError(f"[decide] the sections way asks the paper's prompt only, not "
                              f"{cfg.prompt!r} (ask option:{cfg.prompt} or "
                              f"score:{cfg.normalise}:{cfg.prompt})")
+        if cfg.conversation and (cfg.way == "sections" or cfg.prompt not in LISTED_PROMPTS
+                                 or (cfg.way == "score" and cfg.normalise == "yesno")):
+            raise ValueError(f"[decide] the conversation is for the listed prompts "
+                             f"{LISTED_PROMPTS} asked by option or score (not yesno, whose "
+                             f"questions re-ask the situation), not {cfg.label()}")
         return cfg
 
     def label(self) -> str:
-        if self.way == "score":
-            return f"score:{self.normalise}:{self.prompt}"
-        return f"{self.way}:{self.prompt}"
+        way = (f"score:{self.normalise}:{self.prompt}" if self.way == "score"
+               else f"{self.way}:{self.prompt}")
+        return way + (f":{CONVERSATION}" if self.conversation else "")
+
+    def table(self) -> dict[str, Any]:
+        """As a [decide] table (conversation only where on: the tables of the configs
+        without it stay as they were)."""
+        return {"way": self.way, "prompt": self.prompt, "normalise": self.normalise,
+                **({CONVERSATION: True} if self.conversation else {})}
 
 
 def configured(call: ModelCaller) -> DecideConfig:
@@ -294,13 +321,14 @@ def choose_action(call: ModelCaller, request: DecisionRequest, history: list[tup
                   end_conditions: dict[str, str], descriptions: dict[str, str],
                   decide: DecideConfig, *, scale: float = 1.0,
                   purpose: str = "action_selection", scorer: Scorer | None = None,
-                  fixed_sections: bool = False, achieved: Achieved | None = None
-                  ) -> ActionChoice | None:
+                  fixed_sections: bool = False, achieved: Achieved | None = None,
+                  conversation: Conversation | None = None) -> ActionChoice | None:
     """One legal option by the configured way (None: the reply broke its format).
     `achieved`: the agent's goal rules, to leave the subtasks achieved already out of
     the listed prompts.
     `fixed_sections`: the sections way with the fixed options too (the benchmark; the
-    learner keeps the options its recordings were made with, see build_options)."""
+    learner keeps the options its recordings were made with, see build_options).
+    `conversation`: the decider's (learn.conversation), used where `decide` asks for it."""
     if decide.way == "sections":
         return select_action(call, request, history, end_conditions, descriptions,
                              scale=scale, purpose=purpose, fixed_options=fixed_sections)
@@ -310,8 +338,16 @@ def choose_action(call: ModelCaller, request: DecisionRequest, history: list[tup
     name = namer(request, decide.prompt)
     messages, choices = prompt_view(request, history, options, descriptions, decide.prompt,
                                     name, achieved)
-    return ASKERS[decide.way](Asking(call, request, decide, purpose, options, messages,
-                                     choices, name, scorer))
+    talk = conversation if decide.conversation else None
+    if talk is not None:
+        messages = talk.messages(request, messages, choices, name, descriptions,
+                                 call.backend.config.context_length - OPTION_REPLY_TOKENS
+                                 - MARGIN)
+    choice = ASKERS[decide.way](Asking(call, request, decide, purpose, options, messages,
+                                       choices, name, scorer))
+    if talk is not None:
+        talk.answered(None if choice is None else choice.messages)
+    return choice
 
 
 __all__ = ["DecideConfig", "NORMALISATIONS", "PAPERS_WAY", "Scorer", "WAYS",

@@ -20,6 +20,7 @@ from ..backends import Message
 from ..engine.agent import DecisionRequest, Supervisor
 from ..productions.base import DONE, QUIT
 from .caller import ModelCaller
+from .conversation import Conversation
 from .decide import choose_action, configured
 from .rulegen import curriculum_family
 from .views import Achieved
@@ -90,6 +91,8 @@ class ModelDecider:
         self.ending_families = ending_families
         self.achieved = achieved
         self.name = call.backend.config.id
+        self.conversation = Conversation()
+        """Its episode's conversation with the model, where [decide] asks for one."""
 
     def decide(self, request: DecisionRequest) -> Answer:
         if curriculum_family(request.situation.task, self.families) in self.ending_families():
@@ -97,7 +100,7 @@ class ModelDecider:
                                                 if o not in (DONE, QUIT)])
         choice = choose_action(self.call, request, step_history(request), self.end_conditions,
                                self.descriptions, configured(self.call), scale=self.scale,
-                               achieved=self.achieved)
+                               achieved=self.achieved, conversation=self.conversation)
         if choice is None:
             return Answer("", "the model's action selection broke its format on every "
                           "attempt", end="no_reply")

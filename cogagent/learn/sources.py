@@ -19,6 +19,7 @@ from copy import deepcopy
 
 from ..engine.agent import Decision, DecisionRequest
 from .caller import ModelCaller
+from .conversation import Conversation
 from .curriculum import load_descriptions
 from .decide import choose_action, configured
 from .deciders import Answer, Decider, step_history
@@ -142,6 +143,8 @@ class ActionOnlySource:
         self.retries = retries
         self.scale = scale
         self.failures = 0
+        self.conversation = Conversation()
+        """Its episode's conversation with the model, where [decide] asks for one."""
 
     def __call__(self, request: DecisionRequest) -> Decision:
         hist = request.agent.history
@@ -153,7 +156,7 @@ class ActionOnlySource:
         choice = choose_action(self.call, request, step_history(request), {},
                                self.descriptions,
                                configured(self.call), scale=self.scale,
-                               purpose="baseline_action")
+                               purpose="baseline_action", conversation=self.conversation)
         if choice is None:
             return _usage_decision(self.call, action="", end="no_reply",
                                    purpose="the model's reply broke its format on every "
