@@ -77,19 +77,26 @@ def load_backend(model_id_or_path: str | Path | ModelConfig = DEFAULT_MODEL,
 
 
 def replay_backend(path: str | Path, model: str,
-                   decide: dict[str, Any] | None = None) -> Backend:
+                   decide: dict[str, Any] | None = None,
+                   context_length: int | None = None) -> Backend:
     """Serve the recording at `path`, made with model id `model`. The learner asks it as
     the recording was made: `decide` ([decide], how it asks for an option), by default
     the config's of `model` where that names a known config (a run recorded through a
-    config replays through it), else the paper's way."""
+    config replays through it), else the paper's way; and `context_length` (where a
+    conversation starts again, learn.conversation), by default that config's."""
     from .config import get_config, parse_config
     from .replay import ReplayBackend
 
+    try:
+        known = get_config(model)
+    except BackendError:  # not a config's id: a scripted or renamed recording
+        known = None
     if decide is None:
-        try:
-            decide = get_config(model).decide
-        except BackendError:  # not a config's id: a scripted or renamed recording
-            decide = {}
+        decide = known.decide if known is not None else {}
+    if context_length is None and known is not None:
+        context_length = known.context_length
     cfg = parse_config({"id": f"replay:{model}", "backend": "replay", "decide": decide,
-                        "options": {"path": str(path), "model": model}}, f"replay({path})")
+                        "options": {"path": str(path), "model": model},
+                        **({"context_length": context_length} if context_length else {})},
+                       f"replay({path})")
     return ReplayBackend(cfg)

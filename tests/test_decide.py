@@ -522,13 +522,13 @@ def test_decide_names_no_task_family():
     """The ways of asking, their views and ids treat every family alike: no family's
     name, pattern or tool is a string in their code (docstrings aside), so a new family
     gets the same prompts with no code."""
-    from cogagent.learn import decide, ids, views
+    from cogagent.learn import conversation, decide, ids, views
     from cogagent.sim.families import TASK_FAMILIES
 
     words = {w for f in TASK_FAMILIES for w in (f.name, *f.tools, f.pattern.split()[0])}
     words = (words | {"explore", "find", "slice", "clear", "pick", "knife", "countertop"}
              ) - {"place"}  # "place unknown" is where a thing is; "pick" names placing
-    for module in (decide, ids, views):
+    for module in (conversation, decide, ids, views):
         assert said_in(module, words) == [], module.__name__
 
 
