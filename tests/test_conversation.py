@@ -299,3 +299,22 @@ def test_a_local_backend_reads_only_the_delta_of_a_conversation(way):
     if way == "option":  # one call a decision
         for fresh, asked in zip(new[True][1:], calls[True][1:], strict=True):
             assert fresh <= len(asked["messages"][-1]["content"].encode()) + 64
+
+
+def test_the_benchmark_runs_both_modes_on_the_same_episodes_without_weights(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    bench = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_conversation.py"
+    out = tmp_path / "r.json"
+    p = subprocess.run([sys.executable, str(bench), "--models", "baseline-first",
+                        "--episodes", "2", "--max-steps", "6", "--json", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "| baseline-first | option:examples:conversation | " in p.stdout
+    r = json.loads(out.read_text())["results"][0]
+    full, talk = r["full"]["summary"], r["conversation"]["summary"]
+    assert full["decisions"] == talk["decisions"] == full["starts"] == 12
+    assert talk["starts"] == 2  # one full prompt an episode
+    assert talk["new_chars_median_later"] < full["new_chars_median_later"]
