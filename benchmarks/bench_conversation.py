@@ -6,7 +6,7 @@ that background load hits both alike.
 
     python benchmarks/bench_conversation.py --models qwen2.5-coder-1.5b --threads 2 \
         [--scene test_kitchen] [--episodes 5] [--max-steps 30] [--decide option:examples]
-        [--seed 0] [--json FILE]
+        [--seed 0] [--context-length N] [--json FILE]
     python benchmarks/bench_conversation.py --models baseline-first   # no weights
 
 --models     model ids or config files, comma-separated (a baseline-* has no weights: its
@@ -17,6 +17,8 @@ that background load hits both alike.
 --episodes   episodes per mode: the tasks of TASKS in turn, episode i with seed
              --seed + i (where the small objects start).
 --threads    override the config's options.threads (and threads_batch).
+--context-length  override the config's context_length: llama.cpp's n_ctx, and so how
+             long a conversation grows before it starts again ("full prompts sent").
 
 Per mode: episodes, goal reached, decisions, the new (uncached) prompt tokens of a
 decision (the ledger's prompt_tokens less cached_tokens over its calls; median over the
@@ -59,12 +61,15 @@ TASKS = ("find a/an apple", "slice a/an bread", "clear the countertops", "find a
 MODES = ("full", "conversation")
 
 
-def open_backend(model: str, threads: int = 0) -> Any:
-    """The model, its config's threads overridden where asked (a baseline as itself)."""
+def open_backend(model: str, threads: int = 0, context_length: int = 0) -> Any:
+    """The model, its config's threads and context_length (llama.cpp's n_ctx, and where
+    a conversation starts again) overridden where asked (a baseline as itself)."""
     cfg = get_config(model)
     if threads and cfg.backend != "baseline":
         cfg = dataclasses.replace(cfg, options={**cfg.options, "threads": threads,
                                                 "threads_batch": threads})
+    if context_length:
+        cfg = dataclasses.replace(cfg, context_length=context_length)
     return load_backend(cfg)
 
 
@@ -184,11 +189,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--decide", default="", help="a listed way, e.g. option:examples")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=0)
+    ap.add_argument("--context-length", type=int, default=0,
+                    help="override the config's context_length")
     ap.add_argument("--json", default="", help="also write the results here")
     a = ap.parse_args(argv)
     results = []
     for model in filter(None, (m.strip() for m in a.models.split(","))):
-        backend = open_backend(model, a.threads)
+        backend = open_backend(model, a.threads, a.context_length)
         try:
             try:
                 way = way_of(backend, a.decide)

@@ -7,6 +7,7 @@ Who decides a step (a Decider):
 How the model is asked:
     decide.py       the ways of asking (sections, option, score) and DecideConfig
     views.py        what the model reads of a situation, per prompt
+    conversation.py the episode as one growing conversation (each decision its delta)
     ids.py          option templates and slot values, short ids
     selection.py    the paper's sectioned reply over the legal options
     prompts.py      the templates in prompts/ filled from the agent's knowledge
