@@ -47,6 +47,7 @@ from typing import Any
 from cogagent.backends import Message, TokenLedger, get_config, load_backend
 from cogagent.backends.chat import render_chatml
 from cogagent.backends.local import common_prefix
+
 from cogagent.engine.episode import run_episode
 from cogagent.learn.caller import ModelCaller
 from cogagent.learn.decide import DecideConfig

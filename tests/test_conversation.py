@@ -8,21 +8,20 @@ their keys."""
 from __future__ import annotations
 
 import dataclasses
-import re
 from pathlib import Path
 
 import numpy as np
 import pytest
-from scripted import ScriptedBackend
-
 from cogagent.backends import Message, TokenLedger, get_config, replay_backend
 from cogagent.backends.chat import render, render_gemma
 from cogagent.backends.config import ModelConfig, parse_config
 from cogagent.backends.local import LocalBackend
 from cogagent.backends.replay import RecordingBackend
+from scripted import ScriptedBackend
+
 from cogagent.engine.episode import run_episode
 from cogagent.learn.caller import ModelCaller
-from cogagent.learn.conversation import MARGIN, Conversation, estimate_tokens
+from cogagent.learn.conversation import MARGIN, estimate_tokens
 from cogagent.learn.decide import OPTION_REPLY_TOKENS, DecideConfig
 from cogagent.learn.deciders import ModelDecider
 from cogagent.learn.ids import HASHED_ID, ShortIds
