@@ -218,12 +218,14 @@ TURNS = [Message("system", "You decide."), Message("user", "Task: find a/an appl
          Message("user", "Since the last decision:\n * motor action: move to Fridge_1 (ok)")]
 
 
-@pytest.mark.parametrize("chat_format", ["chatml", "gemma", "template"])
-def test_a_turn_appended_leaves_the_earlier_prompt_byte_for_byte(chat_format):
+@pytest.mark.parametrize("chat_format,weights", [
+    ("chatml", ""), ("gemma", ""), ("template", "qwen2.5-coder-1.5b"),
+    ("template", "smollm2-135m")])
+def test_a_turn_appended_leaves_the_earlier_prompt_byte_for_byte(chat_format, weights):
     """The rendered prompt of a conversation is the last prompt, then the reply and the
-    new turn: the earlier tokens are the same, and the prefix cache keeps them. Qwen's
-    template (the one its weights carry) is checked as it is."""
-    template = (CHAT / "qwen2.5-coder-1.5b.jinja").read_text(encoding="utf-8")
+    new turn: the earlier tokens are the same, and the prefix cache keeps them. The
+    templates the shipped weights carry are checked as they are (tests/data/chat)."""
+    template = (CHAT / f"{weights}.jinja").read_text(encoding="utf-8") if weights else None
     before = render(chat_format, TURNS[:2], template, "m")
     after = render(chat_format, TURNS, template, "m")
     assert after.startswith(before)
