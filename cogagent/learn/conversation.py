@@ -109,7 +109,7 @@ class Conversation:
         prompt's messages) where it starts again; `choices` are the options the reply
         may name, `budget` the prompt tokens it may grow to."""
         self.pending = Seen.of(request, full, name)
-        if self.continues(request, full, name):
+        if self.continues():
             grown = [*self.sent, Message("user", name(self.delta(request, choices,
                                                                  descriptions)))]
             if estimate_tokens(grown) <= budget:
@@ -117,8 +117,8 @@ class Conversation:
         self.starts += 1
         return full
 
-    def continues(self, request: DecisionRequest, full: list[Message], name: Any) -> bool:
-        """Whether the last decision's conversation goes on to this one."""
+    def continues(self) -> bool:
+        """Whether the last decision's conversation goes on to the one being asked."""
         seen, now = self.seen, self.pending
         if seen is None or now is None or not self.sent:
             return False
