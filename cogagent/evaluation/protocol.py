@@ -45,7 +45,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..sim.families import TASK_FAMILIES, family_of
+from ..sim.families import FAMILY, TASK_FAMILIES, family_of
 
 FAMILIES = {f.name: f.pattern for f in TASK_FAMILIES if f.evaluated}
 """Short name -> task family, in the order results are reported."""
@@ -178,13 +178,14 @@ def kitchen_protocol(
     # The embedded kitchen nests objects and adds a twin in every shuffle (AI2THOR's own
     # scenes nest objects already; its reset takes no options).
     world = dict(KITCHEN_SHUFFLE) if env == "kitchen" else {}
+    find, slice_ = FAMILY["find"], FAMILY["slice"]
     if "find" in fams:
-        todo += [("find", f"find a/an {task_words(t)}", True, world) for t in tg.find_present]
-        todo += [("find", f"find a/an {task_words(t)}", False, world) for t in tg.find_absent]
+        todo += [("find", find.fill(object=task_words(t)), True, world) for t in tg.find_present]
+        todo += [("find", find.fill(object=task_words(t)), False, world) for t in tg.find_absent]
     if "slice" in fams:
-        todo += [("slice", f"slice a/an {task_words(t)}", True, world) for t in tg.slice]
+        todo += [("slice", slice_.fill(object=task_words(t)), True, world) for t in tg.slice]
     if "clear" in fams:
-        todo.append(("clear", "clear the countertops", None,
+        todo.append(("clear", FAMILY["clear"].fill(), None,
                      world if clear_objects is None else
                      {**world, "countertop_objects": clear_objects}))
     out = []

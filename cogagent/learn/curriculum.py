@@ -11,9 +11,8 @@ import re
 from importlib import resources
 from pathlib import Path
 
-from ..productions.base import family_regex, task_match
 from ..sim import catalog
-from ..sim.families import slot_of, task_family
+from ..sim.families import family_regex, slot_of, task_family, task_match
 from ..sim.world_state import WorldState
 from ..userfile import read_text
 

@@ -7,7 +7,8 @@ import re
 from typing import Any
 
 from ..engine.agent import DecisionRequest
-from ..productions.base import MOTOR_PREFIX, SUBTASK_PREFIX, family_regex
+from ..productions.base import MOTOR_PREFIX, SUBTASK_PREFIX
+from ..sim.families import family_match
 
 
 def option_kind(option: str, request: DecisionRequest) -> tuple[str, list[str]]:
@@ -15,14 +16,11 @@ def option_kind(option: str, request: DecisionRequest) -> tuple[str, list[str]]:
     motor action, a filled subtask becomes its family; done and quit are their own."""
     if option.startswith(SUBTASK_PREFIX):
         task = option[len(SUBTASK_PREFIX):]
-        for o in request.options:
-            if not o.startswith(SUBTASK_PREFIX):
-                continue
-            family = o[len(SUBTASK_PREFIX):]
-            m = family_regex(family).fullmatch(task)
-            if m is not None:
-                return o, [v.strip() for v in m.groups()]
-        return option, []
+        found = family_match(task, [o[len(SUBTASK_PREFIX):] for o in request.options
+                                    if o.startswith(SUBTASK_PREFIX)])
+        if found is None:
+            return option, []
+        return SUBTASK_PREFIX + found[0], [v.strip() for v in found[1].groups()]
     if option.startswith(MOTOR_PREFIX):
         env = request.situation.env
         values: list[str] = []

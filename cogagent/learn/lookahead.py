@@ -27,12 +27,12 @@ from dataclasses import dataclass, field
 from ..engine.agent import Agent, Decision, DecisionRequest, Supervisor
 from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
-from ..productions.base import DONE, MOTOR_PREFIX, SUBTASK_PREFIX, Situation, task_variables
+from ..productions.base import DONE, MOTOR_PREFIX, SUBTASK_PREFIX, Situation
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import RuleProduction
 from ..sim.actions import strip_prefix
 from ..sim.catalog import RECEPTACLE_TYPES, normalize_type
-from ..sim.families import slot_of, task_family
+from ..sim.families import slot_of, task_family, task_variables
 from ..sim.types import GRIPPER, Environment
 from .deciders import Answer, as_answer
 from .ending import _named_types, holds

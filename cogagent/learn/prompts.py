@@ -12,8 +12,9 @@ from functools import cache
 from importlib import resources
 from string import Template
 
-from ..productions.base import Situation, task_variables
+from ..productions.base import Situation
 from ..productions.predicates import PREDICATES
+from ..sim.families import task_variables
 
 HISTORY_SHOWN = 8
 """Past actions shown in [Action History]: the most recent ones (the prompt stays short)."""

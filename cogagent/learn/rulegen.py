@@ -21,11 +21,12 @@ from collections.abc import Collection
 from dataclasses import dataclass, field, replace
 
 from ..backends import Grammar, Message, SectionReply
-from ..productions.base import MOTOR_PREFIX, Situation, family_regex
+from ..productions.base import MOTOR_PREFIX, Situation
 from ..productions.grammar import rule_reply_grammar
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import RuleError, RuleProduction, compile_rules
 from ..sim.actions import parse_action
+from ..sim.families import first_family
 from .caller import ModelCaller
 from .prompts import (
     facts_now,
@@ -50,10 +51,7 @@ DEFAULT_MAX_REVISIONS = 2
 
 def curriculum_family(task: str, families: list[str]) -> str:
     """The curriculum family a task belongs to (the task itself if none matches)."""
-    for f in families:
-        if family_regex(f).fullmatch(task.strip()):
-            return f
-    return task.strip()
+    return first_family(task.strip(), families) or task.strip()
 
 
 def scaled(sections: list[tuple[str, int]], scale: float) -> list[tuple[str, int]]:

@@ -18,9 +18,8 @@ from ..productions.base import (
     QUIT,
     SUBTASK_PREFIX,
     Situation,
-    task_variables,
 )
-from ..sim.families import slot_of
+from ..sim.families import slot_of, task_variables
 from .caller import ModelCaller
 from .curriculum import describe_task, named_by_id
 from .prompts import (

@@ -13,11 +13,10 @@ from ..productions.base import (
     QUIT,
     SUBTASK_PREFIX,
     Situation,
-    family_regex,
-    task_match,
 )
 from ..productions.rule_lang import VAR_RE
 from ..sim.catalog import normalize_type
+from ..sim.families import family_regex, task_match
 from ..sim.types import GRIPPER
 
 HOLE = "\x00"

@@ -15,9 +15,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..engine.agent import DecisionRequest, Supervisor
-from ..productions.base import MOTOR_PREFIX, SUBTASK_PREFIX, family_regex
+from ..productions.base import MOTOR_PREFIX, SUBTASK_PREFIX
 from ..productions.memory import load_ruleset
 from ..sim.actions import parse_action
+from ..sim.families import family_regex
 from .deciders import Answer, as_answer
 
 

@@ -11,7 +11,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
-from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, family_regex
+from ..sim.families import family_regex
+from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production
 from .memory import ProceduralMemory
 from .rule_lang import RuleProduction
 

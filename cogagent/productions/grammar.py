@@ -12,7 +12,7 @@ from string import Template
 
 from ..grammar_text import section_text_term
 from ..sim.actions import VERBS
-from .base import family_regex
+from ..sim.families import family_regex
 from .predicates import PREDICATES
 
 _ARG = {"R": "ent", "O": "ent", "E": "ent", "T": "val", "S": "string", "B": "bool"}

@@ -22,8 +22,9 @@ from pathlib import Path
 
 from ..atomic import write_json, write_text
 from ..knowledge.world import WorldKnowledge
+from ..sim.families import FamilyPattern, family_regex
 from ..userfile import UserFileError, finite, read_json, read_text, shown
-from .base import FamilyPattern, Production, Situation, family_regex
+from .base import Production, Situation
 from .rule_lang import RuleError, RuleProduction, compile_rules
 
 

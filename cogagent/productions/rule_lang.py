@@ -29,7 +29,8 @@ from typing import Any
 from ..knowledge.environment import EnvironmentKnowledge
 from ..sim.actions import VERBS, ActionParseError, parse_action
 from ..sim.catalog import normalize_type
-from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation, family_regex
+from ..sim.families import family_regex
+from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation
 from .predicates import BINDS_TYPE, PREDICATES, UnknownStatement
 
 NAME_RE = re.compile(r"[a-z][a-z0-9_]{0,63}")
