@@ -57,3 +57,31 @@ def test_the_checker_catches_an_adapter_that_fails_without_saying_why():
 
     with pytest.raises(EnvCheckError, match="without saying why"):
         check_env(Mute(), "test_kitchen")
+
+
+def test_the_kitchen_copies_itself_and_the_process_backed_adapters_say_they_cannot():
+    """The look-ahead simulates options on copies: the kitchen declares `copy`; TextWorld
+    and AI2THOR, whose worlds live in another process, refuse it in one line."""
+    from cogagent.learn.lookahead import LookAhead
+    from cogagent.sim.textworld_env import TextWorldEnv
+    from cogagent.sim.thor import ThorEnv
+    from cogagent.sim.types import CopyUnsupported
+
+    kitchen = open_env("kitchen")
+    kitchen.reset("test_kitchen", seed=1)
+    twin = kitchen.copy()
+    twin.step(twin.legal_actions()[0])
+    assert kitchen.world_state() == kitchen.start_state != twin.world_state()
+    assert twin.scene is kitchen.scene  # the data file, which no step changes, is shared
+    for env in (TextWorldEnv(), ThorEnv(controller_factory=lambda **kw: None)):
+        assert not env.copyable
+        with pytest.raises(CopyUnsupported, match="process"):
+            env.copy()
+        with pytest.raises(CopyUnsupported, match=f"look-ahead.*{type(env).__name__} cannot"):
+            LookAhead(env, {}.get, [])
+
+
+def test_an_unknown_reset_option_is_refused_by_the_base_class():
+    with pytest.raises(ValueError, match="unknown reset option 'nope'; this environment takes "
+                                         "countertop_objects, twins, nesting"):
+        open_env("kitchen").reset("test_kitchen", options={"nope": 1})

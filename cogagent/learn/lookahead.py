@@ -33,7 +33,7 @@ from ..productions.rule_lang import RuleProduction
 from ..sim.actions import strip_prefix
 from ..sim.catalog import RECEPTACLE_TYPES, normalize_type
 from ..sim.families import slot_of, task_family, task_variables
-from ..sim.types import GRIPPER, Environment
+from ..sim.types import GRIPPER, CopyUnsupported, Environment
 from .deciders import Answer, as_answer
 from .ending import _named_types, holds
 from .rulegen import curriculum_family
@@ -230,6 +230,10 @@ class LookAhead:
                  goal_of: Callable[[str], RuleProduction | None], families: list[str], *,
                  max_depth: int = MAX_DEPTH, max_nodes: int = MAX_NODES,
                  subtask_steps: int = SUBTASK_STEPS):
+        if not env.copyable:  # the search tries options on copies of the world
+            raise CopyUnsupported(f"the look-ahead teacher needs copies of the world, and "
+                                  f"{type(env).__name__} cannot be copied: "
+                                  f"{env.COPY_UNSUPPORTED or 'it declares no copy()'}")
         self.env = env
         self.goal_of = goal_of
         self.families = families
@@ -239,9 +243,9 @@ class LookAhead:
         self.simulated = 0
         """Options simulated so far (all decisions)."""
 
-    def _copy_env(self, env: Environment) -> Environment:
-        scene = getattr(env, "scene", None)  # the kitchen's data file: never changed
-        return deepcopy(env, {id(scene): scene} if scene is not None else None)
+    @staticmethod
+    def _copy_env(env: Environment) -> Environment:
+        return env.copy()
 
     def choose(self, request: DecisionRequest) -> tuple[str, str, list[str]] | None:
         """(option, why, the acceptable options) or None: see the module's docstring."""

@@ -13,6 +13,7 @@ import hashlib
 import random
 from bisect import bisect_left, bisect_right, insort
 from collections.abc import Callable
+from copy import deepcopy
 from dataclasses import dataclass
 from itertools import chain
 
@@ -30,7 +31,6 @@ from .types import (
     ReceptacleView,
     ResetOptions,
     StepResult,
-    check_options,
     distance,
 )
 from .world_state import WorldState
@@ -55,6 +55,8 @@ class _Obj:
 
 class KitchenSim(Environment):
     """Implements the Environment protocol over a kitchen data file."""
+
+    OPTIONS = ("countertop_objects", "twins", "nesting")
 
     def __init__(self) -> None:
         self.scene: Scene | None = None
@@ -126,7 +128,7 @@ class KitchenSim(Environment):
         objects inside a bowl, on a plate, in a mug... where that container lies, as
         AI2THOR does. The seed decides which."""
         self._legal = None
-        opts = check_options(options, ("countertop_objects", "twins", "nesting"))
+        opts = self.reset_options(options)
         countertop_objects = opts.get("countertop_objects")
         sc = load_scene(scene) if isinstance(scene, str) else scene
         self.scene = sc
@@ -142,12 +144,17 @@ class KitchenSim(Environment):
         self.location = None
         self.gripper = None
         if seed is not None or opts:
-            # No seed still means a fixed world: seed 0.
-            self._shuffle(random.Random(0 if seed is None else seed), countertop_objects,
+            self._shuffle(self.seeded(seed), countertop_objects,
                           int(opts.get("twins", 0)), bool(opts.get("nesting", False)))
         self._build_index()
         self.start_state = self.world_state()
         return self.observe()
+
+    def copy(self) -> KitchenSim:
+        """A deep copy sharing the kitchen's data file, which no step changes (the
+        look-ahead simulates options on copies)."""
+        scene = self.scene
+        return deepcopy(self, {id(scene): scene} if scene is not None else None)
 
     def _shuffle(self, rng: random.Random, countertop_objects: int | None, twins: int = 0,
                  nesting: bool = False) -> None:

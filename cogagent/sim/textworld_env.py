@@ -47,7 +47,6 @@ from .types import (
     ReceptacleView,
     ResetOptions,
     StepResult,
-    check_options,
     distance,
 )
 from .world_state import WorldState
@@ -216,6 +215,8 @@ _ADMISSIBLE = (
 class TextWorldEnv(Environment):
     """Implements the Environment protocol over a TextWorld game file (.z8 with its .json)."""
 
+    COPY_UNSUPPORTED = "its world is the state of TextWorld's Frotz process"
+
     def __init__(self) -> None:
         self.game_path: Path | None = None
         self._env: Any = None
@@ -246,7 +247,7 @@ class TextWorldEnv(Environment):
         """Start the game at path `scene`. A generated game fixes its world, so `seed`
         is accepted for the protocol and ignored (make another game for another world);
         there are no options."""
-        check_options(options)
+        self.reset_options(options)
         import textworld  # optional extra: imported only when a TextWorld game is played
 
         self.close()

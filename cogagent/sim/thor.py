@@ -32,7 +32,6 @@ from .types import (
     ReceptacleView,
     ResetOptions,
     StepResult,
-    check_options,
     distance,
 )
 from .world_state import WorldState
@@ -120,6 +119,8 @@ class ThorEnv(Environment):
     `controller_factory(**kwargs)` makes the controller; the default starts the real
     simulator, tests pass a fake that returns real `ai2thor.server.Event`s."""
 
+    COPY_UNSUPPORTED = "its world is the state of AI2THOR's Unity process"
+
     def __init__(
         self,
         controller_factory: ControllerFactory | None = None,
@@ -162,7 +163,7 @@ class ThorEnv(Environment):
               options: ResetOptions | None = None) -> Observation:
         """Load an AI2THOR scene. With a seed, AI2THOR's InitialRandomSpawn shuffles the
         small objects (the paper shuffles initial locations per trial); no options."""
-        check_options(options)
+        self.reset_options(options)
         if self.controller is None:
             self.controller = self._factory(scene=scene, **self._kwargs)
             event = self.controller.last_event

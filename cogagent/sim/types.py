@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
+import random
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 from .world_state import WorldState
 
@@ -100,35 +101,69 @@ ResetOptions = Mapping[str, Any]
 """Per-adapter start settings for `reset` (the kitchen's `countertop_objects`)."""
 
 
-class Environment(Protocol):
+class CopyUnsupported(NotImplementedError):
+    """The adapter's world lives in another process (TextWorld's Frotz, AI2THOR's Unity),
+    so it cannot be copied; the message says which and why."""
+
+
+class Environment:
     """The one contract every simulator adapter implements (embedded kitchen, AI2THOR,
-    TextWorld); `sim.checker.check_env` tests an adapter against it. The agent engine
-    never knows which one it talks to, and only goal checkers read `start_state` and
-    `world_state()`. Adapters subclass it for `close` and the context manager:
+    TextWorld), and their base class: it owns what they share (the reset options an
+    adapter takes, the seed that fixes a world, `copy`, `close` and the context manager)
+    so that no adapter checks those itself. `sim.checker.check_env` tests an adapter
+    against it. The agent engine never knows which one it talks to, and only goal
+    checkers read `start_state` and `world_state()`:
 
         with open_env("textworld") as env:
             obs = env.reset("game.z8", seed=0)
     """
 
-    start_state: WorldState | None
+    OPTIONS: tuple[str, ...] = ()
+    """The reset options this adapter takes (`reset_options` refuses any other)."""
+    COPY_UNSUPPORTED = ""
+    """Why this adapter cannot be copied ("" where `copy` is implemented)."""
+
+    start_state: WorldState | None = None
     """Ground truth as the last reset left it (None before the first)."""
 
     def reset(self, scene: str, seed: int | None = None, *,
               options: ResetOptions | None = None) -> Observation:
         """Start an episode in `scene`; the same scene, seed and options give the same
-        world. An option the adapter does not know is a ValueError."""
-        ...
+        world. An option the adapter does not know is a ValueError (`reset_options`)."""
+        raise NotImplementedError
 
-    def step(self, action: str) -> StepResult: ...
+    def step(self, action: str) -> StepResult:
+        raise NotImplementedError
 
     def legal_actions(self) -> list[str]:
         """The motor actions that are possible now, in the paper's wording
         (`open Fridge_683c888d`), judged from what the robot perceives."""
-        ...
+        raise NotImplementedError
 
     def world_state(self) -> WorldState:
         """Ground truth now, for goal checkers only."""
-        ...
+        raise NotImplementedError
+
+    def reset_options(self, options: ResetOptions | None) -> dict[str, Any]:
+        """`options` as a dict, or a ValueError naming one this adapter does not take."""
+        return check_options(options, self.OPTIONS)
+
+    @staticmethod
+    def seeded(seed: int | None) -> random.Random:
+        """The generator a seeded reset shuffles with; no seed still means a fixed world
+        (seed 0)."""
+        return random.Random(0 if seed is None else seed)
+
+    @property
+    def copyable(self) -> bool:
+        """Whether this adapter declares `copy` (the look-ahead asks before it searches)."""
+        return type(self).copy is not Environment.copy
+
+    def copy(self) -> Environment:
+        """An independent copy of the world as it is now (the look-ahead tries options on
+        copies); CopyUnsupported where the world lives in another process."""
+        raise CopyUnsupported(f"{type(self).__name__} cannot be copied: "
+                              f"{self.COPY_UNSUPPORTED or 'it declares no copy()'}")
 
     def close(self) -> None:
         """Stop the adapter's simulator process, if it has one; safe to call twice."""
