@@ -9,7 +9,6 @@ Nothing here imports a backend's library.
 
 from __future__ import annotations
 
-import importlib
 import importlib.util
 import os
 import socket
@@ -18,6 +17,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 from urllib.parse import urlparse
 
+from ..lazy import load_entry
 from .base import Backend, ConfigError
 
 if TYPE_CHECKING:
@@ -51,8 +51,7 @@ class BackendEntry:
 
     def load(self) -> type[Backend]:
         """The backend class, imported now (ImportError when its library is missing)."""
-        module, _, cls = self.entry_point.partition(":")
-        return getattr(importlib.import_module(module, __package__), cls)
+        return load_entry(self.entry_point, __package__)
 
 
 def _gguf_loader(cfg: ModelConfig) -> Verdict | None:

@@ -16,6 +16,7 @@ import importlib
 from dataclasses import dataclass
 from typing import Any
 
+from .lazy import load_entry
 from .sim.types import Environment
 
 
@@ -58,5 +59,4 @@ def open_env(kind: str = "kitchen", **kwargs: Any) -> Environment:
         except ImportError:
             raise ImportError(f"the {kind} environment needs {entry.needs}: "
                               f"pip install 'cogagent[{entry.extra}]'") from None
-    module, cls = entry.entry_point.split(":")
-    return getattr(importlib.import_module(module), cls)(**kwargs)
+    return load_entry(entry.entry_point)(**kwargs)
