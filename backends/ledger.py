@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from ..usage import Usage
 from ..userfile import read_text
 from .base import Backend, Completion, ConstraintViolation, GenerationParams, Message
 from .config import ModelConfig
@@ -49,6 +50,10 @@ class Totals:
     seconds: float = 0.0
     cost: float = 0.0
     failed: int = 0
+
+    @property
+    def usage(self) -> Usage:
+        return Usage(self.calls, self.prompt_tokens, self.completion_tokens)
 
     def add(self, e: LedgerEntry) -> None:
         self.calls += 1

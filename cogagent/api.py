@@ -18,11 +18,12 @@ EvalError, UserFileError, each with a message for a person.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from .envs import open_env
+from .usage import Usage
 
 __all__ = ["BootstrapSummary", "EvalResults", "RuleSet", "bootstrap", "evaluate",
            "load_model", "load_rules", "open_env", "run_episode"]
@@ -112,6 +113,10 @@ class BootstrapSummary:
     seconds: float
     """Model time, not wall time."""
 
+    @property
+    def usage(self) -> Usage:
+        return Usage(self.llm_calls, self.prompt_tokens, self.completion_tokens)
+
     def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "out": str(self.out)}
 
@@ -189,11 +194,8 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
             backend.config = replace(backend.config, decide={
                 "way": way.way, "prompt": way.prompt, "normalise": way.normalise})
     s = Bootstrap(out, backend, settings, progress=progress, watch=watch).run()
-    return BootstrapSummary(out=Path(s["out"]), rules=s["rules"], reward=s["reward"],
-                            decider=s["decider"], families=s["families"],
-                            episodes=s["episodes"], llm_calls=s["llm_calls"],
-                            prompt_tokens=s["prompt_tokens"],
-                            completion_tokens=s["completion_tokens"], seconds=s["seconds"])
+    kept = {f.name: s[f.name] for f in fields(BootstrapSummary)}
+    return BootstrapSummary(**{**kept, "out": Path(s["out"])})
 
 
 @dataclass

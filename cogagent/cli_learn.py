@@ -11,6 +11,7 @@ from .backends import BOOTSTRAP_MODEL, BackendError
 from .cli_common import DECIDE_HELP
 from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
 from .terminal import safe
+from .usage import Usage
 
 
 @click.command()
@@ -106,7 +107,7 @@ def bootstrap(curriculum_file, scene, model, teacher, reward, rule_writer, goal_
     else:
         click.echo(safe(f"{summary['rules']} rules in {out}; {summary['episodes']} episodes, "
                         f"{summary['llm_calls']} LLM calls, "
-                        f"{summary['prompt_tokens'] + summary['completion_tokens']} tokens, "
+                        f"{Usage.from_record(summary).tokens} tokens, "
                         f"{summary['seconds']} s of model time"))
         for fam, st in summary["families"].items():
             click.echo(safe(f"  {fam}: {st.get('result', '?')}"))

@@ -32,6 +32,13 @@ class Usage:
         return Usage(self.calls + other.calls, self.prompt_tokens + other.prompt_tokens,
                      self.completion_tokens + other.completion_tokens)
 
+    def larger(self, other: Usage) -> Usage:
+        """Each count the larger of the two's (two tallies of one run, one of which may
+        have missed some calls)."""
+        return Usage(max(self.calls, other.calls),
+                     max(self.prompt_tokens, other.prompt_tokens),
+                     max(self.completion_tokens, other.completion_tokens))
+
     @classmethod
     def of(cls, reply: _Counted) -> Usage:
         """One call: a Completion, or a ledger entry."""

@@ -177,8 +177,7 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend
     scored = score(spec.task, result.ended_by, start, end, spec.possible)
     # the ledger sees every call, oracle questions included
     run, seen = result.usage, Usage.total(ledger.entries)
-    usage = Usage(max(run.calls, seen.calls), max(run.prompt_tokens, seen.prompt_tokens),
-                  max(run.completion_tokens, seen.completion_tokens))
+    usage = run.larger(seen)
     outcome = EpisodeOutcome(
         replace(spec, possible=scored["possible"]), result.ended_by, int(result.steps),
         usage, round(float(result.seconds), 4), round(sum(x.cost for x in ledger.entries), 8),

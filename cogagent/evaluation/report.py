@@ -13,6 +13,7 @@ from typing import Any
 from ..atomic import read_jsonl, write_json, write_text
 from ..productions.explain import provenance_label
 from ..sim.families import TASK_FAMILIES
+from ..usage import Usage
 from ..userfile import UserFileError, read_json
 from . import plots
 from .outcome import EpisodeOutcome
@@ -197,16 +198,16 @@ def bootstrap_tokens(entries: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         t = out.setdefault(name, {"task": name, "calls": 0, "prompt_tokens": 0,
                                   "completion_tokens": 0, "tokens": 0, "cost": 0.0,
                                   "seconds": 0.0, "by_purpose": {}, "critic_calls": 0})
-        p, c = int(e.get("prompt_tokens") or 0), int(e.get("completion_tokens") or 0)
+        u = Usage.from_record(e)
         t["calls"] += 1
         t["critic_calls"] += e.get("purpose") == "critic"
-        t["prompt_tokens"] += p
-        t["completion_tokens"] += c
-        t["tokens"] += p + c
+        t["prompt_tokens"] += u.prompt_tokens
+        t["completion_tokens"] += u.completion_tokens
+        t["tokens"] += u.tokens
         t["cost"] += float(e.get("cost") or 0.0)
         t["seconds"] += float(e.get("seconds") or 0.0)
         purpose = str(e.get("purpose") or "other")
-        t["by_purpose"][purpose] = t["by_purpose"].get(purpose, 0) + p + c
+        t["by_purpose"][purpose] = t["by_purpose"].get(purpose, 0) + u.tokens
     return list(out.values())
 
 

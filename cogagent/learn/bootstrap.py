@@ -418,9 +418,7 @@ class Bootstrap:
         return {"out": str(self.out), "rules": len(self.memory),
                 "reward": self.settings.reward, "decider": self.decider.name,
                 "families": self.state["families"], "episodes": len(self.state["episodes"]),
-                "llm_calls": totals.calls, "prompt_tokens": totals.prompt_tokens,
-                "completion_tokens": totals.completion_tokens,
-                "seconds": round(totals.seconds, 1)}
+                **totals.usage.to_record(), "seconds": round(totals.seconds, 1)}
 
 
 __all__ = ["DECIDERS", "Bootstrap", "BootstrapError", "EpisodeRecord", "LearnerConfig",
