@@ -45,3 +45,28 @@ def test_how_slots_are_filled():
     assert slot_of("slice a/an <object>", "object").want == "sliceable"
     assert slot_of("wash a/an <object> in a/an <location>", "location").kind == "receptacle"
     assert family_of("dance a jig") == "dance"
+
+
+def test_the_prompts_and_the_rule_errors_list_the_verb_table():
+    """The prompts are text assets, kept verbatim (recorded exchanges hold them), so they
+    are checked against VERBS rather than made from it; the rule language's error is."""
+    from importlib import resources
+
+    from cogagent.sim.actions import spoken_verbs
+
+    def line(name, start):
+        text = resources.files("cogagent.prompts").joinpath(name).read_text("utf-8")
+        return next(ln for ln in text.splitlines() if ln.startswith(start))
+
+    forms = [f.removesuffix(" <object>")
+             for f in spoken_verbs("<object>", "<receptacle>").split(", ")]
+    assert line("action_system.txt", '* "motor action: ..."').endswith(
+        ": " + ", ".join(forms) + ".")
+    kind = {"O": "<object>", "R": "<receptacle>", "E": "<receptacle>"}
+    listed = [f"{v.words} {kind[v.args[0]]}" + (f" {p} {kind[v.args[1]]}" if len(v.args) > 1
+                                                 else "")
+              for v in VERBS for p in (("in", "on") if len(v.args) > 1 else ("",))]
+    assert line("rule_system.txt", "* motor action:") == "* motor action: " + " | ".join(listed)
+    with pytest.raises(RuleError, match="forms: move to X, open X, close X, pick up X, "
+                                        r"put X in/on Y, slice X, toggle on/off X\)"):
+        compile_rules('RULE r\nFAMILY "f <o>"\nIF at(<r>)\nTHEN motor action: fly <o>\n')

@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+from ..sim.actions import VERBS
 from ..sim.families import family_regex
 from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production
 from .memory import ProceduralMemory
@@ -85,8 +86,9 @@ def _called(p: Production, families: list[str]) -> list[str]:
                 return [fam]
         return [task]
     if a.startswith(MOTOR_PREFIX):
-        words = a[len(MOTOR_PREFIX):].split()
-        verb = " ".join(words[:2]) if words[0] in ("move", "pick", "toggle") else words[0]
+        body = a[len(MOTOR_PREFIX):]
+        verb = next((v.words for v in VERBS if body.startswith(v.words + " ")),
+                    body.split()[0])
         return [f"built-in: {verb}"]
     if a in (DONE, QUIT):
         return []

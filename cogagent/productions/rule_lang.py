@@ -27,7 +27,7 @@ from itertools import compress, filterfalse
 from typing import Any
 
 from ..knowledge.environment import EnvironmentKnowledge
-from ..sim.actions import VERBS, ActionParseError, parse_action
+from ..sim.actions import VERBS, ActionParseError, parse_action, spoken_verbs
 from ..sim.catalog import normalize_type
 from ..sim.families import family_regex
 from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation
@@ -290,9 +290,8 @@ def _parse_action(rule: str, no: int, text: str, source: str) -> str:
                     for s, t in zip(shape, toks, strict=True)
                 ):
                     return MOTOR_PREFIX + body
-        raise RuleError(rule, no, f"unknown motor action {body[:50]!r} (forms: move to X, "
-                        "open X, close X, pick up X, put X in/on Y, slice X, toggle on/off X)",
-                        source)
+        raise RuleError(rule, no, f"unknown motor action {body[:50]!r} (forms: "
+                        f"{spoken_verbs()})", source)
     raise RuleError(rule, no, "THEN takes 'motor action: ...', 'attend to subtask: ...' or "
                     "special action: 'done' / 'quit'", source)
 

@@ -44,6 +44,22 @@ VERBS = (
 VERB = {v.name: v for v in VERBS}
 ACTION_FORMS = tuple(v.form for v in VERBS)
 
+
+def spoken_verbs(thing: str = "X", place: str = "Y") -> str:
+    """The verbs as error messages list them, read from VERBS, verbs sharing a first word
+    folded: `move to X, ..., put X in/on Y, slice X, toggle on/off X`."""
+    groups: list[tuple[str, list[str], int]] = []
+    for v in VERBS:
+        head, _, tail = v.words.partition(" ")
+        if tail and groups and groups[-1][0] == head and groups[-1][1] \
+                and groups[-1][2] == len(v.args):
+            groups[-1][1].append(tail)
+        else:
+            groups.append((head, [tail] if tail else [], len(v.args)))
+    return ", ".join(" ".join([head, *(["/".join(tails)] if tails else []), thing]
+                              + (["in/on", place] if n > 1 else []))
+                     for head, tails, n in groups)
+
 _ID = r"([A-Za-z][A-Za-z0-9_|.+\-]*)"
 _PATTERNS = tuple((v.name, re.compile(f"{v.words} " + " (?:in|on|in/on) ".join(
     [_ID] * len(v.args)))) for v in VERBS)
