@@ -7,6 +7,7 @@ conditions one by one as written gives, on random states where they hold and whe
 import json
 import random
 from itertools import islice
+from pathlib import Path
 
 import pytest
 
@@ -19,98 +20,7 @@ from cogagent.productions.rule_lang import _SMALL, MAX_BINDINGS, _id_index, comp
 from cogagent.sim.kitchen import KitchenSim
 from cogagent.sim.scene_file import parse_scene, shipped_scenes
 
-VARIANTS = """
-RULE t_plain
-FAMILY "clear the countertops"
-IF located_in(<o>, <c>)
-AND is_a(<o>, <t>)
-AND NOT (is_a(<o2>, <t>) AND NOT same(<o2>, <o>))
-THEN motor action: pick up <o>
-
-RULE t_reversed
-FAMILY "clear the countertops"
-IF located_in(<o>, <c>)
-AND is_a(<c>, CounterTop)
-AND is_a(<o>, <t>)
-AND NOT (is_a(<x>, <t>) AND NOT same(<o>, <x>))
-THEN attend to subtask: pick and place a/an <o:type> in/on a/an Cabinet
-
-RULE t_place_type
-FAMILY "clear the countertops"
-IF located_in(<o>, <c>)
-AND is_a(<c>, <t>)
-AND NOT (is_a(<r>, <t>) AND NOT same(<r>, <c>))
-THEN motor action: pick up <o>
-
-RULE t_task_type
-FAMILY "find a/an <object>"
-IF located_in(<o>, <c>)
-AND pickupable(<o>)
-AND NOT (is_a(<o2>, <object>) AND NOT same(<o2>, <o>))
-THEN motor action: pick up <o>
-
-RULE t_fixed_other
-FAMILY "find a/an <object>"
-IF located_in(<o>, <c>)
-AND is_a(<o>, <t>)
-AND NOT (is_a(<x>, <t>) AND NOT same(<x>, <object>))
-THEN motor action: pick up <o>
-
-RULE t_binder
-FAMILY "find a/an <object>"
-IF is_a(<o>, <object>)
-AND located_in(<o>, <l>)
-AND is_a(<o>, <t>)
-AND NOT (is_a(<o2>, <t>) AND NOT same(<o2>, <o>))
-THEN motor action: pick up <o>
-
-RULE t_bound_between
-FAMILY "clear the countertops"
-IF located_in(<o>, <c>)
-AND object(<t>)
-AND is_a(<o>, <t>)
-AND NOT (is_a(<o2>, <t>) AND NOT same(<o2>, <o>))
-THEN motor action: pick up <o>
-
-RULE t_nested
-FAMILY "clear the countertops"
-IF located_in(<o>, <p>)
-AND located_in(<p>, <c>)
-AND is_a(<c>, CounterTop)
-AND is_a(<p>, <t>)
-AND NOT (is_a(<z>, <t>) AND NOT same(<z>, <p>))
-THEN motor action: pick up <o>
-
-RULE t_later
-FAMILY "clear the countertops"
-IF located_in(<o>, <c>)
-AND NOT (is_a(<o2>, <t>) AND NOT same(<o2>, <o>))
-AND is_a(<o>, <t>)
-THEN motor action: pick up <o>
-
-RULE t_walked
-FAMILY "clear the countertops"
-IF is_a(<o>, <t>)
-AND pickupable(<o>)
-AND NOT (is_a(<x>, <t>) AND NOT same(<x>, <o>))
-THEN motor action: pick up <o>
-
-RULE t_place_filters
-FAMILY "clear the countertops"
-IF located_in(<o>, <l>)
-AND is_a(<l>, CounterTop)
-AND NOT visible(<o>)
-AND is_a(<o>, <t>)
-AND sliceable(<o>)
-THEN motor action: move to <l>
-
-RULE t_two_places
-FAMILY "find a/an <object>"
-IF located_in(<o>, <l>)
-AND located_in(<l>, <m>)
-AND is_a(<o>, <object>)
-THEN motor action: pick up <o>
-"""
+VARIANTS = (Path(__file__).parent / "data" / "twin_variants.rule").read_text("utf-8")
 """Rules that take the new paths: the twin group with its type from the thing, from its
 place, from the task; the other thing fixed; a variable bound between (not a filter);
 the group before the type is bound (not a filter); the group tested per binding
