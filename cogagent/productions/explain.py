@@ -110,38 +110,55 @@ def _q(text: str) -> str:
     return text.replace("\\", "\\\\").replace('"', "'")
 
 
-def to_dot(memory: ProceduralMemory) -> str:
-    lines = ["digraph rules {", "  node [shape=box, fontname=Helvetica];"]
+Shown = list[tuple[str, str, str, str]]
+"""A drawing's parts in order: ("node", name, label, "leaf" or "") and ("edge", from,
+to, label)."""
+
+
+def _drawn(memory: ProceduralMemory) -> tuple[list[tuple[int, str, Shown]], Shown]:
+    """What both drawings show, in the order they show it: each family (its index, its
+    name, its tree depth first, node names numbered across the drawing), then the task
+    hierarchy (a node where first met, "leaf" for a built-in, then its family's calls)."""
     n = 0
 
-    def emit(node: Node | None, prefix: str) -> str | None:
+    def tree(node: Node, prefix: str) -> Shown:
         nonlocal n
-        if node is None:
-            return None
         n += 1
         name = f"{prefix}{n}"
-        style = ", style=filled, fillcolor=gray85" if node.leaf else ""
-        lines.append(f'  {name} [label="{_q(node.label)}"{style}];')
+        out: Shown = [("node", name, node.label, "leaf" if node.leaf else "")]
         for branch, label in ((node.yes, "yes"), (node.no, "no")):
-            child = emit(branch, prefix)
-            if child:
-                lines.append(f'  {name} -> {child} [label="{label}"];')
-        return name
+            if branch is not None:
+                sub = tree(branch, prefix)
+                out += [*sub, ("edge", name, sub[0][1], label)]
+        return out
 
+    families = []
     for i, fam in enumerate(memory.families()):
-        lines.append(f'  subgraph cluster_{i} {{ label="{_q(fam)}";')
-        emit(family_tree([p for p in memory if p.family == fam]), f"f{i}_")
-        lines.append("  }")
-    lines.append('  subgraph cluster_hierarchy { label="task hierarchy";')
+        root = family_tree([p for p in memory if p.family == fam])
+        families.append((i, fam, tree(root, f"f{i}_") if root is not None else []))
     ids: dict[str, str] = {}
+    shown: Shown = []
     for fam, called in hierarchy(memory).items():
         for x in [fam, *called]:
             if x not in ids:
                 ids[x] = f"h{len(ids)}"
-                fill = ", style=filled, fillcolor=gray85" if x.startswith("built-in") else ""
-                lines.append(f'    {ids[x]} [label="{_q(x)}"{fill}];')
-        for c in called:
-            lines.append(f"    {ids[fam]} -> {ids[c]};")
+                shown.append(("node", ids[x], x, "leaf" if x.startswith("built-in") else ""))
+        shown += [("edge", ids[fam], ids[c], "") for c in called]
+    return families, shown
+
+
+def to_dot(memory: ProceduralMemory) -> str:
+    families, calls = _drawn(memory)
+    gray = ", style=filled, fillcolor=gray85"
+    lines = ["digraph rules {", "  node [shape=box, fontname=Helvetica];"]
+    for i, fam, tree in families:
+        lines.append(f'  subgraph cluster_{i} {{ label="{_q(fam)}";')
+        lines += [f'  {a} [label="{_q(b)}"{gray if c else ""}];' if kind == "node"
+                  else f'  {a} -> {b} [label="{c}"];' for kind, a, b, c in tree]
+        lines.append("  }")
+    lines.append('  subgraph cluster_hierarchy { label="task hierarchy";')
+    lines += [f'    {a} [label="{_q(b)}"{gray if c else ""}];' if kind == "node"
+              else f"    {a} -> {b};" for kind, a, b, c in calls]
     lines += ["  }", "}"]
     return "\n".join(lines) + "\n"
 
@@ -151,35 +168,15 @@ def _m(text: str) -> str:
 
 
 def to_mermaid(memory: ProceduralMemory) -> str:
+    families, calls = _drawn(memory)
     lines = ["flowchart TD"]
-    n = 0
-
-    def emit(node: Node | None, prefix: str) -> str | None:
-        nonlocal n
-        if node is None:
-            return None
-        n += 1
-        name = f"{prefix}{n}"
-        lines.append(f'  {name}{"([" if node.leaf else "["}"{_m(node.label)}"'
-                     f'{"])" if node.leaf else "]"}')
-        for branch, label in ((node.yes, "yes"), (node.no, "no")):
-            child = emit(branch, prefix)
-            if child:
-                lines.append(f"  {name} -->|{label}| {child}")
-        return name
-
-    for i, fam in enumerate(memory.families()):
+    for i, fam, tree in families:
         lines.append(f'  subgraph F{i}["{_m(fam)}"]')
-        emit(family_tree([p for p in memory if p.family == fam]), f"f{i}_")
+        lines += [f'  {a}{"([" if c else "["}"{_m(b)}"{"])" if c else "]"}' if kind == "node"
+                  else f"  {a} -->|{c}| {b}" for kind, a, b, c in tree]
         lines.append("  end")
     lines.append('  subgraph H["task hierarchy"]')
-    ids: dict[str, str] = {}
-    for fam, called in hierarchy(memory).items():
-        for x in [fam, *called]:
-            if x not in ids:
-                ids[x] = f"h{len(ids)}"
-                lines.append(f'  {ids[x]}["{_m(x)}"]')
-        for c in called:
-            lines.append(f"  {ids[fam]} --> {ids[c]}")
+    lines += [f'  {a}["{_m(b)}"]' if kind == "node" else f"  {a} --> {b}"
+              for kind, a, b, c in calls]
     lines.append("  end")
     return "\n".join(lines) + "\n"
