@@ -11,6 +11,12 @@ DECIDE_HELP = ("How the model is asked for an option: sections (the paper's repl
                "compact, listed, examples), e.g. score:pmi:compact or option:paper "
                "[default: the model config's [decide]].")
 
+allow_python_option = click.option(
+    "--allow-python", is_flag=True, help="Run the rules folder's Python rules (python/*.py): "
+    "code, so only for a folder you trust (or list the folder in "
+    "~/.config/cogagent/allow-python, one absolute path a line).")
+"""The --allow-python flag of every command that runs a rules folder."""
+
 
 def open_backend(model: str, record: str | None = None, decide: str | None = None):
     """Load a model config by id or path; click-friendly errors. `decide` (--decide)

@@ -8,6 +8,7 @@ from collections import Counter
 
 import click
 
+from .cli_common import allow_python_option
 from .engine.episode import format_step
 from .envs import ENV_KINDS, open_env
 from .productions.explain import provenance_label, to_dot, to_mermaid
@@ -91,9 +92,7 @@ def _unknown_ids(task: str, scene: str) -> list[str]:
 @click.option("--decide", default=None, help="How the model is asked for an option: "
               "sections, option or score[:sum|mean|pmi|yesno[:paper|compact|listed|examples]] "
               "[default: the model config's [decide]].")
-@click.option("--allow-python", is_flag=True, help="Run the rules folder's Python rules "
-              "(python/*.py): code, so only for a folder you trust (or list the folder in "
-              "~/.config/cogagent/allow-python, one absolute path a line).")
+@allow_python_option
 @click.option("--seed", type=int, default=None, help="Shuffle where small objects start.")
 @click.option("--max-steps", type=click.IntRange(min=1), default=100, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON summary at the end.")

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 
+from .cli_common import allow_python_option
 from .envs import ENV_KINDS
 from .terminal import MAX_MESSAGE_CHARS, safe
 from .usage import Usage
@@ -87,9 +88,7 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
               show_default=True,
               help="Shuffles per target (kitchen). The paper's protocol is 3.")
 @click.option("--max-steps", type=click.IntRange(min=1), default=150, show_default=True)
-@click.option("--allow-python", is_flag=True, help="Run the rules folder's Python rules "
-              "(python/*.py): code, so only for a folder you trust (or list the folder in "
-              "~/.config/cogagent/allow-python, one absolute path a line).")
+@allow_python_option
 @click.option("--json", "as_json", is_flag=True, help="Print results.json to standard output.")
 def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: bool,
              scene: str, out_dir: str, agents: str | None, workers: int, executor: str,
