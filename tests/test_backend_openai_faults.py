@@ -7,21 +7,17 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import threading
 import time
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http.server import BaseHTTPRequestHandler
 
 import pytest
 from cogagent.backends import BackendError, BackendTimeout, Message
 from cogagent.backends.config import parse_config
+from loopback import OK, Answer, LoopbackServer
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("openai") is None,
                                 reason="needs openai: pip install 'cogagent[openai]'")
 
-OK = {"id": "x", "object": "chat.completion", "created": 0, "model": "m",
-      "choices": [{"index": 0, "message": {"role": "assistant", "content": "hello"},
-                   "finish_reason": "stop"}],
-      "usage": {"prompt_tokens": 3, "completion_tokens": 1, "total_tokens": 4}}
 BODIES = {
     "not JSON": (200, "application/json", b'{"choices": ['),
     "plain text": (200, "text/plain", b"hello there"),
@@ -39,53 +35,33 @@ NO_ECHO = {"id": "x", "object": "text_completion", "created": 0, "model": "m",
 BODIES["no echo"] = (200, "application/json", json.dumps(NO_ECHO).encode())
 
 
-class FaultServer:
+class FaultServer(LoopbackServer):
     """Answers every POST as `mode` says; counts the requests."""
 
-    def __init__(self) -> None:
-        self.mode = "ok"
-        self.requests = 0
-        server = self
-
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *args) -> None:
-                pass
-
-            def do_POST(self) -> None:
-                self.rfile.read(int(self.headers.get("content-length", 0)))
-                server.requests += 1
-                if server.mode == "drip":  # a byte every 0.3 s, for up to 30 s
-                    self.send_response(200)
-                    self.send_header("content-type", "application/json")
-                    self.send_header("content-length", "100")
-                    self.end_headers()
-                    for _ in range(100):
-                        try:
-                            self.wfile.write(b" ")
-                            self.wfile.flush()
-                        except OSError:
-                            return
-                        time.sleep(0.3)
-                    return
-                status, ctype, body = BODIES.get(server.mode) or (
-                    200, "application/json", json.dumps(OK).encode())
-                self.send_response(status)
-                self.send_header("content-type", ctype)
-                self.send_header("content-length", str(len(body)))
-                self.end_headers()
-                self.wfile.write(body)
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.httpd.daemon_threads = True
-        self.url = f"http://127.0.0.1:{self.httpd.server_port}/v1"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
+    def answer(self, handler: BaseHTTPRequestHandler) -> Answer | None:
+        if self.mode == "drip":  # a byte every 0.3 s, for up to 30 s
+            handler.send_response(200)
+            handler.send_header("content-type", "application/json")
+            handler.send_header("content-length", "100")
+            handler.end_headers()
+            for _ in range(100):
+                try:
+                    handler.wfile.write(b" ")
+                    handler.wfile.flush()
+                except OSError:
+                    return None
+                time.sleep(0.3)
+            return None
+        status, ctype, body = BODIES.get(self.mode) or (
+            200, "application/json", json.dumps(OK).encode())
+        return status, {"content-type": ctype}, body
 
 
 @pytest.fixture(scope="module")
 def server():
     s = FaultServer()
     yield s
-    s.httpd.shutdown()
+    s.close()
 
 
 def backend(chat_format: str = "template", **options):

@@ -12,16 +12,16 @@ import os
 import re
 import subprocess
 import sys
-import threading
 import time
 import tracemalloc
 import zlib
 from collections.abc import Callable
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http.server import BaseHTTPRequestHandler
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from loopback import OK, Answer, LoopbackServer
 
 from cogagent.cli import main
 
@@ -88,12 +88,6 @@ def replay_toml(tmp: Path, recording: Path | str, name: str = "replay.toml") -> 
 
 
 # ----------------------------------------------------------------- a hostile server
-OK = {"id": "x", "object": "chat.completion", "created": 0, "model": "m",
-      "choices": [{"index": 0, "message": {"role": "assistant", "content": "hello"},
-                   "finish_reason": "stop"}],
-      "usage": {"prompt_tokens": 3, "completion_tokens": 1, "total_tokens": 4}}
-
-
 def _bomb(size: int) -> bytes:
     """`size` bytes of zeros gzipped (about a thousandth of that)."""
     z = zlib.compressobj(9, zlib.DEFLATED, 31)
@@ -102,32 +96,15 @@ def _bomb(size: int) -> bytes:
                      z.flush()])
 
 
-class HostileServer:
+class HostileServer(LoopbackServer):
     """An OpenAI-compatible endpoint that answers every request as `mode` says."""
 
     def __init__(self) -> None:
-        self.mode = "ok"
+        super().__init__()
         self.bomb = _bomb(256 << 20)
-        server = self
 
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *args) -> None:
-                pass
-
-            def do_POST(self) -> None:
-                self.rfile.read(int(self.headers.get("content-length", 0)))
-                status, headers, body = server.reply(self.headers.get("Authorization", ""))
-                self.send_response(status)
-                for k, v in {"content-type": "application/json", **headers}.items():
-                    self.send_header(k, v)
-                self.send_header("content-length", str(len(body)))
-                self.end_headers()
-                self.wfile.write(body)
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.httpd.daemon_threads = True
-        self.url = f"http://127.0.0.1:{self.httpd.server_port}/v1"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
+    def answer(self, handler: BaseHTTPRequestHandler) -> Answer:
+        return self.reply(handler.headers.get("Authorization", ""))
 
     def reply(self, auth: str) -> tuple[int, dict[str, str], bytes]:
         usage = {"many": "many", "nan": float("nan"), "negative": -3}
@@ -153,7 +130,7 @@ def server():
     pytest.importorskip("openai")
     s = HostileServer()
     yield s
-    s.httpd.shutdown()
+    s.close()
 
 
 def server_toml(tmp: Path, url: str, **options: object) -> Path:
