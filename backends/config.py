@@ -168,6 +168,58 @@ def _check_keys(source: str, table: str, d: dict[str, Any], allowed: set[str]) -
         raise _err(source, f"unknown key(s) {unknown} in [{table}]; allowed: {sorted(allowed)}")
 
 
+def _table(source: str, name: str, d: Any, keys: set[str] | None = None,
+           types: dict[str, str] | None = None) -> dict[str, Any]:
+    """`d`, the TOML table [name], checked: a table, of known `keys`, of `types`."""
+    if not isinstance(d, dict):
+        raise _err(source, f"[{name}] must be a table")
+    if keys is not None:
+        _check_keys(source, name, d, keys)
+    if types is not None:
+        _check_types(source, name, d, types)
+    return d
+
+
+def _chunks_table(source: str, c: Any) -> ChunkSpec:
+    """[weights.chunks]: the chunk packages a weights file is assembled from."""
+    _table(source, "weights.chunks", c, _CHUNK_KEYS)
+    missing = [k for k in ("package", "file", "count") if k not in c]
+    if missing:
+        raise _err(source, f"[weights.chunks] needs {missing[0]!r}")
+    _check_types(source, "weights.chunks", c, {"package": _STR, "file": _STR,
+                                               "count": _POS_INT, "first": _COUNT})
+    if c["count"] > MAX_CHUNKS:
+        raise _err(source, f"[weights.chunks] count must be at most {MAX_CHUNKS}, got "
+                           f"{c['count']}")
+    chunks = ChunkSpec(c["package"], c["file"], int(c["count"]), int(c.get("first", 1)))
+    try:
+        chunks.parts()
+    except (KeyError, IndexError, ValueError, AttributeError, TypeError) as e:
+        raise _err(source, f"[weights.chunks] package and file may use only {{n}} "
+                           f"and {{k}}: {type(e).__name__} {e}") from None
+    return chunks
+
+
+def _weights_table(source: str, w: Any, base_dir: str) -> WeightsSpec:
+    """[weights]: where the model's weights are (exactly one of its kinds)."""
+    _table(source, "weights", w, _WEIGHT_KEYS, _WEIGHT_TYPES)
+    chunks = None
+    if "chunks" in w:
+        chunks = _chunks_table(source, w["chunks"])
+        if not w.get("filename"):
+            raise _err(source, "[weights] with chunks needs 'filename' for the result")
+    kinds = [k for k in ("path", "package", "chunks", "hf_dir") if k in w]
+    if len(kinds) != 1:
+        raise _err(source, f"[weights] needs exactly one of path / package / chunks / "
+                           f"hf_dir, got {kinds}")
+    if "package" in w and not w.get("file"):
+        raise _err(source, "[weights] with 'package' needs 'file' (path inside it)")
+    return WeightsSpec(path=w.get("path"), package=w.get("package"), file=w.get("file"),
+                       chunks=chunks, sha256=w.get("sha256"),
+                       filename=w.get("filename"), hf_dir=w.get("hf_dir"),
+                       base_dir=base_dir)
+
+
 def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> ModelConfig:
     """Validate a parsed TOML table and build a ModelConfig; errors name the field."""
     _check_keys(source, "top level", data, _TOP_KEYS)
@@ -176,59 +228,10 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
             raise _err(source, f"'{req}' is required and must be a non-empty string")
     if data["backend"] not in BACKENDS:
         raise _err(source, f"backend {data['backend']!r} is not one of {tuple(BACKENDS)}")
-    weights = None
-    if "weights" in data:
-        w = data["weights"]
-        if not isinstance(w, dict):
-            raise _err(source, "[weights] must be a table")
-        _check_keys(source, "weights", w, _WEIGHT_KEYS)
-        _check_types(source, "weights", w, _WEIGHT_TYPES)
-        chunks = None
-        if "chunks" in w:
-            c = w["chunks"]
-            if not isinstance(c, dict):
-                raise _err(source, "[weights.chunks] must be a table")
-            _check_keys(source, "weights.chunks", c, _CHUNK_KEYS)
-            missing = [k for k in ("package", "file", "count") if k not in c]
-            if missing:
-                raise _err(source, f"[weights.chunks] needs {missing[0]!r}")
-            _check_types(source, "weights.chunks", c, {"package": _STR, "file": _STR,
-                                                       "count": _POS_INT, "first": _COUNT})
-            if c["count"] > MAX_CHUNKS:
-                raise _err(source, f"[weights.chunks] count must be at most {MAX_CHUNKS}, got "
-                                   f"{c['count']}")
-            chunks = ChunkSpec(c["package"], c["file"], int(c["count"]), int(c.get("first", 1)))
-            try:
-                chunks.parts()
-            except (KeyError, IndexError, ValueError, AttributeError, TypeError) as e:
-                raise _err(source, f"[weights.chunks] package and file may use only {{n}} "
-                                   f"and {{k}}: {type(e).__name__} {e}") from None
-            if not w.get("filename"):
-                raise _err(source, "[weights] with chunks needs 'filename' for the result")
-        kinds = [k for k in ("path", "package", "chunks", "hf_dir") if k in w]
-        if len(kinds) != 1:
-            raise _err(source, f"[weights] needs exactly one of path / package / chunks / "
-                               f"hf_dir, got {kinds}")
-        if "package" in w and not w.get("file"):
-            raise _err(source, "[weights] with 'package' needs 'file' (path inside it)")
-        weights = WeightsSpec(path=w.get("path"), package=w.get("package"), file=w.get("file"),
-                              chunks=chunks, sha256=w.get("sha256"),
-                              filename=w.get("filename"), hf_dir=w.get("hf_dir"),
-                              base_dir=base_dir)
-    gen = data.get("generation", {})
-    if not isinstance(gen, dict):
-        raise _err(source, "[generation] must be a table")
-    _check_keys(source, "generation", gen, _GEN_KEYS)
-    _check_types(source, "generation", gen, _GEN_TYPES)
-    price = data.get("price", {})
-    if not isinstance(price, dict):
-        raise _err(source, "[price] must be a table")
-    _check_keys(source, "price", price, _PRICE_KEYS)
-    _check_types(source, "price", price, _PRICE_TYPES)
-    options = data.get("options", {})
-    if not isinstance(options, dict):
-        raise _err(source, "[options] must be a table")
-    _check_types(source, "options", options, _OPTION_TYPES)
+    weights = _weights_table(source, data["weights"], base_dir) if "weights" in data else None
+    gen = _table(source, "generation", data.get("generation", {}), _GEN_KEYS, _GEN_TYPES)
+    price = _table(source, "price", data.get("price", {}), _PRICE_KEYS, _PRICE_TYPES)
+    options = _table(source, "options", data.get("options", {}), types=_OPTION_TYPES)
     if options.get("timeout", 0) > MAX_TIMEOUT:
         raise _err(source, f"[options] timeout must be at most {MAX_TIMEOUT:g} seconds, got "
                            f"{options['timeout']!r}")
@@ -265,10 +268,7 @@ def parse_config(data: dict[str, Any], source: str, base_dir: str = ".") -> Mode
 
 def _decide_table(source: str, d: Any) -> dict[str, Any]:
     """[decide] way / prompt / normalise, checked where the learner reads them."""
-    if not isinstance(d, dict):
-        raise _err(source, "[decide] must be a table")
-    _check_keys(source, "decide", d, {"way", "prompt", "normalise"})
-    return dict(d)
+    return dict(_table(source, "decide", d, {"way", "prompt", "normalise"}))
 
 
 LEARN_DECIDERS = ("model", "lookahead")
@@ -276,9 +276,7 @@ LEARN_DECIDERS = ("model", "lookahead")
 
 def _learn_table(source: str, d: Any) -> dict[str, Any]:
     """[learn] decider / critic / rule_writer (ModelConfig.learn)."""
-    if not isinstance(d, dict):
-        raise _err(source, "[learn] must be a table")
-    _check_keys(source, "learn", d, {"decider", "critic", "rule_writer"})
+    _table(source, "learn", d, {"decider", "critic", "rule_writer"})
     if "rule_writer" in d and d["rule_writer"] not in ("llm", "induce"):
         raise _err(source, f"[learn] rule_writer must be llm or induce, got "
                            f"{d['rule_writer']!r}")

@@ -90,13 +90,7 @@ def mid_episode_agent(mem: ProceduralMemory, task: str = "slice a/an apple",
     its last decision in the task's own frame before `done` (`final`: at the one that
     chooses `done`); `seed` shuffles where the small objects start."""
     def fresh(max_steps: int) -> tuple[Agent, KitchenSim]:
-        env = KitchenSim()
-        obs = env.reset(scene, seed)
-        agent = Agent(ProceduralMemory.load(ruleset_path("handwritten")), seed=0,
-                      learn_utilities=False)
-        agent.memory.path = None
-        agent.run(env, task, observation=obs, max_steps=max_steps)
-        return agent, env
+        return ran(scene, task, max_steps, seed)
 
     trace = fresh(200)[0].history
     last = max(r.step for r in trace if r.stack == task
@@ -251,10 +245,12 @@ def kitchen_rows(reps: int) -> list[tuple]:
     return rows
 
 
-def ran(scene: str, task: str, max_steps: int) -> tuple[Agent, KitchenSim]:
-    """An agent with the hand-written rules after `max_steps` steps of `task`."""
+def ran(scene: str, task: str, max_steps: int, seed: int | None = None
+        ) -> tuple[Agent, KitchenSim]:
+    """An agent with the hand-written rules after `max_steps` steps of `task` (in the
+    kitchen `seed` shuffles)."""
     env = KitchenSim()
-    obs = env.reset(scene, None)
+    obs = env.reset(scene, seed)
     agent = Agent(ProceduralMemory.load(ruleset_path("handwritten")), seed=0,
                   learn_utilities=False)
     agent.memory.path = None

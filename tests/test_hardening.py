@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import pytest
@@ -177,32 +178,31 @@ def _empty(tmp: Path) -> Path:
     return d
 
 
+BAD_FILES: dict[str, dict[str, str | bytes]] = {
+    "truncated utilities.json": {"utilities.json": '{"find_do'},
+    "truncated world_knowledge.json": {"world_knowledge.json": '{"egg is'},
+    "truncated end_conditions.json": {"end_conditions.json": '{"find'},
+    "utilities.json a list": {"utilities.json": "[1, 2]"},
+    "utilities.json numeric entry": {"utilities.json": '{"find_done": 3}'},
+    "utilities.json count a string": {"utilities.json": '{"find_done": {"count": "three"}}'},
+    "world knowledge not bools": {"world_knowledge.json": '{"egg is food": "yes"}'},
+    "end conditions a list": {"end_conditions.json": "[]"},
+    "garbage bytes in a .rule": {"rules/junk.rule": b"\xff\xfe\x00RULE \x9c\x80"},
+    "duplicate rule names": {"rules/again.rule": GOOD_RULE},
+    "family with a repeated slot": {"rules/put.rule": (
+        'RULE put_twice\nFAMILY "put <o> on <o>"\nTHEN special action: \'done\'\n')},
+    **{f"hostile rule {i}": {"rules/evil.rule": (
+        f'RULE evil\nFAMILY "find a/an <object>"\n{h}\nTHEN special action: \'done\'\n')}
+       for i, h in enumerate(HOSTILE)},
+}
+"""Rules folders made bad by the files they hold beside a good rule."""
+
 BAD_RULES_FOLDERS: dict[str, Callable[[Path], Path]] = {
-    "truncated utilities.json": lambda t: rules_folder(t, {"utilities.json": '{"find_do'}),
-    "truncated world_knowledge.json": lambda t: rules_folder(
-        t, {"world_knowledge.json": '{"egg is'}),
-    "truncated end_conditions.json": lambda t: rules_folder(
-        t, {"end_conditions.json": '{"find'}),
-    "utilities.json a list": lambda t: rules_folder(t, {"utilities.json": "[1, 2]"}),
-    "utilities.json numeric entry": lambda t: rules_folder(
-        t, {"utilities.json": '{"find_done": 3}'}),
-    "utilities.json count a string": lambda t: rules_folder(
-        t, {"utilities.json": '{"find_done": {"count": "three"}}'}),
-    "world knowledge not bools": lambda t: rules_folder(
-        t, {"world_knowledge.json": '{"egg is food": "yes"}'}),
-    "end conditions a list": lambda t: rules_folder(t, {"end_conditions.json": "[]"}),
-    "garbage bytes in a .rule": lambda t: rules_folder(
-        t, {"rules/junk.rule": b"\xff\xfe\x00RULE \x9c\x80"}),
-    "duplicate rule names": lambda t: rules_folder(t, {"rules/again.rule": GOOD_RULE}),
-    "family with a repeated slot": lambda t: rules_folder(t, {"rules/put.rule": (
-        'RULE put_twice\nFAMILY "put <o> on <o>"\nTHEN special action: \'done\'\n')}),
+    **{case: partial(rules_folder, files=files) for case, files in BAD_FILES.items()},
     "a directory named x.rule": _dir_named_rule,
     "a symlink loop": _symlink_loop,
     "rules/ is a file": _rules_is_a_file,
     "an empty rules folder": _empty,
-    **{f"hostile rule {i}": (lambda t, h=h: rules_folder(t, {"rules/evil.rule": (
-        f'RULE evil\nFAMILY "find a/an <object>"\n{h}\nTHEN special action: \'done\'\n')}))
-       for i, h in enumerate(HOSTILE)},
 }
 
 

@@ -9,6 +9,7 @@ figures. Leading conditions that consecutive rules share are merged into one nod
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from ..sim.actions import VERBS
@@ -147,18 +148,27 @@ def _drawn(memory: ProceduralMemory) -> tuple[list[tuple[int, str, Shown]], Show
     return families, shown
 
 
+Format = Callable[[str, str, str], str]
+
+
+def _lines(shown: Shown, node: Format, edge: Format) -> list[str]:
+    return [(node if kind == "node" else edge)(a, b, c) for kind, a, b, c in shown]
+
+
 def to_dot(memory: ProceduralMemory) -> str:
     families, calls = _drawn(memory)
     gray = ", style=filled, fillcolor=gray85"
+
+    def node(indent: str) -> Format:
+        return lambda a, b, c: f'{indent}{a} [label="{_q(b)}"{gray if c else ""}];'
+
     lines = ["digraph rules {", "  node [shape=box, fontname=Helvetica];"]
     for i, fam, tree in families:
         lines.append(f'  subgraph cluster_{i} {{ label="{_q(fam)}";')
-        lines += [f'  {a} [label="{_q(b)}"{gray if c else ""}];' if kind == "node"
-                  else f'  {a} -> {b} [label="{c}"];' for kind, a, b, c in tree]
+        lines += _lines(tree, node("  "), lambda a, b, c: f'  {a} -> {b} [label="{c}"];')
         lines.append("  }")
     lines.append('  subgraph cluster_hierarchy { label="task hierarchy";')
-    lines += [f'    {a} [label="{_q(b)}"{gray if c else ""}];' if kind == "node"
-              else f"    {a} -> {b};" for kind, a, b, c in calls]
+    lines += _lines(calls, node("    "), lambda a, b, c: f"    {a} -> {b};")
     lines += ["  }", "}"]
     return "\n".join(lines) + "\n"
 
@@ -172,11 +182,10 @@ def to_mermaid(memory: ProceduralMemory) -> str:
     lines = ["flowchart TD"]
     for i, fam, tree in families:
         lines.append(f'  subgraph F{i}["{_m(fam)}"]')
-        lines += [f'  {a}{"([" if c else "["}"{_m(b)}"{"])" if c else "]"}' if kind == "node"
-                  else f"  {a} -->|{c}| {b}" for kind, a, b, c in tree]
+        lines += _lines(tree, lambda a, b, c: f'  {a}{"([" if c else "["}"{_m(b)}"'
+                        f'{"])" if c else "]"}', lambda a, b, c: f"  {a} -->|{c}| {b}")
         lines.append("  end")
     lines.append('  subgraph H["task hierarchy"]')
-    lines += [f'  {a}["{_m(b)}"]' if kind == "node" else f"  {a} --> {b}"
-              for kind, a, b, c in calls]
+    lines += _lines(calls, lambda a, b, c: f'  {a}["{_m(b)}"]', lambda a, b, c: f"  {a} --> {b}")
     lines.append("  end")
     return "\n".join(lines) + "\n"
