@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from cogagent.backends import Message, TokenLedger
+from cogagent.backends import Choice, GenerationParams, Message, TokenLedger
 from scripted import ScriptedBackend
 
 from cogagent.engine.agent import Agent
@@ -77,6 +77,13 @@ def action_prompt(opts: list[str], constraint, thing: str) -> list[Message]:
     return [Message("system", ROBOT_SYSTEM + "\n" + constraint.format_hint()),
             Message("user", f"[Current Task] slice a/an {thing}\n[Possible Options]\n"
                     + "\n".join(f" * {o}" for o in opts))]
+
+
+def pick_best(backend, opts: list[str]):
+    """A real backend asked plainly to name one of `opts` (Choice, no retry): the model
+    tests' check that a constrained reply is always a legal option."""
+    return backend.complete([Message("user", "Pick the best option: " + "; ".join(opts))],
+                            Choice(opts), GenerationParams(max_tokens=40, max_retries=0))
 
 
 def kitchen_situation(task: str = "find a/an apple", seed: int = 0):

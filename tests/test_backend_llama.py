@@ -17,7 +17,7 @@ from cogagent.backends import (
     TriState,
 )
 from cogagent.backends.chat import render_gemma
-from learn_helpers import OPTION_PREFIXES, ROBOT_SYSTEM, action_prompt
+from learn_helpers import OPTION_PREFIXES, ROBOT_SYSTEM, action_prompt, pick_best
 
 pytest.importorskip("llama_cpp")
 pytestmark = pytest.mark.model
@@ -53,8 +53,7 @@ def test_choice_and_tristate_over_random_lists(smol):
     rng = random.Random(7)
     for _ in range(10):
         opts = random_options(rng)
-        r = smol.complete([Message("user", "Pick the best option: " + "; ".join(opts))],
-                          Choice(opts), GenerationParams(max_tokens=40, max_retries=0))
+        r = pick_best(smol, opts)
         assert r.parsed in opts and r.text.strip() == r.parsed
     r = smol.complete([Message("user", "Is an egg food? true, false or unknown?")], TriState())
     assert r.parsed in ("true", "false", "unknown")

@@ -20,7 +20,7 @@ from cogagent.backends import (
     load_backend,
 )
 from cogagent.backends.config import parse_config
-from learn_helpers import OPTION_PREFIXES, ROBOT_SYSTEM, action_prompt
+from learn_helpers import OPTION_PREFIXES, ROBOT_SYSTEM, action_prompt, pick_best
 
 _NEEDED = ("torch", "transformers", "gguf", "accelerate", "llguidance")
 _MISSING = [m for m in _NEEDED if importlib.util.find_spec(m) is None]
@@ -72,8 +72,7 @@ def test_choice_always_names_a_legal_option(tf):
     rng = random.Random(11)
     for _ in range(4):
         opts = random_options(rng)
-        r = tf.complete([Message("user", "Pick the best option: " + "; ".join(opts))],
-                        Choice(opts), GenerationParams(max_tokens=40, max_retries=0))
+        r = pick_best(tf, opts)
         assert r.attempts == 1 and r.parsed in opts and r.text.strip() == r.parsed
         check_usage(r)
         assert r.extra["engine"] == "llguidance"

@@ -3,11 +3,13 @@ slice (it is sliced), clear the countertops (how many relocated), pick and place
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from cogagent.sim.goals import check_goal, object_exists
 from cogagent.sim.kitchen import KitchenSim
-from cogagent.sim.scene_file import load_scene, parse_scene
+from cogagent.sim.scene_file import load_scene
 from cogagent.sim.world_state import WorldState
 
 SC = load_scene("test_kitchen")
@@ -143,20 +145,8 @@ def test_clear_moving_between_countertops_does_not_count() -> None:
 
 
 def test_clear_onto_a_plate_still_on_the_counter_does_not_count() -> None:
-    data = {
-        "name": "plate",
-        "receptacles": [
-            {"id": "CounterTop_00000001", "type": "CounterTop", "position": [0, 0.9, 0]},
-            {"id": "Cabinet_00000002", "type": "Cabinet", "position": [0.5, 0.9, 0]},
-        ],
-        "objects": [
-            {"id": "Apple_00000003", "type": "Apple", "in": "CounterTop_00000001"},
-            {"id": "Plate_00000004", "type": "Plate", "in": "Cabinet_00000002"},
-            {"id": "Faucet_00000005", "type": "Faucet", "in": "CounterTop_00000001"},
-        ],
-    }
-    env = KitchenSim()
-    env.reset(parse_scene(data))
+    env = KitchenSim()  # a countertop with an apple and a faucet, a cabinet with a plate
+    env.reset(str(Path(__file__).parent / "data" / "plate_kitchen.json"))
     start = env.world_state()
     # only the apple: the faucet cannot be carried away, the plate starts in the cabinet
     assert check_goal("clear the countertops", start, start).total == 1

@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import pytest
 from click.testing import CliRunner
@@ -769,18 +770,26 @@ def handwritten_episode(kitchen: str, task: str, max_steps: int):
                        learn_utilities=False)
 
 
+def apple_episodes(tmp_path: Path, monkeypatch, task: str, max_steps: int,
+                   sizes: tuple[int, ...]) -> dict[int, tuple[Any, int]]:
+    """Per number of added apples, the hand-written rules' episode of `task` in the
+    testing kitchen with that many more apples, and the predicate tests it made."""
+    tests = count_predicate_tests(monkeypatch)
+    out = {}
+    for n in sizes:
+        kitchen = apple_kitchen(tmp_path, n)
+        tests[0] = 0
+        out[n] = (handwritten_episode(kitchen, task, max_steps), tests[0])
+    return out
+
+
 def test_matching_work_grows_linearly_with_the_objects_known(tmp_path, monkeypatch):
     """`located_in(<o>, <l>)` tried every object against every thing: a kitchen of
     10,000 apples took 176 s for one episode. Now the predicate tests of the hand-written
     `find a/an apple` grow with the apples in view, not with their square."""
-    calls = count_predicate_tests(monkeypatch)
-    tests = {}
-    for n in (500, 1000):
-        kitchen = apple_kitchen(tmp_path, n)
-        calls[0] = 0
-        r = handwritten_episode(kitchen, "find a/an apple", 50)
-        assert r.ended_by == "done"
-        tests[n] = calls[0]
+    ran = apple_episodes(tmp_path, monkeypatch, "find a/an apple", 50, (500, 1000))
+    assert all(r.ended_by == "done" for r, _ in ran.values())
+    tests = {n: t for n, (_, t) in ran.items()}
     assert tests[1000] < 2.2 * tests[500] and tests[1000] < 5 * 1000  # was 3.8x, 265,633
 
 
@@ -827,13 +836,9 @@ def test_clearing_does_not_try_each_apple_for_a_twin(tmp_path, monkeypatch):
     to 180 ms in one decision; 5,146 and 17,296 predicate tests in these 60 steps with 300
     and 1,200 apples). The group is now a filter read from a count of the known things per
     type, so the predicate tests are the same for 300 and 1,200 apples."""
-    tests = count_predicate_tests(monkeypatch)
-    work = {}
-    for n in (300, 1200):
-        kitchen = apple_kitchen(tmp_path, n)
-        tests[0] = 0
-        r = handwritten_episode(kitchen, "clear the countertops", 60)
-        work[n] = (r.steps, [(s.production, s.action) for s in r.trace], tests[0])
+    ran = apple_episodes(tmp_path, monkeypatch, "clear the countertops", 60, (300, 1200))
+    work = {n: (r.steps, [(s.production, s.action) for s in r.trace], t)
+            for n, (r, t) in ran.items()}
     assert work[1200] == work[300]
     assert work[300][2] < 3000  # 1,170
 
