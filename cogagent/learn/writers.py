@@ -10,7 +10,8 @@ rule yet). Two kinds, one class each:
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from dataclasses import KW_ONLY, dataclass
+from typing import ClassVar, Protocol, runtime_checkable
 
 from ..engine.agent import DecisionRequest
 from ..productions.base import Production
@@ -67,19 +68,20 @@ class InductionWriter:
         return [(ev.kind, ev.rule, ev.family, ev.detail) for ev in self.inducer.forget(keys)]
 
 
+@dataclass(eq=False)
 class ModelWriter:
-    name = "llm"
-    needs_model = True
+    """The model writes the rule (the paper's two steps), checked against the history."""
 
-    def __init__(self, call: ModelCaller, families: list[str], history: DecisionHistory,
-                 log: RunLog, *, scale: float = 1.0,
-                 max_revisions: int = DEFAULT_MAX_REVISIONS):
-        self.call = call
-        self.families = families
-        self.history = history
-        self.log = log
-        self.scale = scale
-        self.max_revisions = max_revisions
+    name: ClassVar[str] = "llm"
+    needs_model: ClassVar[bool] = True
+
+    call: ModelCaller
+    families: list[str]
+    history: DecisionHistory
+    log: RunLog
+    _: KW_ONLY
+    scale: float = 1.0
+    max_revisions: int = DEFAULT_MAX_REVISIONS
 
     def write(self, request: DecisionRequest, rec: DecisionRecord, answer: Answer
               ) -> tuple[list[str], Production | None]:
