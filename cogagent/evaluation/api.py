@@ -154,13 +154,9 @@ def _say(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def plan(req: EvalRequest, log: Callable[[str], None] = _say
-         ) -> tuple[list[proto.EpisodeSpec], EvalSettings, dict[str, Any]]:
-    """Check the request and list its episodes: (specs, settings, results metadata)."""
-    from ..productions.memory import ruleset_path
-
-    out = Path(req.out)
-    python = "run" if req.allow_python else "refuse"
+def _checked_agents(req: EvalRequest, log: Callable[[str], None]) -> list[str]:
+    """The agents to evaluate, once the request's choices are checked (an EvalUsageError
+    names the first that does not hold)."""
     known = known_agents()
     if req.agents is not None and not req.agents:
         raise EvalUsageError("--agents names no agent; choose from " + ", ".join(known))
@@ -186,6 +182,17 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
         raise EvalUsageError("--address is for --executor ray")
     if req.model and not req.replay:  # a replayed model is only its recording's id
         _check_model(req.model, req.replay)
+    return agents
+
+
+def plan(req: EvalRequest, log: Callable[[str], None] = _say
+         ) -> tuple[list[proto.EpisodeSpec], EvalSettings, dict[str, Any]]:
+    """Check the request and list its episodes: (specs, settings, results metadata)."""
+    from ..productions.memory import ruleset_path
+
+    out = Path(req.out)
+    python = "run" if req.allow_python else "refuse"
+    agents = _checked_agents(req, log)
     rules_path = None
     if req.rules is not None or "bootstrapped" in agents:
         try:
