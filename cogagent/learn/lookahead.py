@@ -217,6 +217,21 @@ def has_rules(memory: ProceduralMemory, family: str) -> bool:
                for p in memory.productions.values())
 
 
+def _record(node: _Node, option: str, child: _Node, seen: set[tuple],
+            nxt: dict[tuple, _Node]) -> None:
+    """`child`, the state after `option` at `node`, among the next level's states `nxt`
+    (one a state, with every first option of a sequence found to it), unless seen."""
+    key = child.knowledge.state_key()
+    if key in seen:
+        return
+    firsts = node.firsts or [option]
+    if key in nxt:
+        nxt[key].firsts += [f for f in firsts if f not in nxt[key].firsts]
+    else:
+        child.firsts, child.path = list(firsts), [*node.path, option]
+        nxt[key] = child
+
+
 class LookAhead:
     """The look-ahead teacher (a Decider, learn.deciders). `env`: the training kitchen the
     episode runs in (its current state is copied, never stepped); `goal_of`: a family's
@@ -308,45 +323,58 @@ class LookAhead:
                                 before, violations(goal, sit.task, child.knowledge,
                                                    agent.world), known))):
                         kinds.add(sig)
-                    key = child.knowledge.state_key()
                     if node is root:
                         tried.append((option, child))
-                    if key in seen:
-                        continue
-                    firsts = node.firsts or [option]
-                    if key in nxt:
-                        nxt[key].firsts += [f for f in firsts if f not in nxt[key].firsts]
-                    else:
-                        child.firsts, child.path = list(firsts), [*node.path, option]
-                        nxt[key] = child
+                    _record(node, option, child, seen, nxt)
             ended = {key for key, n in nxt.items()
                      if holds(goal, sit.task, n.knowledge, agent.world)}
-            goals = [n for key, n in nxt.items() if key in ended
-                     and (before is None or n.knowledge.gripper == held)]
-            if goals:
-                plan = goals[0].path
-                return self._answer(goals, f"look-ahead: after {' ; '.join(plan)} the goal "
-                                    f"of {sit.task!r} holds ({len(plan)} option"
-                                    f"{'s' * (len(plan) > 1)})", request, family, tried)
-            if before:  # out of reach: a shortest sequence that undoes a violation
-                ahead = [n for n in nxt.values() if n.knowledge.gripper == held
-                         and progressed(before, violations(goal, sit.task, n.knowledge,
-                                                           agent.world), known)]
-                if ahead:
-                    return self._answer(ahead, f"look-ahead: the goal of {sit.task!r} is out "
-                                        f"of reach; after {' ; '.join(ahead[0].path)} less "
-                                        "of the world violates it", request, family, tried)
+            found = self._reached(nxt, ended, goal, before, held, known, request, family,
+                                  tried)
+            if found is not None:
+                return found
             seen.update(nxt)
             level = [n for key, n in nxt.items() if key not in ended]  # the done rule ends
             # the task where its goal holds: nothing follows (a thing still held)
             if not level or budget <= 0:
                 break
+        return self._revealing(root, tried, request, family)
+
+    def _revealing(self, root: _Node, tried: list[tuple[str, _Node]],
+                   request: DecisionRequest, family: str) -> tuple[str, str, list[str]] | None:
+        """Where nothing reaches the goal: the first options that show what the robot has
+        not seen (None where none does)."""
         reveal = [o for o, n in tried if _revealed(root.knowledge, n.knowledge)]
         if not reveal:
             return None
         why = (f"look-ahead: no sequence of {self.max_depth} options reaches the goal of "
-               f"{sit.task!r}; {reveal[0]} shows what the robot has not seen")
+               f"{request.situation.task!r}; {reveal[0]} shows what the robot has not seen")
         return reveal[0], why, self._acceptable(reveal, request, family)
+
+    def _reached(self, nxt: dict[tuple, _Node], ended: set[tuple], goal: RuleProduction,
+                 before: set[tuple] | None, held: str | None, known: set[str],
+                 request: DecisionRequest, family: str, tried: list[tuple[str, _Node]]
+                 ) -> tuple[str, str, list[str]] | None:
+        """The answer at a depth of the search: the states where the goal holds (`ended`;
+        under a goal of what must not be, with the gripper as it was), else, where the
+        goal is out of reach (`before`, its violations at the root), the states nearer
+        it; None where neither is found at this depth."""
+        task, world = request.situation.task, request.agent.world
+        goals = [n for key, n in nxt.items() if key in ended
+                 and (before is None or n.knowledge.gripper == held)]
+        if goals:
+            plan = goals[0].path
+            return self._answer(goals, f"look-ahead: after {' ; '.join(plan)} the goal "
+                                f"of {task!r} holds ({len(plan)} option"
+                                f"{'s' * (len(plan) > 1)})", request, family, tried)
+        if before:  # out of reach: a shortest sequence that undoes a violation
+            ahead = [n for n in nxt.values() if n.knowledge.gripper == held
+                     and progressed(before, violations(goal, task, n.knowledge, world),
+                                    known)]
+            if ahead:
+                return self._answer(ahead, f"look-ahead: the goal of {task!r} is out "
+                                    f"of reach; after {' ; '.join(ahead[0].path)} less "
+                                    "of the world violates it", request, family, tried)
+        return None
 
     def decide(self, request: DecisionRequest) -> Answer | None:
         return as_answer(self.choose(request))
