@@ -9,9 +9,12 @@ figures. Leading conditions that consecutive rules share are merged into one nod
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, family_regex
+from ..sim.actions import VERBS
+from ..sim.families import family_regex
+from .base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production
 from .memory import ProceduralMemory
 from .rule_lang import RuleProduction
 
@@ -84,8 +87,9 @@ def _called(p: Production, families: list[str]) -> list[str]:
                 return [fam]
         return [task]
     if a.startswith(MOTOR_PREFIX):
-        words = a[len(MOTOR_PREFIX):].split()
-        verb = " ".join(words[:2]) if words[0] in ("move", "pick", "toggle") else words[0]
+        body = a[len(MOTOR_PREFIX):]
+        verb = next((v.words for v in VERBS if body.startswith(v.words + " ")),
+                    body.split()[0])
         return [f"built-in: {verb}"]
     if a in (DONE, QUIT):
         return []
@@ -107,38 +111,64 @@ def _q(text: str) -> str:
     return text.replace("\\", "\\\\").replace('"', "'")
 
 
-def to_dot(memory: ProceduralMemory) -> str:
-    lines = ["digraph rules {", "  node [shape=box, fontname=Helvetica];"]
+Shown = list[tuple[str, str, str, str]]
+"""A drawing's parts in order: ("node", name, label, "leaf" or "") and ("edge", from,
+to, label)."""
+
+
+def _drawn(memory: ProceduralMemory) -> tuple[list[tuple[int, str, Shown]], Shown]:
+    """What both drawings show, in the order they show it: each family (its index, its
+    name, its tree depth first, node names numbered across the drawing), then the task
+    hierarchy (a node where first met, "leaf" for a built-in, then its family's calls)."""
     n = 0
 
-    def emit(node: Node | None, prefix: str) -> str | None:
+    def tree(node: Node, prefix: str) -> Shown:
         nonlocal n
-        if node is None:
-            return None
         n += 1
         name = f"{prefix}{n}"
-        style = ", style=filled, fillcolor=gray85" if node.leaf else ""
-        lines.append(f'  {name} [label="{_q(node.label)}"{style}];')
+        out: Shown = [("node", name, node.label, "leaf" if node.leaf else "")]
         for branch, label in ((node.yes, "yes"), (node.no, "no")):
-            child = emit(branch, prefix)
-            if child:
-                lines.append(f'  {name} -> {child} [label="{label}"];')
-        return name
+            if branch is not None:
+                sub = tree(branch, prefix)
+                out += [*sub, ("edge", name, sub[0][1], label)]
+        return out
 
+    families = []
     for i, fam in enumerate(memory.families()):
-        lines.append(f'  subgraph cluster_{i} {{ label="{_q(fam)}";')
-        emit(family_tree([p for p in memory if p.family == fam]), f"f{i}_")
-        lines.append("  }")
-    lines.append('  subgraph cluster_hierarchy { label="task hierarchy";')
+        root = family_tree([p for p in memory if p.family == fam])
+        families.append((i, fam, tree(root, f"f{i}_") if root is not None else []))
     ids: dict[str, str] = {}
+    shown: Shown = []
     for fam, called in hierarchy(memory).items():
         for x in [fam, *called]:
             if x not in ids:
                 ids[x] = f"h{len(ids)}"
-                fill = ", style=filled, fillcolor=gray85" if x.startswith("built-in") else ""
-                lines.append(f'    {ids[x]} [label="{_q(x)}"{fill}];')
-        for c in called:
-            lines.append(f"    {ids[fam]} -> {ids[c]};")
+                shown.append(("node", ids[x], x, "leaf" if x.startswith("built-in") else ""))
+        shown += [("edge", ids[fam], ids[c], "") for c in called]
+    return families, shown
+
+
+Format = Callable[[str, str, str], str]
+
+
+def _lines(shown: Shown, node: Format, edge: Format) -> list[str]:
+    return [(node if kind == "node" else edge)(a, b, c) for kind, a, b, c in shown]
+
+
+def to_dot(memory: ProceduralMemory) -> str:
+    families, calls = _drawn(memory)
+    gray = ", style=filled, fillcolor=gray85"
+
+    def node(indent: str) -> Format:
+        return lambda a, b, c: f'{indent}{a} [label="{_q(b)}"{gray if c else ""}];'
+
+    lines = ["digraph rules {", "  node [shape=box, fontname=Helvetica];"]
+    for i, fam, tree in families:
+        lines.append(f'  subgraph cluster_{i} {{ label="{_q(fam)}";')
+        lines += _lines(tree, node("  "), lambda a, b, c: f'  {a} -> {b} [label="{c}"];')
+        lines.append("  }")
+    lines.append('  subgraph cluster_hierarchy { label="task hierarchy";')
+    lines += _lines(calls, node("    "), lambda a, b, c: f"    {a} -> {b};")
     lines += ["  }", "}"]
     return "\n".join(lines) + "\n"
 
@@ -148,35 +178,14 @@ def _m(text: str) -> str:
 
 
 def to_mermaid(memory: ProceduralMemory) -> str:
+    families, calls = _drawn(memory)
     lines = ["flowchart TD"]
-    n = 0
-
-    def emit(node: Node | None, prefix: str) -> str | None:
-        nonlocal n
-        if node is None:
-            return None
-        n += 1
-        name = f"{prefix}{n}"
-        lines.append(f'  {name}{"([" if node.leaf else "["}"{_m(node.label)}"'
-                     f'{"])" if node.leaf else "]"}')
-        for branch, label in ((node.yes, "yes"), (node.no, "no")):
-            child = emit(branch, prefix)
-            if child:
-                lines.append(f"  {name} -->|{label}| {child}")
-        return name
-
-    for i, fam in enumerate(memory.families()):
+    for i, fam, tree in families:
         lines.append(f'  subgraph F{i}["{_m(fam)}"]')
-        emit(family_tree([p for p in memory if p.family == fam]), f"f{i}_")
+        lines += _lines(tree, lambda a, b, c: f'  {a}{"([" if c else "["}"{_m(b)}"'
+                        f'{"])" if c else "]"}', lambda a, b, c: f"  {a} -->|{c}| {b}")
         lines.append("  end")
     lines.append('  subgraph H["task hierarchy"]')
-    ids: dict[str, str] = {}
-    for fam, called in hierarchy(memory).items():
-        for x in [fam, *called]:
-            if x not in ids:
-                ids[x] = f"h{len(ids)}"
-                lines.append(f'  {ids[x]}["{_m(x)}"]')
-        for c in called:
-            lines.append(f"  {ids[fam]} --> {ids[c]}")
+    lines += _lines(calls, lambda a, b, c: f'  {a}["{_m(b)}"]', lambda a, b, c: f"  {a} --> {b}")
     lines.append("  end")
     return "\n".join(lines) + "\n"
