@@ -313,8 +313,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ending", choices=("model", "rank", "compare", "state"), default="model",
                    help="what ends a task: the way itself (model: done and quit among its "
                    "options), or the goal rules made from the model's goal conditions "
-                   "(rank, compare, state: learn.ending, asked once a family as the bootstrap asks; "
-                   "the way is then asked only the steps, as the learner with goal rules)")
+                   "(rank, compare, state: learn.ending, asked once a family as the bootstrap "
+                   "asks; the way is then asked only the steps, as the learner with goal rules)")
     p.add_argument("--limit", type=int, default=0, help="at most N items (every k-th)")
     p.add_argument("--record", help="record every model call to this JSONL file")
     p.add_argument("--replay", help="serve a recording instead of running the model")

@@ -11,11 +11,11 @@ lists what the predicate vocabulary can state about the task's things, by a rule
 names no family, and the model answers "is the task achieved when <that>?" for each
 (log P(yes) - log P(no), no generation), tried best first; `compare` (the default)
 ranks so, then asks a close call once more as one question among its candidates ("which
-of these says the task is achieved? A. ... B. ...", once in each order of them). The condition becomes
-`IF <goal> THEN special action: 'done'`; it must be false where an episode starts, and
-with `--reward env` (the training kitchen's goal checker as the reward) it must also
-agree with the checker at every episode's end, or it is asked again with the
-counter-example, at most MAX_ASKS times.
+of these says the task is achieved? A. ... B. ...", once in each order of them). The
+condition becomes `IF <goal> THEN special action: 'done'`; it must be false where an
+episode starts, and with `--reward env` (the training kitchen's goal checker as the
+reward) it must also agree with the checker at every episode's end, or it is asked
+again with the counter-example, at most MAX_ASKS times.
 
 For each type <slot> the goal needs a thing of (`is_a(<o>, <slot>)`), the target cannot
 be anywhere unexplored once every receptacle is explored and none has been seen:
