@@ -45,9 +45,12 @@ from cogagent.learn.ids import option_kind  # noqa: E402
 from cogagent.learn.prompts import system_prompt  # noqa: E402
 from cogagent.learn.selection import build_options  # noqa: E402
 from cogagent.learn.views import compact_user  # noqa: E402
-from cogagent.productions.base import DONE, QUIT, task_variables  # noqa: E402
+from cogagent.productions.base import DONE, QUIT  # noqa: E402
 from cogagent.sim.catalog import normalize_type  # noqa: E402
-from cogagent.sim.families import task_family  # noqa: E402
+from cogagent.sim.families import (
+    task_family,  # noqa: E402
+    task_variables,  # noqa: E402
+)
 
 LETTERS = "ABCDEFGHIJKLMNOP"
 

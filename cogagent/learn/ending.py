@@ -34,13 +34,13 @@ from dataclasses import dataclass, field
 from ..backends import Grammar, Message
 from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
-from ..productions.base import DONE, QUIT, Situation, family_regex, task_match
+from ..productions.base import DONE, QUIT, Situation
 from ..productions.grammar import conditions_grammar
 from ..productions.memory import ProceduralMemory
 from ..productions.predicates import PREDICATES
 from ..productions.rule_lang import RuleError, RuleProduction, compile_rules
 from ..sim.catalog import OBJECT_TYPES, RECEPTACLE_TYPES, normalize_type
-from ..sim.families import family_of, slot_of
+from ..sim.families import family_of, family_regex, slot_of, task_match
 from .caller import ModelCaller
 from .edits import MemoryEdits
 from .facts import english, predicate_words
@@ -315,12 +315,9 @@ class GoalLearner:
     def achieved(self, task: str, situation: Situation) -> bool:
         """Whether `task`'s goal, as its family's accepted goal rule states it, holds in
         `situation` (False for a task of a family with none): the decision prompts leave
-        such subtasks out (learn.views.achieved_already)."""
-        for family in self.ending_families():
-            if task_match(task, family_regex(family)) is not None:
-                rule = self._goal(family)
-                return rule is not None and holds(rule, task, situation.env, situation.world)
-        return False
+        such subtasks out (learn.views.achieved_already), as the engine's rules do
+        (ProceduralMemory.achieved, which this is)."""
+        return self.memory.achieved(task, situation)
 
     def _goal(self, family: str) -> RuleProduction | None:
         g = self.goals.get(family)

@@ -46,13 +46,11 @@ from ..productions.base import (
     QUIT,
     SUBTASK_PREFIX,
     Situation,
-    family_regex,
-    task_match,
 )
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import Rule, RuleError, RuleProduction, compile_rules
 from ..sim.actions import same_motor_action
-from ..sim.families import slot_of, task_family
+from ..sim.families import family_regex, slot_of, task_family, task_match
 from ..sim.types import GRIPPER
 from ..userfile import UserFileError, read_json
 from .curriculum import named_by_id

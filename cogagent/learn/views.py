@@ -14,9 +14,9 @@ from typing import Any
 
 from ..backends import Message
 from ..engine.agent import DecisionRequest
-from ..productions.base import DONE, QUIT, SUBTASK_PREFIX, Situation, task_variables
+from ..productions.base import DONE, QUIT, SUBTASK_PREFIX, Situation
 from ..sim.catalog import normalize_type
-from ..sim.families import task_family
+from ..sim.families import task_family, task_variables
 from .curriculum import describe_task
 from .ids import ShortIds, option_kind
 from .prompts import bullet, knowledge_fields, render, system_prompt, template

@@ -20,7 +20,6 @@ from ..sim.families import (
     FamilyPattern,
     family_regex,
     task_match,
-    task_variables,  # noqa: F401  (a re-export: learn.views reads it)
 )
 from ..sim.types import GRIPPER
 
