@@ -1,7 +1,8 @@
 """The candidate conditions of an induced rule: every fact of the predicate vocabulary
 about a decision's things (the task's and the option's), what is held, where the robot
 stands, where things lie, and whether a thing of a task's type is known, seen, sliced, in
-both polarities, each with a preference rank; and the English line of a rule."""
+both polarities, each with a preference rank; which of them a kind of rule keeps or never
+takes (`kept`, `robot_centred`); and the English line of a rule."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 from ..productions.base import Situation
 from ..productions.predicates import PREDICATES
 from ..sim.catalog import normalize_type
+from ..sim.families import slot_of
 from ..sim.types import GRIPPER
 
 UNARY_STATE = {"R": ("at", "explored", "fully_explored", "is_open", "is_empty", "visible"),
@@ -194,3 +196,37 @@ def english(conds: list[str], action: str) -> str:
     return ("IF " + " AND ".join(parts) + " " if parts else "") + f"THEN choose {action}."
 
 
+SEEN = ("visible", "in_gripper_or_view", "holding", "near")
+KEPT_OF = {"object": ("holding(<q>)", "in_gripper_or_view(<q>)", "location_known(<q>)",
+                      "sliced(<q>)"),
+           "receptacle": ("at(<q>)", "visible(<q>) AND is_open(<q>)")}
+"""Beside the state of a decision's own things (rank 0), what Inducer.specific keeps of a
+decision: whether the gripper is empty, and for each type the task names whether a thing
+of it is known and, for an object, held, in view, known where, sliced; for a receptacle,
+stood at, open in view (the task's progress as the robot knows it)."""
+
+
+def kept(f: Feature, family: str) -> bool:
+    """A condition Inducer.specific keeps until a decision of the rule's shape differs."""
+    if f.rank == 0 or f.key in ("gripper_empty()", "NOT gripper_empty()"):
+        return True
+    for slot in re.findall(r"<([a-z_][a-z0-9_]*)>", family):
+        of = f"is_a(<q>, <{slot}>)"
+        forms = {of, f"NOT {of}"}
+        for prop in KEPT_OF.get(slot_of(family, slot).kind, ()):
+            forms |= {f"{of} AND {prop}", f"NOT ({of} AND {prop})"}
+        if f.key in forms:
+            return True
+    return False
+
+
+def robot_centred(f: Feature) -> bool:
+    """A condition about the robot's place, gripper or view of things other than the
+    task's: never part of an ending rule (see Inducer.fit)."""
+    text = f.key
+    if "<here>" in text or "<held>" in text or "gripper_empty" in text:
+        return True
+    # whether some thing of another type is known, seen or held: what the robot has
+    # come across so far, not the state of the task
+    return f.rank >= 5 and (any(f"{p}(" in text for p in SEEN)
+                            or re.match(r"(NOT \(?)?is_a\(<q>", text) is not None)

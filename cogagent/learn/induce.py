@@ -1,39 +1,27 @@
 """The `induce` rule writer: rules built from decisions in code, not written by a model.
 
-Soar learns rules from its own problem solving by chunking: the conditions come from
-what the decision depended on. Here whoever decides (a model, or a rules teacher) is the
-problem solver, and a rule is built from its decisions symbolically:
-
-* The chosen option becomes the rule's action: the task's slots and the option's things
-  become <variables> (an id is never written into a rule); decisions whose options have
-  one shape (`move to _`, `attend to subtask: find a/an _`, `done`) are anti-unified, a
-  type word that differs between them becoming `<v:type>` of a thing of that type; a
-  subtask's type word naming a known object's type names that very object (twins).
-* The candidate conditions are the facts of the predicate vocabulary about those things
-  (and the thing held, the place the robot stands at, where each thing lies, whether some
-  thing of a task's type is known, seen, sliced, ...) that hold in the decision's state,
-  negated where they do not; over several decisions of one shape only the facts common
-  to all of them remain (least general generalisation: drop what differs).
-* The rule is the fewest of those conditions with which it is consistent with every
-  decision of its family so far: it fires in each of its own decisions with the action
-  chosen there (the single-state replay check, for each of them), and nowhere else with
-  an action other than the one chosen there. Conditions are added one at a time, each the
-  one that settles most of the decisions the rule still gets wrong (specialising on the
-  counter-examples), ties going to the facts about the decision's own things; then
-  every condition it agrees without is dropped again. A decision no rule of that shape
-  can join consistently starts a rule of its own (a disjunction is several rules).
-  Rules that end a task (done, quit) take no condition about where the robot is, what it
-  holds or what it has come across of other things.
-* Every new decision is also checked against the family's other induced rules; one that
-  would now fire with another action is specialised, or removed when it cannot be.
-
-The English line is generated from the conditions. Provenance says `induce`.
+Soar chunks its own problem solving into rules; here whoever decides (a model, a rules
+teacher, the look-ahead) is the problem solver, and a rule is built from its decisions:
+* the chosen option becomes the action: the task's slots and the option's things become
+  <variables> (never an id); decisions of one shape (`move to _`, `done`) are
+  anti-unified, a type word that differs becoming `<v:type>` (learn.shapes);
+* the candidate conditions are the facts about those things that hold in the decision's
+  state (learn.facts); over several decisions only the facts common to all remain
+  (least general generalisation);
+* the rule takes the fewest of them with which it agrees with every decision of its
+  family (fires in its own with their option, elsewhere not or with the option chosen
+  there), added one at a time by how many wrong decisions each settles, then pruned; a
+  decision no rule can join starts its own (a disjunction is several rules); ending rules
+  take no condition about the robot's place or what it came across (facts.robot_centred);
+  for the model's decisions (`specific`) also what the robot knew of the task's things;
+* each new decision is checked against the family's other rules: one that would now fire
+  with another action is specialised, or removed.
+Provenance says `induce`.
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
 from itertools import combinations
 from pathlib import Path
 from typing import Any
@@ -42,21 +30,28 @@ from ..atomic import write_json
 from ..knowledge.world import WorldKnowledge
 from ..productions.base import (
     DONE,
-    MOTOR_PREFIX,
     QUIT,
     SUBTASK_PREFIX,
     Situation,
 )
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import Rule, RuleError, RuleProduction, compile_rules
-from ..sim.actions import same_motor_action
-from ..sim.families import family_regex, slot_of, task_family, task_match
+from ..sim.families import family_regex, task_family, task_match
 from ..sim.types import GRIPPER
 from ..userfile import UserFileError, read_json
 from .curriculum import named_by_id
 from .edits import MemoryEdits
-from .facts import Feature, candidate_features, canon_type, english, thing_kind
+from .facts import (
+    Feature,
+    candidate_features,
+    canon_type,
+    english,
+    kept,
+    robot_centred,
+    thing_kind,
+)
 from .history import DecisionRecord
+from .induced import Event, InducedRule
 from .rulegen import same_up_to_type
 from .shapes import (
     Shape,
@@ -69,107 +64,23 @@ from .shapes import (
     object_of_type,
     refines,
     render_action,
+    same_action,
 )
 
 MAX_CONDITIONS = 8
 """Conditions a rule may gain beyond the binders of its action's things."""
 OWN_RANK = 2
 OWN_PAIRS = 2
-"""With Inducer.own_first, up to this many conditions about the decision's own things
-(its action's variables) of rank OWN_RANK or lower (facts.Feature.rank: their state,
-their types and the task's and the family's tools', where they lie) are tried, every
-choice of them, before fit adds conditions one at a time from all candidates: a rule that
-says what its own things are like generalises; a fact about other things that happens to
-separate the decisions so far (`NOT is_a(<q>, Bread)`, or "some countertop is
-unexplored" for "this one is") does not, and the one-at-a-time choice takes it where it
-settles more decisions at once, or stops where only two conditions together settle one
-(explore <a1> where it is a countertop AND unexplored)."""
-
-
-# ------------------------------------------------------------------ the rules
-@dataclass
-class InducedRule:
-    name: str
-    family: str
-    key: str
-    terms: list[Term]
-    support: list[str]
-    """Keys of the decisions whose option this rule must give."""
-    features: list[str] = field(default_factory=list)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "family": self.family, "key": self.key,
-                "terms": [[t.kind, t.value] for t in self.terms], "support": self.support,
-                "features": self.features}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> InducedRule:
-        return cls(str(d["name"]), str(d["family"]), str(d["key"]),
-                   [Term(str(k), str(v)) for k, v in d["terms"]],
-                   [str(s) for s in d["support"]], [str(f) for f in d["features"]])
-
-
-@dataclass
-class Event:
-    kind: str
-    """'learned', 'generalised', 'specialised', 'removed', 'rejected'."""
-    rule: str
-    family: str
-    detail: str = ""
-    text: str = ""
+"""With Inducer.own_first, every choice of up to this many conditions of rank OWN_RANK or
+lower about the decision's own things is tried before conditions are added one at a
+time: what its own things are like generalises; a fact about other things that happens
+to separate the decisions so far (`NOT is_a(<q>, Bread)`) does not."""
 
 
 def _rename(conds: tuple[str, ...], n: int) -> tuple[str, ...]:
     """Give a feature's own (existential) variables names no other feature uses."""
     return tuple(re.sub(r"<(q|u)>", lambda m: f"<{m.group(1)}{n}>", c) for c in conds)
 
-
-
-def same_action(a: str, b: str) -> bool:
-    """One option: equal, or the same motor action however worded (`put X in Y` is the
-    environment's `put X on Y`; a `put ... in` rule that fires where `put ... on` was
-    chosen agrees with it, and kept `sliceable(<a1>)` when that counted as a
-    counter-example)."""
-    if a == b:
-        return True
-    return (a.startswith(MOTOR_PREFIX) and b.startswith(MOTOR_PREFIX)
-            and same_motor_action(a, b))
-
-
-SEEN = ("visible", "in_gripper_or_view", "holding", "near")
-KEPT_OF = {"object": ("holding(<q>)", "in_gripper_or_view(<q>)", "location_known(<q>)",
-                      "sliced(<q>)"),
-           "receptacle": ("at(<q>)", "visible(<q>) AND is_open(<q>)")}
-"""Beside the state of a decision's own things (rank 0), what Inducer.specific keeps of a
-decision: whether the gripper is empty, and for each type the task names whether a thing
-of it is known and, for an object, held, in view, known where, sliced; for a receptacle,
-stood at, open in view (the task's progress as the robot knows it)."""
-
-
-def kept(f: Feature, family: str) -> bool:
-    """A condition Inducer.specific keeps until a decision of the rule's shape differs."""
-    if f.rank == 0 or f.key in ("gripper_empty()", "NOT gripper_empty()"):
-        return True
-    for slot in re.findall(r"<([a-z_][a-z0-9_]*)>", family):
-        of = f"is_a(<q>, <{slot}>)"
-        forms = {of, f"NOT {of}"}
-        for prop in KEPT_OF.get(slot_of(family, slot).kind, ()):
-            forms |= {f"{of} AND {prop}", f"NOT ({of} AND {prop})"}
-        if f.key in forms:
-            return True
-    return False
-
-
-def robot_centred(f: Feature) -> bool:
-    """A condition about the robot's place, gripper or view of things other than the
-    task's: never part of an ending rule (see Inducer.fit)."""
-    text = f.key
-    if "<here>" in text or "<held>" in text or "gripper_empty" in text:
-        return True
-    # whether some thing of another type is known, seen or held: what the robot has
-    # come across so far, not the state of the task
-    return f.rank >= 5 and (any(f"{p}(" in text for p in SEEN)
-                            or re.match(r"(NOT \(?)?is_a\(<q>", text) is not None)
 
 
 class Inducer:
@@ -182,17 +93,13 @@ class Inducer:
         self.edits = edits if edits is not None else MemoryEdits(memory)
         """Where every change to the rules goes (learn.edits)."""
         self.own_first = own_first
-        """Prefer conditions about a decision's own things (OWN_PAIRS) and rank the
-        family's tool types as its slots' types: for a look-ahead's decisions, whose
-        acceptable options are those the robot tells apart by what it knows of the
-        option's own things (learn.lookahead.signature). A rules teacher's decisions
-        follow hand-written conditions of any kind; for them induction is as before."""
+        """Prefer conditions about a decision's own things (OWN_PAIRS), the family's
+        tools ranked as its slots' types: for the look-ahead, whose choices follow what
+        the robot knows of the option's own things (learn.lookahead.signature)."""
         self.specific = specific
         """A step rule keeps every `kept` fact common to its decisions (the most specific
-        rule, as Soar's chunks are) rather than the fewest that agree with the family's
-        decisions: for a decider whose choices are not checked as rules fire (the model),
-        so that a rule from one decision fires only where the task had got as far as
-        there, and is asked elsewhere; another decision of its shape generalises it."""
+        rule, as Soar's chunks are): for a decider nothing checks as rules fire (the
+        model), so a rule fires only where the task had got as far as its decisions."""
         self.families = families
         self.state_path = Path(state_path) if state_path is not None else None
         self.rules: dict[str, InducedRule] = {}

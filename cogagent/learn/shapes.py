@@ -15,6 +15,7 @@ from ..productions.base import (
     Situation,
 )
 from ..productions.rule_lang import VAR_RE
+from ..sim.actions import same_motor_action
 from ..sim.catalog import normalize_type
 from ..sim.families import family_regex, task_match
 from ..sim.types import GRIPPER
@@ -144,3 +145,12 @@ def anti_unify(terms: list[Term], shape: Shape, sit: Situation,
     return out
 
 
+def same_action(a: str, b: str) -> bool:
+    """One option: equal, or the same motor action however worded (`put X in Y` is the
+    environment's `put X on Y`; a `put ... in` rule that fires where `put ... on` was
+    chosen agrees with it, and kept `sliceable(<a1>)` when that counted as a
+    counter-example)."""
+    if a == b:
+        return True
+    return (a.startswith(MOTOR_PREFIX) and b.startswith(MOTOR_PREFIX)
+            and same_motor_action(a, b))
