@@ -15,6 +15,7 @@ How the model is asked:
 Who writes a rule (a RuleWriter):
     writers.py      RuleWriter, InductionWriter, ModelWriter
     induce.py       rules built from decisions in code (chunking)
+    induced.py      an induced rule's record (induced.json), and what learning did
     rulegen.py      the model writes a rule (the paper's two steps), checked by replay
     shapes.py       options as the shapes of rule actions (what becomes a variable)
     edits.py        MemoryEdits: every change to procedural memory, with provenance
@@ -23,7 +24,7 @@ Ending, knowledge and checks:
     critic.py       the paper's critic: end conditions, keep / modify / remove
     oracle.py       world-knowledge questions (true / false / unknown)
     history.py      every decision given, which each new rule is checked against
-    facts.py        an induced rule's candidate conditions, and their English
+    facts.py        an induced rule's candidate conditions, which it keeps, their English
 The loop:
     config.py       LearnerConfig, resolved and checked once
     sources.py      LearningSource (decider + writer) and the run-time sources
