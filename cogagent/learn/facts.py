@@ -74,26 +74,41 @@ def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str,
     slicing's knife), ranked as a slot's type is, not as any type of the kitchen's;
     `contents`: also whether a receptacle of the decision holds a thing of a slot's type
     (go back to where the apple lies)."""
-    env = sit.env
-    fs: list[Feature] = []
-    needed = {normalize_type(t) for t in tools}
-    types = sorted({t for t in vocab if _ok_const(t)})
-
-    def rank_of(t: str, other: int) -> int:
-        return 1 if normalize_type(t) in needed else other
-
-    def add(rank: int, *conds: str) -> None:
-        fs.append(Feature(tuple(conds), rank))
-
+    c = _Candidates(words, {normalize_type(t) for t in tools},
+                    sorted({t for t in vocab if _ok_const(t)}))
     for v, ident in anchors.items():
-        k = thing_kind(sit, ident)
+        c.thing(v, ident, sit, anchors, contents)
+    c.add(3, "gripper_empty()")
+    c.add(3, "NOT gripper_empty()")
+    c.robot(sit)
+    c.kinds()
+    return c.fs
+
+
+class _Candidates:
+    """candidate_features' list, in its order (ties in rank go to the earlier)."""
+
+    def __init__(self, words: dict[str, str], needed: set[str], types: list[str]):
+        self.words, self.needed, self.types = words, needed, types
+        self.fs: list[Feature] = []
+
+    def add(self, rank: int, *conds: str) -> None:
+        self.fs.append(Feature(tuple(conds), rank))
+
+    def rank_of(self, t: str, other: int) -> int:
+        return 1 if normalize_type(t) in self.needed else other
+
+    def thing(self, v: str, ident: str, sit: Situation, anchors: dict[str, str],
+              contents: bool) -> None:
+        """Facts of one of the decision's own things: its state, what it is, where."""
+        env, add, k = sit.env, self.add, thing_kind(sit, ident)
         for p in UNARY_STATE[k]:
             add(0, f"{p}(<{v}>)")
             add(0, f"NOT {p}(<{v}>)")
         for p in UNARY_STATIC[k]:
             add(4, f"{p}(<{v}>)")
             add(4, f"NOT {p}(<{v}>)")
-        for s in words:
+        for s in self.words:
             add(1, f"is_a(<{v}>, <{s}>)")
             add(1, f"NOT is_a(<{v}>, <{s}>)")
             if contents and k == "R":
@@ -101,71 +116,81 @@ def candidate_features(anchors: dict[str, str], sit: Situation, words: dict[str,
                 add(2, f"NOT (is_a(<q>, <{s}>) AND located_in(<q>, <{v}>))")
         t = env.type_of(ident)
         if t and _ok_const(t):
-            add(rank_of(t, 6), f"is_a(<{v}>, {t})")
+            add(self.rank_of(t, 6), f"is_a(<{v}>, {t})")
         if k == "O":
             loc = env.objects[ident].location
             if loc and loc != GRIPPER and env.type_of(loc):
-                where = f"located_in(<{v}>, <{v}_in>)"
-                add(2, where)
-                add(2, where, f"receptacle(<{v}_in>)")
-                add(2, where, f"NOT receptacle(<{v}_in>)")
-                add(2, where, f"at(<{v}_in>)")
-                add(2, where, f"NOT at(<{v}_in>)")
-                for s in words:
-                    add(2, where, f"is_a(<{v}_in>, <{s}>)")
-                    add(2, where, f"NOT is_a(<{v}_in>, <{s}>)")
-                lt = env.type_of(loc)
-                if lt and _ok_const(lt):
-                    add(rank_of(lt, 6), where, f"is_a(<{v}_in>, {lt})")
-                    add(rank_of(lt, 6), where, f"NOT is_a(<{v}_in>, {lt})")
-            for v2, _id2 in anchors.items():
+                self.lies(v, env.type_of(loc))
+            for v2 in anchors:
                 if v2 != v:
                     add(2, f"located_in(<{v}>, <{v2}>)")
                     add(2, f"NOT located_in(<{v}>, <{v2}>)")
-    add(3, "gripper_empty()")
-    add(3, "NOT gripper_empty()")
 
-    def typed(binder: str, v: str) -> None:
+    def lies(self, v: str, place_type: str | None) -> None:
+        """Where object <v> lies: the place's kind, whether the robot is there, its type."""
+        add, where = self.add, f"located_in(<{v}>, <{v}_in>)"
+        add(2, where)
+        add(2, where, f"receptacle(<{v}_in>)")
+        add(2, where, f"NOT receptacle(<{v}_in>)")
+        add(2, where, f"at(<{v}_in>)")
+        add(2, where, f"NOT at(<{v}_in>)")
+        for s in self.words:
+            add(2, where, f"is_a(<{v}_in>, <{s}>)")
+            add(2, where, f"NOT is_a(<{v}_in>, <{s}>)")
+        if place_type and _ok_const(place_type):
+            add(self.rank_of(place_type, 6), where, f"is_a(<{v}_in>, {place_type})")
+            add(self.rank_of(place_type, 6), where, f"NOT is_a(<{v}_in>, {place_type})")
+
+    def typed(self, binder: str, v: str) -> None:
         """Of which type the thing `binder` finds is, or is not (the held thing, the
         place the robot is at)."""
-        for s in words:
-            add(3, binder, f"is_a(<{v}>, <{s}>)")
-            add(3, binder, f"NOT is_a(<{v}>, <{s}>)")
-        for t in types:
-            add(rank_of(t, 5), binder, f"is_a(<{v}>, {t})")
-            add(rank_of(t, 5), binder, f"NOT is_a(<{v}>, {t})")
+        for s in self.words:
+            self.add(3, binder, f"is_a(<{v}>, <{s}>)")
+            self.add(3, binder, f"NOT is_a(<{v}>, <{s}>)")
+        for t in self.types:
+            self.add(self.rank_of(t, 5), binder, f"is_a(<{v}>, {t})")
+            self.add(self.rank_of(t, 5), binder, f"NOT is_a(<{v}>, {t})")
 
-    if env.gripper and env.gripper in env.objects:
-        typed("holding(<held>)", "held")
-    if env.location and env.location in env.receptacles:
-        here = "at(<here>)"
-        for p in ("is_open", "openable", "explored", "fully_explored"):
-            add(3, here, f"{p}(<here>)")
-            add(3, here, f"NOT {p}(<here>)")
-        typed(here, "here")
-    kinds = [(f"<{s}>", 1) for s in words] + [(t, rank_of(t, 5)) for t in types]
-    for x, rank in kinds:
-        add(rank, f"NOT is_a(<q>, {x})")
-        add(rank, f"is_a(<q>, {x})")
-        for props in EXIST_PROPS:
-            holds = [f"{p}(<q>)" for p in props]
-            add(rank, f"is_a(<q>, {x})", *holds)
-            if len(props) == 1:
-                add(rank, f"is_a(<q>, {x})", f"NOT {props[0]}(<q>)")
-            add(rank, f"NOT (is_a(<q>, {x}) AND {' AND '.join(holds)})")
-        for y, _r in kinds:
-            if y != x:
-                add(rank, f"is_a(<q>, {x})", "located_in(<q>, <u>)", f"is_a(<u>, {y})")
-                add(rank, f"NOT (is_a(<q>, {x}) AND located_in(<q>, <u>) AND is_a(<u>, {y}))")
-    # what is left to explore: before facts about other things' places
-    add(4, "NOT (receptacle(<q>) AND NOT explored(<q>))")
-    add(4, "receptacle(<q>)", "NOT explored(<q>)")
-    for t in types:
-        add(4, f"NOT (receptacle(<q>) AND is_a(<q>, {t}) AND NOT explored(<q>))")
-    for t in types:
-        add(5, f"NOT (located_in(<q>, <u>) AND is_a(<u>, {t}) AND pickupable(<q>))")
-        add(5, "located_in(<q>, <u>)", f"is_a(<u>, {t})", "pickupable(<q>)")
-    return fs
+    def robot(self, sit: Situation) -> None:
+        """What the robot holds and the place it stands at."""
+        env = sit.env
+        if env.gripper and env.gripper in env.objects:
+            self.typed("holding(<held>)", "held")
+        if env.location and env.location in env.receptacles:
+            here = "at(<here>)"
+            for p in ("is_open", "openable", "explored", "fully_explored"):
+                self.add(3, here, f"{p}(<here>)")
+                self.add(3, here, f"NOT {p}(<here>)")
+            self.typed(here, "here")
+
+    def kinds(self) -> None:
+        """Whether some thing of a slot's or a known type is so (EXIST_PROPS), lies in a
+        thing of another, is left to explore."""
+        add = self.add
+        kinds = [(f"<{s}>", 1) for s in self.words] + [(t, self.rank_of(t, 5))
+                                                      for t in self.types]
+        for x, rank in kinds:
+            add(rank, f"NOT is_a(<q>, {x})")
+            add(rank, f"is_a(<q>, {x})")
+            for props in EXIST_PROPS:
+                holds = [f"{p}(<q>)" for p in props]
+                add(rank, f"is_a(<q>, {x})", *holds)
+                if len(props) == 1:
+                    add(rank, f"is_a(<q>, {x})", f"NOT {props[0]}(<q>)")
+                add(rank, f"NOT (is_a(<q>, {x}) AND {' AND '.join(holds)})")
+            for y, _r in kinds:
+                if y != x:
+                    add(rank, f"is_a(<q>, {x})", "located_in(<q>, <u>)", f"is_a(<u>, {y})")
+                    add(rank, f"NOT (is_a(<q>, {x}) AND located_in(<q>, <u>) AND "
+                        f"is_a(<u>, {y}))")
+        # what is left to explore: before facts about other things' places
+        add(4, "NOT (receptacle(<q>) AND NOT explored(<q>))")
+        add(4, "receptacle(<q>)", "NOT explored(<q>)")
+        for t in self.types:
+            add(4, f"NOT (receptacle(<q>) AND is_a(<q>, {t}) AND NOT explored(<q>))")
+        for t in self.types:
+            add(5, f"NOT (located_in(<q>, <u>) AND is_a(<u>, {t}) AND pickupable(<q>))")
+            add(5, "located_in(<q>, <u>)", f"is_a(<u>, {t})", "pickupable(<q>)")
 
 
 def predicate_words(call: str, names: dict[str, str] | None = None) -> str | None:
