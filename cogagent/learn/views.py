@@ -57,6 +57,31 @@ def compact_user(request: DecisionRequest, history: list[tuple[str, str]], legal
     return compact_view(request, history, legal, descriptions, listed, achieved)[0]
 
 
+def receptacles_shown(env: Any, named: Callable[[str, str], bool]
+                      ) -> tuple[list[Any], list[str], str]:
+    """The receptacles the compact view shows (RECEPTACLES_SHOWN: where the robot is, the
+    task's unexplored or holding things, the nearest unexplored, the task's others), their
+    lines, and the count of all."""
+    here = env.location
+    by_distance = sorted(env.receptacles.values(),
+                         key=lambda r: (round(env.distance_to(r.id), 2), r.id))
+    unexplored = [r.id for r in by_distance if not r.explored][:UNEXPLORED_SHOWN]
+
+    def rank(r) -> int:
+        if r.id == here:
+            return 0
+        if named(r.id, r.type) and (not r.explored or r.contents):
+            return 1
+        return 2 if r.id in unexplored else 3 if named(r.id, r.type) else 9
+    picked = sorted((r for r in by_distance if rank(r) < 9), key=rank)[:RECEPTACLES_SHOWN]
+    recs = [f" * {r.id} {env.distance_to(r.id):.1f} m, {receptacle_state(r)}"
+            for r in by_distance if r in picked]
+    n_explored = sum(1 for r in env.receptacles.values() if r.explored)
+    rest = (f"{len(env.receptacles)} receptacles known: {n_explored} explored, "
+            f"{len(env.receptacles) - n_explored} not explored.")
+    return picked, recs, rest
+
+
 def compact_view(request: DecisionRequest, history: list[tuple[str, str]], legal: list[str],
                  descriptions: dict[str, str], listed: bool = False,
                  achieved: Achieved | None = None) -> tuple[str, list[str]]:
@@ -105,25 +130,7 @@ def compact_view(request: DecisionRequest, history: list[tuple[str, str]], legal
     hidden = len(task_things) + len(in_view) - len(lines)
     if hidden > 0:
         lines.append(f" * and {hidden} more in view or named by the task")
-    by_distance = sorted(env.receptacles.values(),
-                         key=lambda r: (round(env.distance_to(r.id), 2), r.id))
-    unexplored = [r.id for r in by_distance if not r.explored][:UNEXPLORED_SHOWN]
-
-    def rank(r) -> int:
-        if r.id == here:
-            return 0
-        if named(r.id, r.type) and (not r.explored or r.contents):
-            return 1
-        return 2 if r.id in unexplored else 3 if named(r.id, r.type) else 9
-    picked = sorted((r for r in by_distance if rank(r) < 9), key=rank)[:RECEPTACLES_SHOWN]
-    recs = []
-    for r in by_distance:
-        if r not in picked:
-            continue
-        recs.append(f" * {r.id} {env.distance_to(r.id):.1f} m, {receptacle_state(r)}")
-    n_explored = sum(1 for r in env.receptacles.values() if r.explored)
-    rest = (f"{len(env.receptacles)} receptacles known: {n_explored} explored, "
-            f"{len(env.receptacles) - n_explored} not explored.")
+    picked, recs, rest = receptacles_shown(env, named)
     hist = []
     for rec in request.agent.history[-HISTORY_COMPACT:]:
         hist.append(step_line(rec))
