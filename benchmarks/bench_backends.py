@@ -199,13 +199,21 @@ def main(argv: list[str] | None = None) -> int:
             continue
         print(f"running {backend} ({models[backend]}) ...", file=sys.stderr)
         results.append(bench_backend(models[backend], a.threads, a.repeats, a.max_tokens))
+    return report("bench_backends.py", argv, table(results), results, a.json,
+                  skipped=skipped)
+
+
+def report(script: str, argv: list[str] | None, text: str, results: list[dict[str, Any]],
+           path: str | None, **extra: Any) -> int:
+    """Print a bench's table; with `path`, write its results with the date, the machine
+    and the command (what RESULTS.md cites beside every figure)."""
     meta = {"date": dt.datetime.now().astimezone().isoformat(timespec="seconds"),
             "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-            "command": "python benchmarks/bench_backends.py " + shlex.join(argv or sys.argv[1:]),
-            "skipped": skipped}
-    print(table(results))
-    if a.json:
-        with open(a.json, "w", encoding="utf-8") as f:
+            "command": f"python benchmarks/{script} "
+                       + shlex.join(argv if argv is not None else sys.argv[1:]), **extra}
+    print(text)
+    if path:
+        with open(path, "w", encoding="utf-8") as f:
             json.dump({**meta, "results": results}, f, indent=2)
     return 0
 

@@ -34,14 +34,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime as dt
-import json
-import os
-import platform
-import shlex
 import statistics
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from cogagent.backends import Message, TokenLedger, get_config, load_backend
@@ -55,6 +51,9 @@ from cogagent.learn.sources import ActionOnlySource
 from cogagent.learn.views import LISTED_PROMPTS
 from cogagent.productions.memory import ProceduralMemory
 from cogagent.sim.kitchen import KitchenSim
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # also under PYTHONSAFEPATH
+from bench_backends import report  # noqa: E402
 
 TASKS = ("find a/an apple", "slice a/an bread", "clear the countertops", "find a/an mug",
          "pick and place a/an apple in/on a/an fridge")
@@ -218,15 +217,7 @@ def main(argv: list[str] | None = None) -> int:
         results.append({"model": model, **{m: {"way": ways[m].label(), "episodes": runs[m],
                                                 "summary": summary(runs[m])}
                                             for m in MODES}})
-    meta = {"date": dt.datetime.now().astimezone().isoformat(timespec="seconds"),
-            "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-            "command": "python benchmarks/bench_conversation.py "
-                       + shlex.join(argv if argv is not None else sys.argv[1:])}
-    print(table(results))
-    if a.json:
-        with open(a.json, "w", encoding="utf-8") as f:
-            json.dump({**meta, "results": results}, f, indent=2)
-    return 0
+    return report("bench_conversation.py", argv, table(results), results, a.json)
 
 
 if __name__ == "__main__":
