@@ -25,14 +25,13 @@ and no log line appears twice.
 
 from __future__ import annotations
 
-import os
 import random
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from ..atomic import remove_stale_temps, write_json, write_text
+from ..atomic import remove_stale_temps, write_json
 from ..backends import Backend, TokenLedger
 from ..engine.episode import run_episode
 from ..knowledge.environment import EnvironmentKnowledge
@@ -45,6 +44,7 @@ from ..sim.types import Environment
 from ..usage import Usage
 from ..userfile import read_json
 from .caller import ModelCaller
+from .checkpoint import NOTHING_LEARNED, is_learned, learned, roll_back
 from .config import DECIDERS, BootstrapError, LearnerConfig, Settings
 from .critic import critique_family
 from .curriculum import fill_family
@@ -52,23 +52,15 @@ from .deciders import Decider, ModelDecider
 from .edits import MemoryEdits
 from .ending import GoalLearner, load_goals
 from .history import DecisionHistory
-from .induce import Inducer
 from .log import RunLog
 from .lookahead import LookAhead
 from .oracle import llm_oracle
 from .progress import Watch
 from .sources import LearningSource
 from .teacher import RulesTeacher
-from .writers import InductionWriter, ModelWriter, RuleWriter
+from .writers import ModelWriter, RuleWriter, induction_writer
 
 STATE_VERSION = 1
-LEARNED_FILES = ("utilities.json", "world_knowledge.json", "induced.json")
-"""Rewritten as the learner learns, inside an episode; rolled back with the rule files."""
-APPENDED_FILES = ("decisions.jsonl", "ledger.jsonl", "logs/llm.jsonl", "logs/events.jsonl",
-                  "logs/steps.jsonl")
-"""Appended to inside an episode; cut back to the checkpoint's length, so that a killed
-and resumed run's logs hold each line once, as an uninterrupted run's do (a checkpoint
-written before the logs were listed cuts back decisions.jsonl alone)."""
 
 
 @dataclass
@@ -110,9 +102,6 @@ ABSENT_EVERY = 3
 with `quit` is learned too (the evaluation poses one absent target in five)."""
 
 
-_NOTHING_LEARNED: dict[str, dict] = {"rules": {}, "files": {}, "appended": {}}
-
-
 def _is_record(x: Any) -> bool:
     """Whether a checkpoint's episode reads as an EpisodeRecord."""
     try:
@@ -120,20 +109,6 @@ def _is_record(x: Any) -> bool:
     except (AttributeError, TypeError, ValueError):
         return False
     return True
-
-
-def _is_learned(x: Any) -> bool:
-    """Whether a checkpoint's `learned` is what Bootstrap._learned writes: file names
-    the roll-back may write are rule files of rules/ and the named files, nothing else
-    (a downloaded folder's state.json must not write anywhere)."""
-    return (isinstance(x, dict) and set(x) == set(_NOTHING_LEARNED)
-            and all(isinstance(x[k], dict) for k in x)
-            and all(isinstance(n, str) and n.endswith(".rule") and Path(n).name == n
-                    and isinstance(t, str) for n, t in x["rules"].items())
-            and all(n in LEARNED_FILES and (t is None or isinstance(t, str))
-                    for n, t in x["files"].items())
-            and all(n in APPENDED_FILES and isinstance(t, int) and not isinstance(t, bool)
-                    for n, t in x["appended"].items()))
 
 
 def absent_attempt(family: str, attempt: int) -> bool:
@@ -211,10 +186,8 @@ class Bootstrap:
         """Who writes the rules (learn.writers), as the settings say."""
         s = self.settings
         if s.rule_writer == "induce":
-            inducer = Inducer(self.memory, s.curriculum, self.out / "induced.json",
-                              own_first=self.decider.chunks_contents,
-                              specific=not self.decider.free, edits=self.edits)
-            return InductionWriter(inducer, self.history, self.log)
+            return induction_writer(self.decider, self.memory, s.curriculum, self.out,
+                                    self.history, self.log, self.edits)
         assert self.call is not None
         return ModelWriter(self.call, s.curriculum, self.history, self.log, scale=s.scale,
                            max_revisions=s.max_revisions)
@@ -230,7 +203,7 @@ class Bootstrap:
                 or not isinstance(state.get("families"), dict):
             raise BootstrapError(f"{self.state_path}: not a checkpoint cogagent wrote; use "
                                  "another --out folder")
-        if not _is_learned(state.get("learned", _NOTHING_LEARNED)) \
+        if not is_learned(state.get("learned", NOTHING_LEARNED)) \
                 or not all(_is_record(e) for e in state["episodes"]):
             raise BootstrapError(f"{self.state_path}: not a checkpoint cogagent wrote; use "
                                  "another --out folder")
@@ -241,39 +214,11 @@ class Bootstrap:
                 f"--scene/--model/--curriculum/--seed to resume it")
         return state
 
-    def _learned(self) -> dict[str, Any]:
-        """What the learner has written by now: the rule files and LEARNED_FILES by
-        content, APPENDED_FILES by length."""
-        rules = self.out / "rules"
-        return {"rules": {f.name: f.read_text(encoding="utf-8")
-                          for f in sorted(rules.glob("*.rule"))} if rules.is_dir() else {},
-                "files": {n: (self.out / n).read_text(encoding="utf-8")
-                          if (self.out / n).is_file() else None for n in LEARNED_FILES},
-                "appended": {n: (self.out / n).stat().st_size if (self.out / n).is_file()
-                             else 0 for n in APPENDED_FILES}}
-
     def _roll_back(self) -> None:
         """Put what the learner wrote back as the last checkpoint left it: an episode
         killed since then wrote what it learned (rules, utility updates, facts, decisions),
         and it runs again from its start, so keeping that would count it twice."""
-        learned = self.state.get("learned")
-        if learned is None:  # a fresh folder, or one checkpointed before this was kept
-            return
-        rules = self.out / "rules"
-        for f in rules.glob("*.rule") if rules.is_dir() else []:
-            if f.name not in learned["rules"]:
-                f.unlink()
-        for name, text in learned["rules"].items():
-            write_text(rules / name, text)
-        for name, text in learned["files"].items():
-            if text is None:
-                (self.out / name).unlink(missing_ok=True)
-            else:
-                write_text(self.out / name, text)
-        for name, size in learned["appended"].items():
-            f = self.out / name
-            if f.is_file() and f.stat().st_size > size:
-                os.truncate(f, size)
+        roll_back(self.out, self.state.get("learned"))  # None: a fresh folder
 
     def _save_state(self) -> None:
         self.state["end_conditions"] = self.end_conditions
@@ -281,7 +226,7 @@ class Bootstrap:
             self.state["goals"] = {f: g.to_dict() for f, g in self.goals.goals.items()}
         self.memory.save_utilities()
         self.world.save()  # written even when no fact was asked (the folder's layout)
-        self.state["learned"] = self._learned()
+        self.state["learned"] = learned(self.out)
         write_json(self.state_path, self.state)
         write_json(self.out / "end_conditions.json", self.end_conditions)
 

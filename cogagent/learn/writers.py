@@ -11,12 +11,14 @@ rule yet). Two kinds, one class each:
 from __future__ import annotations
 
 from dataclasses import KW_ONLY, dataclass
+from pathlib import Path
 from typing import ClassVar, Protocol, runtime_checkable
 
 from ..engine.agent import DecisionRequest
 from ..productions.base import Production
+from ..productions.memory import ProceduralMemory
 from .caller import ModelCaller
-from .deciders import Answer
+from .deciders import Answer, Decider
 from .edits import MemoryEdits
 from .history import DecisionHistory, DecisionRecord
 from .induce import Inducer, check_history
@@ -68,6 +70,18 @@ class InductionWriter:
         return [(ev.kind, ev.rule, ev.family, ev.detail) for ev in self.inducer.forget(keys)]
 
 
+def induction_writer(decider: Decider, memory: ProceduralMemory, families: list[str],
+                     folder: Path, history: DecisionHistory, log: RunLog,
+                     edits: MemoryEdits) -> InductionWriter:
+    """Chunking over `folder`'s induced.json, as `decider`'s decisions need it (for the
+    model, nothing checks rules as they fire: `specific`, the most specific rule); the
+    bootstrap and learning while working (learn.working) write rules with this one."""
+    inducer = Inducer(memory, families, folder / "induced.json",
+                      own_first=decider.chunks_contents, specific=not decider.free,
+                      edits=edits)
+    return InductionWriter(inducer, history, log)
+
+
 @dataclass(eq=False)
 class ModelWriter:
     """The model writes the rule (the paper's two steps), checked against the history."""
@@ -114,4 +128,5 @@ class ModelWriter:
         return []  # the model's rules stand on their own decision
 
 
-__all__ = ["InductionWriter", "ModelWriter", "RULE_WRITERS", "RuleWriter"]
+__all__ = ["InductionWriter", "ModelWriter", "RULE_WRITERS", "RuleWriter",
+           "induction_writer"]
