@@ -73,22 +73,34 @@ def run_episode(task: str, *, scene: str = "test_kitchen",
                 rules: RuleSet | str | Path | None = None, model: Any = None,
                 agent: str = "bootstrapped", env: Any = None, seed: int | None = None,
                 max_steps: int = 100, on_step: Callable[[Any], None] | None = None,
-                allow_python: bool = False):
+                allow_python: bool = False, learn: str | Path | None = None):
     """One episode of `task` (`cogagent run`): the bootstrapped agent on `rules` (asking
     `model`, an id or a loaded backend, where no rule applies; learning nothing), or the
     action-only baseline (`agent="action-only"`, needs a model). `env`: an open
     environment, or a kind (`kitchen`, `textworld`, `ai2thor`; for TextWorld `scene` is
-    the game file). Returns engine.agent.EpisodeResult (`success`, `ended_by`, `steps`,
-    `usage`, `trace`, `to_dict()`)."""
+    the game file). `learn`: a folder the bootstrapped agent learns in while it works
+    (learn.working: its rules, the model's decisions chunked into them; a new folder
+    starts as a copy of `rules`, or empty without them). Returns
+    engine.agent.EpisodeResult (`success`, `ended_by`, `steps`, `usage`, `trace`,
+    `to_dict()`)."""
     from .learn.runner import run_task
+    from .learn.working import WorkLearner
 
+    if learn is not None and model is None:
+        raise ValueError("--learn needs --model: the model decides where no rule applies")
     backend = load_model(model) if isinstance(model, (str, Path)) else model
+    learner = WorkLearner(learn, backend, rules=_rules_path(rules)) \
+        if learn is not None else None
     own = env is None or isinstance(env, str)
     environment = open_env(env or "kitchen") if own else env
     try:
-        return run_task(environment, scene, task, agent=agent, rules_dir=_rules_path(rules),
-                        backend=backend, seed=seed, max_steps=max_steps, on_step=on_step,
-                        python="run" if allow_python else "refuse")
+        result = run_task(environment, scene, task, agent=agent,
+                          rules_dir=_rules_path(rules), backend=backend, seed=seed,
+                          max_steps=max_steps, on_step=on_step,
+                          python="run" if allow_python else "refuse", learner=learner)
+        if learner is not None:
+            learner.commit(learner.next_key(), result)
+        return result
     finally:
         if own:
             environment.close()
@@ -224,7 +236,8 @@ def evaluate(out: str | Path, *, rules: RuleSet | str | Path | None = None,
              log: Callable[[str], None] | None = None, **options: Any) -> EvalResults:
     """Run (or resume) the paper's protocol into `out` (`cogagent eval`). `options` are
     evaluation.api.EvalRequest's fields: model, replay, record, scene, agents, workers,
-    seed, env, games, tasks, trials, max_steps, allow_python."""
+    seed, env, games, tasks, trials, max_steps, allow_python, learn (a folder the
+    bootstrapped agent learns in, episode after episode: learn.working)."""
     from .evaluation import api as eval_api
 
     req = eval_api.EvalRequest(out=out, rules=_rules_path(rules), **options)

@@ -93,13 +93,18 @@ def _unknown_ids(task: str, scene: str) -> list[str]:
               "sections, option or score[:sum|mean|pmi|yesno[:paper|compact|listed|examples]], "
               "optionally :conversation (option:examples:conversation) "
               "[default: the model config's [decide]].")
+@click.option("--learn", "learn", default=None, type=click.Path(file_okay=False),
+              help="Learn while working (needs --model): where no rule applies the model "
+              "decides and its decision is chunked into this folder's rules, which the "
+              "next episode uses. A new folder starts as a copy of --rules (empty without "
+              "it); an existing one goes on from itself.")
 @allow_python_option
 @click.option("--seed", type=int, default=None, help="Shuffle where small objects start.")
 @click.option("--max-steps", type=click.IntRange(min=1), default=100, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON summary at the end.")
 def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | None, agent: str,
-        model: str | None, record: str | None, decide: str | None, allow_python: bool,
-        seed: int | None, max_steps: int, as_json: bool) -> None:
+        model: str | None, record: str | None, decide: str | None, learn: str | None,
+        allow_python: bool, seed: int | None, max_steps: int, as_json: bool) -> None:
     """Run one episode of TASK, like "slice a/an apple", with a rule set or the baseline.
 
     Exit code 0 when the episode succeeded, 3 when it did not (the goal not reached, or,
@@ -110,6 +115,12 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
 
     if agent == "action-only" and model is None:
         raise click.UsageError("--agent action-only needs --model")
+    if learn is not None and model is None:
+        raise click.UsageError("--learn needs --model: the model decides where no rule "
+                               "applies")
+    if learn is not None and agent != "bootstrapped":
+        raise click.UsageError("--learn is for the bootstrapped agent (the action-only "
+                               "agent has no rules to learn)")
     if env_kind == "textworld":
         if game is None:
             raise click.UsageError("--env textworld needs --game PATH (a TextWorld game file)")
@@ -129,7 +140,8 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
         try:
             result = api.run_episode(task, scene=scene, rules=rules, model=backend,
                                      agent=agent, env=env, seed=seed, max_steps=max_steps,
-                                     on_step=on_step, allow_python=allow_python)
+                                     on_step=on_step, allow_python=allow_python,
+                                     learn=learn)
         except (FileNotFoundError, RuleError, SceneError, BackendError, ValueError) as e:
             raise click.ClickException(str(e)) from None
     if as_json:
@@ -140,6 +152,12 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
         click.echo(safe(f"ended by {result.ended_by} after {result.steps} steps; {goal}; "
                         f"{result.usage.calls} LLM calls, {result.usage.tokens} tokens"
                         + (f"; {result.detail}" if result.detail else "")))
+    if learn is not None:
+        from .learn.working import episodes
+
+        eps = episodes(learn)
+        click.echo(safe(f"learning in {learn}: {eps[-1]['rules']} rules after "
+                        f"{len(eps)} episodes"), err=True)
     if not succeeded(result):
         click.get_current_context().exit(EXIT_NOT_SUCCEEDED)
 

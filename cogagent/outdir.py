@@ -1,4 +1,5 @@
-"""Output folders (`--out` of bootstrap, eval and practice): a command writes, truncates
+"""Output folders (`--out` of bootstrap, eval and practice; `--learn` of run and eval): a
+command writes, truncates
 and deletes only its own files there. A folder records which command made it
 (`made_by.txt`), so that another command refuses it instead of mixing its files in (a
 practice run replaced a bootstrap's learned rules), and a folder holding a symbolic or
@@ -13,7 +14,9 @@ from pathlib import Path
 from .atomic import write_text
 from .userfile import UserFileError
 
-KINDS = ("bootstrap", "eval", "practice")
+KINDS = ("bootstrap", "eval", "practice", "learn")
+COMMANDS = {"learn": "cogagent run/eval --learn"}
+"""How a message names the command of a kind that is no command's name."""
 MARKER = "made_by.txt"
 """One word, the command that made the folder (not .json: a rules folder's hash skips it)."""
 OWN_FOLDERS = ("rules", "logs", "episodes", "recordings")
@@ -75,20 +78,22 @@ def claim(out: str | Path, kind: str) -> Path:
     Raises OutputFolderError for a folder another command made, or one holding a link."""
     assert kind in KINDS
     out = Path(out)
+    who = COMMANDS.get(kind, f"cogagent {kind}")
+    flag = "--learn" if kind == "learn" else "--out"
     if out.exists() and not out.is_dir():
-        raise OutputFolderError(f"{out}: not a folder; --out must name a folder")
+        raise OutputFolderError(f"{out}: not a folder; {flag} must name a folder")
     if out.is_dir():
         check_no_links(out)
         made = made_by(out)
         if made == "rules" and kind != "bootstrap":  # a bootstrap may be seeded with rules
             raise OutputFolderError(
-                f"{out}: a rules folder no cogagent command marked as its own; `cogagent "
-                f"{kind}` will not write into it (use another --out; for a folder an older "
-                f"cogagent {kind} made, write `{kind}` into {out / MARKER})")
+                f"{out}: a rules folder no cogagent command marked as its own; `{who}` will "
+                f"not write into it (use another {flag}; for a folder an older {who} made, "
+                f"write `{kind}` into {out / MARKER})")
         if made is not None and made not in (kind, "rules"):
             raise OutputFolderError(
-                f"{out}: a folder `cogagent {made}` made; `cogagent {kind}` will not write "
-                "into it (use another --out)")
+                f"{out}: a folder `{COMMANDS.get(made, 'cogagent ' + made)}` made; `{who}` "
+                f"will not write into it (use another {flag})")
     out.mkdir(parents=True, exist_ok=True)
     if not (out / MARKER).is_file():
         write_text(out / MARKER, kind + "\n")

@@ -2,7 +2,9 @@
 
 * "bootstrapped": the rules of a rules folder; with a backend, when no rule applies it
   asks the model for one immediate action and learns nothing; without one it ends with
-  `no_rule` where the rules run out.
+  `no_rule` where the rules run out. With a `learner` (learn.working, `--learn DIR`) it
+  runs on DIR's rules and the model's decisions are chunked into them; the caller
+  commits the episode (`learner.commit`) once its results are written.
 * "action-only": no rules; the same action-selection prompt and constraint every step.
 Both return the engine's EpisodeResult, so traces and summaries are the same.
 """
@@ -25,6 +27,7 @@ from .deciders import ModelDecider
 from .log import RunLog
 from .selection import DEFAULT_SCALE
 from .sources import ActionOnlySource, LearningSource
+from .working import WorkLearner
 
 AGENTS = ("bootstrapped", "action-only")
 
@@ -34,11 +37,17 @@ def run_task(env: Environment, scene: str, task: str, *, agent: str = "bootstrap
              ledger: TokenLedger | None = None, seed: int | None = None, agent_seed: int = 0,
              max_steps: int = 100, on_step=None, trace_path: str | Path | None = None,
              options: ResetOptions | None = None, scale: float = DEFAULT_SCALE,
-             python: str = "refuse") -> EpisodeResult:
+             python: str = "refuse", learner: WorkLearner | None = None) -> EpisodeResult:
     """One episode; `python`: what to do with the rules folder's Python rules ("run"
     only when the user asked, see ProceduralMemory.load)."""
     if agent not in AGENTS:
         raise ValueError(f"unknown agent {agent!r}; choose one of {', '.join(AGENTS)}")
+    if learner is not None:
+        if agent != "bootstrapped":
+            raise ValueError("only the bootstrapped agent learns (--learn)")
+        return _learning_episode(env, scene, task, learner, seed=seed, agent_seed=agent_seed,
+                                 max_steps=max_steps, on_step=on_step, options=options,
+                                 trace_path=trace_path)
     call = ModelCaller(backend, ledger, RunLog()) if backend is not None else None
     if agent == "bootstrapped":
         memory, world, ends = load_ruleset(rules_dir, python=python)
@@ -55,6 +64,19 @@ def run_task(env: Environment, scene: str, task: str, *, agent: str = "bootstrap
                          end_conditions=ends, on_step=on_step, options=options)
     if trace_path is not None:
         write_trace(trace_path, result, agent=agent)
+    return result
+
+
+def _learning_episode(env: Environment, scene: str, task: str, learner: WorkLearner, *,
+                      trace_path: str | Path | None, **kwargs) -> EpisodeResult:
+    """An episode on DIR's rules, learning as the bootstrap does (utilities too)."""
+    result = run_episode(env, scene, task, learner.memory, world=learner.world,
+                         source=learner.source, supervisor=learner.source.supervisor(),
+                         learn_utilities=True, end_conditions=learner.end_conditions,
+                         **kwargs)
+    learner.episode_ended(result)
+    if trace_path is not None:
+        write_trace(trace_path, result, agent="bootstrapped")
     return result
 
 
