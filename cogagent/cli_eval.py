@@ -88,13 +88,19 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
               show_default=True,
               help="Shuffles per target (kitchen). The paper's protocol is 3.")
 @click.option("--max-steps", type=click.IntRange(min=1), default=150, show_default=True)
+@click.option("--learn", default=None, type=click.Path(file_okay=False),
+              help="Learn while working (needs --model; one worker): the episodes run in "
+              "order and the model's decisions are chunked into this folder's rules, which "
+              "the next episode uses. A new folder starts as a copy of --rules (empty "
+              "without it); an existing one goes on from itself. results.json then lists "
+              "each episode's model calls and tokens (`learning`).")
 @allow_python_option
 @click.option("--json", "as_json", is_flag=True, help="Print results.json to standard output.")
 def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: bool,
              scene: str, out_dir: str, agents: str | None, workers: int, executor: str,
              address: str | None, seed: int,
              env_kind: str, games: str | None, tasks: str | None, trials: int, max_steps: int,
-             allow_python: bool, as_json: bool) -> None:
+             learn: str | None, allow_python: bool, as_json: bool) -> None:
     """Run the paper's evaluation protocol and write results, traces, ledgers and plots.
 
     Kitchen protocol: find 5 targets (one absent: the right ending is quit) x TRIALS
@@ -121,7 +127,7 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
             agents=None if agents is None else _split(agents), workers=workers,
             executor=executor, address=address, seed=seed,
             env=env_kind, games=games, tasks=None if tasks is None else _split(tasks),
-            trials=trials, max_steps=max_steps, allow_python=allow_python,
+            trials=trials, max_steps=max_steps, allow_python=allow_python, learn=learn,
             progress=progress, log=lambda m: click.echo(safe(m), err=True)).to_dict()
     except EvalUsageError as e:
         raise click.UsageError(str(e)) from None

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import remove_stale_temps, write_json, write_text
+from ..usage import Usage
 from ..userfile import UserFileError, check_plain_file, read_json, read_text
 from . import protocol as proto
 from .execute import (
@@ -64,6 +65,10 @@ class EvalRequest:
     max_steps: int = 150
     allow_python: bool = False
     """Run the rules folder's Python rules (code: only when the user asked)."""
+    learn: str | None = None
+    """A folder the bootstrapped agent learns in while it works (learn.working): the
+    episodes run in order, each on the rules the ones before it left there; a new folder
+    starts as a copy of `rules` (empty without them). Needs `model`, one worker."""
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -162,7 +167,15 @@ def _checked_agents(req: EvalRequest, log: Callable[[str], None]) -> list[str]:
         raise EvalUsageError("--agents names no agent; choose from " + ", ".join(known))
     if req.tasks is not None and not req.tasks:
         raise EvalUsageError("--tasks names no task family")
+    if req.learn is not None:
+        if not req.model:
+            raise EvalUsageError("--learn needs --model: the model decides where no rule "
+                                 "applies")
+        if req.workers > 1 or req.executor == "ray":
+            raise EvalUsageError("--learn runs its episodes in order, each on what the ones "
+                                 "before it learned: no --workers above 1, no --executor ray")
     agents = list(req.agents) if req.agents else (
+        ["bootstrapped"] if req.learn is not None else
         list(DEFAULT_AGENTS) if req.model else ["bootstrapped"])
     if not req.agents and not req.model:
         log("no --model: evaluating the bootstrapped agent on its rules alone")
@@ -194,12 +207,16 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
     python = "run" if req.allow_python else "refuse"
     agents = _checked_agents(req, log)
     rules_path = None
-    if req.rules is not None or "bootstrapped" in agents:
+    if req.rules is not None or ("bootstrapped" in agents and req.learn is None):
         try:
             rules_path = ruleset_path(req.rules).resolve()
         except FileNotFoundError as e:
             raise EvalError(str(e)) from None
         python = _check_rules(rules_path, python)
+    rules_hash = rules_fingerprint(rules_path)
+    learn = str(Path(req.learn).resolve()) if req.learn is not None else None
+    if learn is not None:  # the episodes run on the folder's rules, which change as they
+        rules_path = Path(learn)  # go: what they start from is the evaluation's identity
     fams = {"families": list(req.tasks)} if req.tasks else {}
     scene_used: str | None
     if req.env == "textworld":
@@ -232,14 +249,16 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
         raise EvalError("the protocol is empty: no task to run")
     settings = EvalSettings(out=str(out.resolve()),
                             rules=str(rules_path) if rules_path else None,
-                            rules_hash=rules_fingerprint(rules_path), world_hash=world_hash,
+                            rules_hash=rules_hash, world_hash=world_hash,
                             model=req.model,
                             replay=None, record=req.record, env=req.env,
-                            max_steps=req.max_steps, python=python)
+                            max_steps=req.max_steps, python=python, learn=learn)
     meta = {"settings": {"rules": settings.rules, "rules_hash": settings.rules_hash,
                          "model": req.model, "replay": bool(req.replay), "env": req.env,
                          "scene": scene_used, "seed": req.seed, "max_steps": req.max_steps,
-                         "agents": agents, "tasks": req.tasks, "trials": req.trials},
+                         "agents": agents, "tasks": req.tasks, "trials": req.trials,
+                         **({"learn": learn, "learn_from": req.rules}
+                            if learn is not None else {})},
             "protocol": targets}
     return specs, settings, meta
 
@@ -262,6 +281,26 @@ def _check_rules(rules_path: Path, python: str) -> str:
     return python
 
 
+def _open_learn(settings: EvalSettings, rules: str | None) -> None:
+    """Start the --learn folder (a copy of --rules, once) before the first episode, so that
+    a folder that cannot be used stops the evaluation with one line."""
+    from ..backends import get_config
+    from ..learn.working import open_folder
+
+    try:  # the folder knows the model by its config's id, as the episodes' backend says it
+        open_folder(settings.learn, rules, get_config(settings.model).id)
+    except (UserFileError, FileNotFoundError) as e:
+        raise EvalError(str(e)) from None
+
+
+def learning_curve(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per episode, in the order they ran (learned): model calls and tokens, success."""
+    return [{"episode": i, "key": r.get("key"), "task": r.get("task"),
+             "success": r.get("success"), "ended_by": r.get("ended_by"),
+             **Usage.from_record(r).to_record(), "tokens": Usage.from_record(r).tokens}
+            for i, r in enumerate(records, 1)]
+
+
 def evaluate(req: EvalRequest, progress: ProgressFn | None = None,
              log: Callable[[str], None] = _say) -> dict[str, Any]:
     """Run (or resume) the evaluation; write and return results.json's content.
@@ -276,7 +315,10 @@ def evaluate(req: EvalRequest, progress: ProgressFn | None = None,
         settings = EvalSettings(**{**settings.__dict__,
                                    "replay": _replay_file(req.replay, out)})
     _check_resume(out, settings, meta)
-    log(f"{len(specs)} episodes ({', '.join(meta['settings']['agents'])}) -> {out}")
+    if settings.learn is not None:
+        _open_learn(settings, req.rules)
+    log(f"{len(specs)} episodes ({', '.join(meta['settings']['agents'])}) -> {out}"
+        + (f", learning in {settings.learn}, in order" if settings.learn else ""))
     try:
         records = run_episodes(specs, settings, workers=req.workers, progress=progress,
                                executor=req.executor, address=req.address)
@@ -285,6 +327,8 @@ def evaluate(req: EvalRequest, progress: ProgressFn | None = None,
                         f"finished episodes are kept in {out / 'episodes'}") from None
     except ExecutorError as e:
         raise EvalError(str(e)) from None
+    if settings.learn is not None:
+        meta = {**meta, "learning": learning_curve(records)}
     results = write_results(out, records, meta)
     errors = sum(1 for r in records if r.get("ended_by") == "error")
     if errors:

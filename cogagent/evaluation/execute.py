@@ -62,14 +62,18 @@ class EvalSettings:
     max_steps: int = 150
     python: str = "refuse"
     """What to do with the rules folder's Python rules (ProceduralMemory.load)."""
+    learn: str | None = None
+    """The folder the bootstrapped agent learns in (learn.working), `rules` then; its
+    episodes run in order and count as done only once committed there."""
     extra: dict[str, Any] = field(default_factory=dict)
 
     def identity(self) -> dict[str, Any]:
         """The settings an episode's outcome depends on; resuming requires them equal."""
-        return {"rules_hash": self.rules_hash, "world_hash": self.world_hash,
-                "model": self.model,
-                "replay": bool(self.replay), "env": self.env, "max_steps": self.max_steps,
-                "version": RECORD_VERSION}
+        ident = {"rules_hash": self.rules_hash, "world_hash": self.world_hash,
+                 "model": self.model,
+                 "replay": bool(self.replay), "env": self.env, "max_steps": self.max_steps,
+                 "version": RECORD_VERSION}
+        return {**ident, "learn": self.learn} if self.learn is not None else ident
 
     @property
     def fingerprint(self) -> str:
@@ -117,11 +121,26 @@ def episode_paths(out: str | Path, spec: EpisodeSpec) -> dict[str, Path]:
             "recording": Path(out) / "recordings" / (spec.key.replace("/", "__") + ".jsonl")}
 
 
-def load_record(out: str | Path, spec: EpisodeSpec, settings: EvalSettings) -> dict | None:
-    """The finished record of this episode, if one exists for these settings."""
+def learns(spec: EpisodeSpec, settings: EvalSettings) -> bool:
+    """Whether the episode learns in settings.learn (the bootstrapped agent's do)."""
+    return settings.learn is not None and spec.agent == "bootstrapped"
+
+
+def learn_key(spec: EpisodeSpec, settings: EvalSettings) -> str:
+    """The episode's key in the --learn folder's checkpoint (one folder may serve several
+    evaluations)."""
+    return f"eval:{settings.out}:{spec.key}"
+
+
+def load_record(out: str | Path, spec: EpisodeSpec, settings: EvalSettings,
+                committed: set[str] | None = None) -> dict | None:
+    """The finished record of this episode, if one exists for these settings (and, for an
+    episode that learns, once the --learn folder has committed it: `committed`)."""
     path = episode_paths(out, spec)["record"]
     if not path.exists():
         return None
+    if learns(spec, settings) and learn_key(spec, settings) not in (committed or set()):
+        return None  # killed before its commit: what it learned was rolled back
     try:
         rec = read_json(path, "episode record")
     except UserFileError:
@@ -152,13 +171,18 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend
     where = {"model": settings.model or "none", "config": settings.fingerprint,
              "trace": str(paths["trace"].relative_to(settings.out)),
              "ledger": str(paths["ledger"].relative_to(settings.out))}
+    learner = None
     try:
+        if learns(spec, settings):
+            from ..learn.working import WorkLearner
+
+            learner = WorkLearner(settings.learn, backend, ledger=ledger)
         result = run_task(env, spec.scene, spec.task, agent=spec.agent,
                           rules_dir=Path(settings.rules) if settings.rules else None,
                           backend=backend, ledger=ledger, seed=spec.seed,
                           agent_seed=spec.agent_seed, max_steps=settings.max_steps,
                           trace_path=paths["trace"], options=spec.reset,
-                          python=settings.python)
+                          python=settings.python, learner=learner)
     except Exception as e:  # an episode that crashed is scored, logged, and retried later
         failed = EpisodeOutcome(spec, "error", usage=Usage.total(ledger.entries),
                                 cost=sum(x.cost for x in ledger.entries),
@@ -184,6 +208,8 @@ def run_one(spec: EpisodeSpec, settings: EvalSettings, env: Environment, backend
         scored["success"], scored["achieved"], scored["units"], scored["scored_by"],
         result.success, result.detail, **where)
     write_json(paths["record"], outcome.to_dict())
+    if learner is not None:  # after the record: a kill between the two reruns the episode
+        learner.commit(learn_key(spec, settings), result)
     return outcome.to_dict()
 
 
@@ -274,8 +300,14 @@ def run_episodes(specs: Sequence[EpisodeSpec], settings: EvalSettings, *, worker
         raise ValueError("the protocol names one episode twice")
     done: dict[str, dict] = {}
     todo: list[EpisodeSpec] = []
+    if settings.learn is not None:
+        from ..learn.working import committed
+
+        learned = committed(settings.learn)
+    else:
+        learned = set()
     for s in specs:
-        rec = load_record(settings.out, s, settings)
+        rec = load_record(settings.out, s, settings, learned)
         if rec is None:
             todo.append(s)
         else:
