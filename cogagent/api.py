@@ -88,6 +88,9 @@ def run_episode(task: str, *, scene: str = "test_kitchen",
 
     if learn is not None and model is None:
         raise ValueError("--learn needs --model: the model decides where no rule applies")
+    if learn is not None and agent != "bootstrapped":
+        raise ValueError("--learn is for the bootstrapped agent (the action-only agent has "
+                         "no rules to learn)")
     backend = load_model(model) if isinstance(model, (str, Path)) else model
     learner = WorkLearner(learn, backend, rules=_rules_path(rules)) \
         if learn is not None else None

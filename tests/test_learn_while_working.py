@@ -145,6 +145,21 @@ def test_rules_then_learn_copies_the_set_once_and_never_touches_it(tmp_path):
                         rules="handwritten", learn=b)
 
 
+def test_run_learn_on_the_command_line_keeps_no_rule_from_an_unfinished_episode(tmp_path):
+    """`cogagent run --learn`: the decisions are recorded, but an episode that did not end
+    with done or quit is no evidence (the bootstrap's reward): its rules are removed."""
+    learn = tmp_path / "learn"
+    r = _cli("run", TASK, "--model", "baseline-first", "--learn", str(learn), "--max-steps",
+             "3", "--json")
+    assert r.exit_code == 3, r.output  # not succeeded: it ran out of steps
+    summary = json.loads(next(x for x in r.output.splitlines() if x.startswith("{")))
+    assert summary["ended_by"] == "max_steps" and summary["llm_calls"] == 3
+    assert f"learning in {learn}: 0 rules after 1 episodes" in r.output
+    assert len(decision_keys(learn)) == 3 and not list((learn / "rules").glob("*.rule"))
+    events = [json.loads(x)["event"] for x in (learn / "logs" / "events.jsonl").open()]
+    assert events == ["rule_learned"] * 3 + ["rule_removed"] * 3  # learned, then removed
+
+
 # --------------------------------------------------------------- eval --learn
 def test_eval_learn_runs_in_order_reports_calls_per_episode_and_resumes(
         tmp_path, steps_registered):
