@@ -2,8 +2,8 @@
 command writes, truncates and deletes only its own files there. A folder records which
 command made it (`made_by.txt`), so that another command refuses it instead of mixing its
 files in (a practice run replaced a bootstrap's learned rules), and a folder holding a
-symbolic or
-hard link is refused, since writing through it would change a file outside the folder."""
+symbolic or hard link is refused, since writing through it would change a file outside
+the folder."""
 
 from __future__ import annotations
 
