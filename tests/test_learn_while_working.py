@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 from cogagent.backends import Backend, BackendEntry, Completion, get_config
-from cogagent.backends.registry import BACKENDS, register
+from cogagent.backends.registry import BACKENDS
 from scripted import ScriptedBackend
 
 from cogagent import api
@@ -83,10 +83,9 @@ def steps_config(tmp: Path) -> Path:
 
 
 @pytest.fixture
-def steps_registered():
-    if "steps" not in BACKENDS:
-        register("steps", BackendEntry("test_learn_while_working:StepsBackend"))
-    yield
+def steps_registered(monkeypatch):
+    """The steps backend in the registry for one test (gone after it)."""
+    monkeypatch.setitem(BACKENDS, "steps", BackendEntry("test_learn_while_working:StepsBackend"))
 
 
 def files(d: Path) -> dict[str, bytes]:
