@@ -355,6 +355,7 @@ def goal_learner(goals: dict[str, str] = GOALS):
     learner = GoalLearner(call, memory, WorldKnowledge(), {}, {})
     for family, condition in goals.items():
         rule = goal_rule(condition, family, family.split()[0] + "_goal")
+        rule.provenance = {"source": "goal"}  # as GoalLearner._accept adds it
         memory.add(rule)
         learner.goals[family] = FamilyGoal(condition, [rule.name])
     return learner
