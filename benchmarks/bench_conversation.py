@@ -46,14 +46,18 @@ from cogagent.backends.local import common_prefix
 
 from cogagent.engine.episode import run_episode
 from cogagent.learn.caller import ModelCaller
+from cogagent.learn.curriculum import load_curriculum, load_descriptions
 from cogagent.learn.decide import DecideConfig
-from cogagent.learn.sources import ActionOnlySource
+from cogagent.learn.deciders import ModelDecider
+from cogagent.learn.ending import GoalLearner
+from cogagent.learn.sources import ActionOnlySource, LearningSource
 from cogagent.learn.views import LISTED_PROMPTS
 from cogagent.productions.memory import ProceduralMemory
 from cogagent.sim.kitchen import KitchenSim
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # also under PYTHONSAFEPATH
 from bench_backends import report  # noqa: E402
+from bench_goals import ask_goals  # noqa: E402
 
 TASKS = ("find a/an apple", "slice a/an bread", "clear the countertops", "find a/an mug",
          "pick and place a/an apple in/on a/an fridge")
@@ -85,19 +89,31 @@ def way_of(backend: Any, text: str) -> DecideConfig:
     return dataclasses.replace(way, conversation=False)
 
 
-class Counted(ActionOnlySource):
-    """The baseline source, keeping per decision its calls' span of the ledger and how
-    long it took."""
+class Counted:
+    """A source, keeping per decision its calls' span of the ledger and how long it
+    took; `conversation`: the one its model's questions go through."""
 
-    def __init__(self, call: ModelCaller):
-        super().__init__(call)
+    def __init__(self, call: ModelCaller, source: Any, conversation: Any):
+        self.call, self.source, self.conversation = call, source, conversation
         self.spans: list[tuple[int, int, float]] = []
 
     def __call__(self, request):
         first, t0 = len(self.call.ledger.entries), time.perf_counter()
-        decision = super().__call__(request)
+        decision = self.source(request)
         self.spans.append((first, len(self.call.ledger.entries), time.perf_counter() - t0))
         return decision
+
+
+def counted_source(call: ModelCaller, goals: GoalLearner | None) -> Counted:
+    """With `goals` (the model's own goal rules, --ending compare) the learner's decider:
+    done and quit not offered where a goal rule ends the task, achieved subtasks not
+    listed; without, the paper's action-only baseline (the model also says done)."""
+    if goals is None:
+        inner = ActionOnlySource(call)
+        return Counted(call, inner, inner.conversation)
+    decider = ModelDecider(call, load_curriculum(), descriptions=load_descriptions(),
+                           ending_families=goals.ending_families, achieved=goals.achieved)
+    return Counted(call, LearningSource(decider, call=call), decider.conversation)
 
 
 def new_chars(exchanges: list[dict[str, Any]]) -> list[int]:
@@ -112,12 +128,13 @@ def new_chars(exchanges: list[dict[str, Any]]) -> list[int]:
 
 
 def run_mode(backend: Any, way: DecideConfig, scene: str, task: str, seed: int,
-             max_steps: int) -> dict[str, Any]:
+             max_steps: int, goals: GoalLearner | None = None) -> dict[str, Any]:
     """One episode asked `way`: its decisions' figures."""
     backend.config = dataclasses.replace(backend.config, decide=way.table())
     call = ModelCaller(backend, TokenLedger())
-    source = Counted(call)
-    result = run_episode(KitchenSim(), scene, task, ProceduralMemory(), source=source,
+    source = counted_source(call, goals)
+    memory = ProceduralMemory(list(goals.memory) if goals is not None else [])
+    result = run_episode(KitchenSim(), scene, task, memory, source=source,
                          seed=seed, max_steps=max_steps)
     entries, chars = call.ledger.entries, new_chars(call.log.exchanges)
     decisions = []
@@ -191,6 +208,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=0)
     ap.add_argument("--context-length", type=int, default=0,
                     help="override the config's context_length")
+    ap.add_argument("--ending", choices=("compare", "model"), default="compare",
+                    help="what ends a task: the model's own goal rules, asked once a family "
+                    "as the bootstrap asks them (compare), or the model choosing done or "
+                    "quit among the options (model: the paper's action-only baseline)")
     ap.add_argument("--json", default="", help="also write the results here")
     a = ap.parse_args(argv)
     results = []
@@ -204,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
                 DecideConfig.parse(ways["conversation"].table())  # one it cannot converse
             except ValueError as e:
                 ap.error(f"--decide: {e}")
+            goals = (ask_goals(backend, load_curriculum(), a.ending)[0]
+                     if a.ending != "model" else None)
             runs: dict[str, list[dict[str, Any]]] = {m: [] for m in MODES}
             for i in range(a.episodes):
                 task, seed = TASKS[i % len(TASKS)], a.seed + i
@@ -211,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{model} {mode} episode {i + 1}/{a.episodes}: {task} (seed {seed})",
                           file=sys.stderr)
                     runs[mode].append(run_mode(backend, ways[mode], a.scene, task, seed,
-                                               a.max_steps))
+                                               a.max_steps, goals))
         finally:
             backend.close()
         results.append({"model": model, **{m: {"way": ways[m].label(), "episodes": runs[m],
