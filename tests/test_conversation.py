@@ -310,7 +310,8 @@ def test_the_benchmark_runs_both_modes_on_the_same_episodes_without_weights(tmp_
     bench = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_conversation.py"
     out = tmp_path / "r.json"
     p = subprocess.run([sys.executable, str(bench), "--models", "baseline-first",
-                        "--episodes", "2", "--max-steps", "6", "--json", str(out)],
+                        "--episodes", "2", "--max-steps", "6", "--ending", "model",
+                        "--json", str(out)],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert "| baseline-first | option:examples:conversation | " in p.stdout
@@ -319,3 +320,14 @@ def test_the_benchmark_runs_both_modes_on_the_same_episodes_without_weights(tmp_
     assert full["decisions"] == talk["decisions"] == full["starts"] == 12
     assert talk["starts"] == 2  # one full prompt an episode
     assert talk["new_chars_median_later"] < full["new_chars_median_later"]
+    # the learner's ending (the baseline's own goal rules): subtasks of other families
+    # bring other worked examples, so the conversation starts again more often, never
+    # more often than the full mode sends full prompts
+    p = subprocess.run([sys.executable, str(bench), "--models", "baseline-first",
+                        "--episodes", "1", "--max-steps", "6", "--json", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(out.read_text())["results"][0]
+    full, talk = r["full"]["summary"], r["conversation"]["summary"]
+    assert full["decisions"] == full["starts"] == 6
+    assert 1 <= talk["starts"] <= talk["decisions"] == 6
