@@ -126,11 +126,15 @@ class Inducer:
 
     # ---------------------------------------------------------------- helpers
     def _sit(self, d: DecisionRecord) -> Situation:
-        """The decision's situation, where a rule attends to no subtask the goal rules say
-        is achieved there (as the engine fires it)."""
+        """The decision's situation; with `specific`, one where a rule attends to no
+        subtask the goal rules say is achieved there, as the engine fires it (not for the
+        other deciders: the shipped look-ahead set was induced without, and its
+        recording must replay to it)."""
         s = self._sits.get(d.key)
         if s is None:
             s = self._sits[d.key] = d.situation(self.world)
+            if not self.specific:
+                return s
             memory, sit = self.memory, s
             s.refused = lambda a: a.startswith(SUBTASK_PREFIX) and memory.achieved(
                 a[len(SUBTASK_PREFIX):].strip(), sit)
