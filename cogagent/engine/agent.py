@@ -248,7 +248,7 @@ class Agent:
         sit.legal, sit.possible = legal, None  # parsed if a rule's motor action is asked about
         sit.refused = lambda a: self._refused_subtask(a, sit)
         return [(p, a) for p, a in self.memory.applicable(sit)
-                if a not in blocked and not self._refused_subtask(a, sit) and sit.can_take(a)]
+                if a not in blocked and sit.can_take(a)]  # can_take asks sit.refused
 
     def _no_family(self, task: str) -> str:
         """Where no rule at all serves the task, what the rules do serve (a rules folder
