@@ -49,7 +49,7 @@ _OPTION_TYPES = {
     "local": _BOOL, "path": _STR, "constraint_engine": _STR, "threads": _POS_INT,
     "threads_batch": _POS_INT, "n_batch": _POS_INT, "extra_buffers": _BOOL,
     "verbose": _BOOL, "dtype": _STR, "chat_template": _STR, "convert_cache": _BOOL,
-    "rule": _STR,
+    "rule": _STR, "prefix_states": _COUNT,
 }
 """The type of every option a backend reads (others pass through unchecked): a wrong one
 would otherwise fail deep inside the first request."""

@@ -23,6 +23,7 @@ prefix reuse over `n_tokens`). `cached_tokens` reports how many prompt tokens we
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import time
 from collections.abc import Iterator, Sequence
@@ -36,7 +37,7 @@ from .base import GenerationParams
 from .config import ModelConfig, resolve_weights
 from .constraints import Constraint
 from .guidance import Guide
-from .local import LocalBackend
+from .local import KeptState, LocalBackend
 
 
 @contextlib.contextmanager
@@ -118,6 +119,25 @@ class LlamaCppBackend(LocalBackend):
     def _keep(self, n: int) -> int:
         self.llm.n_tokens = n  # eval() drops the KV cells beyond n_tokens
         return n
+
+    def _save_state(self) -> Any:
+        """The KV cells of sequence 0 (the only one), as llama.cpp serialises them."""
+        ctx = self.llm.ctx
+        self.llm._ctx.kv_cache_seq_rm(-1, self.llm.n_tokens, -1)  # only what n_tokens holds
+        size = llama_lib.llama_state_seq_get_size(ctx, 0)
+        buf = (ctypes.c_uint8 * size)()
+        n = llama_lib.llama_state_seq_get_data(ctx, buf, size, 0)
+        return (buf, n) if n else None
+
+    def _load_state(self, state: KeptState) -> bool:
+        buf, n = state.data
+        self.llm._ctx.kv_cache_seq_rm(-1, 0, -1)
+        if llama_lib.llama_state_seq_set_data(self.llm.ctx, buf, n, 0) != n:
+            self._keep(0)
+            return False
+        self.llm.input_ids[:len(state.tokens)] = state.tokens
+        self.llm.n_tokens = len(state.tokens)
+        return True
 
     def _rest_logits(self, common: int, tokens: list[int]) -> np.ndarray:
         self.llm._batch.set_batch(tokens, n_past=common, logits_all=True)

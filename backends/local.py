@@ -6,12 +6,22 @@ and completion seconds apart, an error in the constraint is an error (a sampler 
 would swallow it), and the KV state of the last sequence is kept, so a prompt sharing a
 prefix (the system prompt) evaluates only the rest; `cached_tokens` says how much was
 reused. A subclass says how to tokenize, evaluate tokens and keep or drop the cache.
+
+Kept states (`options.prefix_states`, default KEPT_STATES): one KV cache holds one
+sequence, so a prompt with another head (another task family's worked examples, a goal
+question between two decisions) used to throw away the head the next prompt needs again,
+and that head cost ~2,000 new tokens (~30 s on two cores, half a Qwen bootstrap's model
+time). Before the live cache loses STATE_MIN tokens or more it is copied aside (up to
+`prefix_states` copies, the least recently used dropped); a prompt that shares more with
+a copy than with the live cache starts from that copy. A subclass that cannot copy its
+cache (`_save_state` returns None) keeps only the live one.
 """
 
 from __future__ import annotations
 
 import contextlib
 import time
+from dataclasses import dataclass
 from abc import abstractmethod
 from collections.abc import Sequence
 from typing import Any
@@ -29,6 +39,21 @@ from .base import (
 )
 from .config import ModelConfig
 from .constraints import Constraint
+
+KEPT_STATES = 6
+"""KV states kept aside by default: the default bootstrap's heads are its five families'
+worked examples and the goal questions (Qwen 1.5B: ~28 KB a token, ~110 MB a state)."""
+STATE_MIN = 64
+"""Tokens of KV state worth copying aside or restoring (a copy costs tens of ms; 64 tokens
+of prompt cost about a second on two cores)."""
+
+
+@dataclass
+class KeptState:
+    """A copy of the KV cache: the tokens it holds and the backend's own data."""
+
+    tokens: tuple[int, ...]
+    data: Any
 
 
 def common_prefix(a: Sequence[int], b: Sequence[int]) -> int:
@@ -94,6 +119,10 @@ class LocalBackend(Backend):
                                f"one of {self.ENGINES} for the {self.name} backend")
         self._lltokenizer: Any = None
         self._grammars: dict[str, Any] = {}
+        self.prefix_states = int(config.options.get("prefix_states", KEPT_STATES))
+        self._kept: list[KeptState] = []
+        self.restored = 0
+        """How many prompts started from a kept state (benchmarks report it)."""
 
     # -- what a subclass writes ----------------------------------------------------------
     @abstractmethod
@@ -125,12 +154,22 @@ class LocalBackend(Backend):
     def _llg_tokenizer(self) -> Any:
         """llguidance's view of the vocabulary (built once, on first use)."""
 
+    def _save_state(self) -> Any:
+        """A copy of the live KV cache's data, or None where it cannot be copied."""
+        return None
+
+    def _load_state(self, state: KeptState) -> bool:
+        """Make `state` the live cache; False (and the cache dropped) where it fails."""
+        return False
+
     def _inference(self) -> contextlib.AbstractContextManager[Any]:
         """Around every evaluation (torch turns autograd off here)."""
         return contextlib.nullcontext()
 
     def forget_cache(self) -> None:
-        """Drop the KV state, so the next prompt is evaluated cold (benchmarks)."""
+        """Drop the KV state and the kept ones, so the next prompt is evaluated cold
+        (benchmarks)."""
+        self._kept.clear()
         self._keep(0)
 
     # -- prompt --------------------------------------------------------------------------
@@ -153,8 +192,40 @@ class LocalBackend(Backend):
 
     def _reuse_prefix(self, tokens: list[int]) -> int:
         """Keep the KV state of the longest prefix shared with `tokens` (at least one
-        token is left to evaluate); returns its length."""
-        return self._keep(min(common_prefix(self._cached_ids(), tokens), len(tokens) - 1))
+        token is left to evaluate), from the live cache or a kept one; returns its
+        length."""
+        live = list(self._cached_ids())
+        common = common_prefix(live, tokens)
+        if self.prefix_states:
+            common = self._swap(live, common, tokens)
+        return self._keep(min(common, len(tokens) - 1))
+
+    def _swap(self, live: list[int], common: int, tokens: list[int]) -> int:
+        """Copy the live cache aside where `tokens` would cut STATE_MIN or more of it,
+        and start from the kept state sharing the most with `tokens` where that is
+        STATE_MIN more than the live cache shares; the prefix length now live."""
+        best, shared = None, common + STATE_MIN - 1
+        for kept in self._kept:
+            if (n := common_prefix(kept.tokens, tokens)) > shared:
+                best, shared = kept, n
+        if best is not None:
+            self._kept.remove(best)
+        if len(live) - common >= STATE_MIN:
+            self._keep_aside(live)
+        if best is None:
+            return common
+        if not self._load_state(best):
+            return 0
+        self.restored += 1
+        return shared
+
+    def _keep_aside(self, live: list[int]) -> None:
+        data = self._save_state()
+        if data is None:
+            return
+        self._kept = [k for k in self._kept if common_prefix(k.tokens, live) < len(k.tokens)]
+        self._kept.append(KeptState(tuple(live), data))
+        del self._kept[:-self.prefix_states]
 
     # -- constraint ----------------------------------------------------------------------
     def _matcher(self, constraint: Constraint) -> Any:

@@ -49,7 +49,7 @@ from .base import ConfigError
 from .config import ModelConfig, cache_dir, resolve_weights
 from .constraints import Constraint
 from .guidance import Guide
-from .local import LocalBackend
+from .local import KeptState, LocalBackend
 
 _DONE = "cogagent-converted.txt"  # marker written last into a converted-model directory
 
@@ -247,6 +247,16 @@ class TransformersBackend(LocalBackend):
             return 0
         self._cache_ids = self._cache_ids[:n]
         return n
+
+    def _save_state(self) -> Any:
+        """A deep copy of the cache object (tensors included)."""
+        import copy
+
+        return copy.deepcopy(self._cache) if self._cache is not None else None
+
+    def _load_state(self, state: KeptState) -> bool:
+        self._cache, self._cache_ids = state.data, list(state.tokens)
+        return True
 
     def _run(self, tokens: list[int], last_only: bool) -> Any:
         """The model on `tokens` over the cache; the cache is dropped if it fails."""

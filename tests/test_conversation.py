@@ -115,7 +115,7 @@ def test_a_new_episode_starts_a_new_conversation():
     assert source.conversation.starts == 2
 
 
-def test_it_starts_again_where_the_head_or_a_short_name_changes_or_a_reply_broke():
+def test_each_head_has_its_own_and_it_starts_again_where_a_name_changes_or_a_reply_broke():
     requests = []
 
     class Keep(ActionOnlySource):
@@ -137,11 +137,13 @@ def test_it_starts_again_where_the_head_or_a_short_name_changes_or_a_reply_broke
     full = [*backend.prompts[0][:-1], Message("user", "the situation")]
     other = [Message("system", "another system prompt"), full[-1]]
     assert ask(full) != full  # the same head: it goes on
-    assert ask(other) == other and ask(full) == full and ask(full) != full
+    assert ask(other) == other  # another head: its own conversation starts
+    assert ask(full) != full  # and the first head's goes on after it
     ident = next(iter(talk.seen.names))
     talk.seen = dataclasses.replace(talk.seen, names={ident: "Thing_99"})
     assert ask(full) == full  # a short name that came to mean another thing
     assert ask(full) != full
+    assert ask(other) != other  # the other head's was parked, not lost
     talk.answered(None)  # a reply that broke its format
     assert ask(full) == full
 

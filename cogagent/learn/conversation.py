@@ -12,11 +12,14 @@ into or went out of view, the receptacles whose state changed, the place, the gr
 and the options now as the view lists them (the grammar offers exactly those, as ever).
 Only that message and the reply are new to the backend.
 
-It starts again from the full messages in a new episode (another agent, another
-top-level task, a history that restarted), where the messages before the situation (the
-system prompt, the worked examples of the current task's family) are not the ones it
-began with, where a short name came to mean another thing, after a reply that broke its
-format, and where it would outgrow the context: the backend config's context_length less
+Each head (the messages before the situation: the system prompt and the worked examples
+of the current task's family) has its own conversation: a subtask of another family
+parks the one under way, and the task's next decision after the subtask goes on with it
+(the local backends keep the parked KV state aside, backends.local's kept states, so
+only the delta is new). It starts again from the full messages in a new episode
+(another agent, another top-level task, a history that restarted), where a short name
+came to mean another thing, after a reply that broke its format, and where it would
+outgrow the context: the backend config's context_length less
 the reply's bound and MARGIN, the messages' length estimated from their characters
 (CHARS_PER_TOKEN; a replay, which has no tokenizer, restarts where its recording did).
 """
@@ -43,6 +46,8 @@ STEPS_SHOWN = 8
 """Steps since the last decision that the delta lists (the rules may have taken many)."""
 CHANGES_SHOWN = 8
 """Things or receptacles a delta lists under one heading; the rest are counted."""
+PARKED = 6
+"""Conversations of other heads kept to go on with (the backends' KEPT_STATES)."""
 
 
 def estimate_tokens(messages: list[Message]) -> int:
@@ -97,11 +102,24 @@ class Conversation:
         self.sent: list[Message] = []
         self.seen: Seen | None = None
         self.pending: Seen | None = None
+        self.parked: dict[tuple[Message, ...], tuple[list[Message], Seen]] = {}
+        """The conversations of other heads, by head, the latest last."""
         self.starts = 0
 
     def reset(self) -> None:
-        """The next decision starts from the full messages."""
+        """The next decision starts from the full messages (every head's)."""
         self.sent, self.seen = [], None
+        self.parked.clear()
+
+    def _switch(self, head: tuple[Message, ...]) -> None:
+        """Park the conversation under way and take up `head`'s, if it has one."""
+        if self.seen is None or self.seen.head == head:
+            return
+        if self.sent:
+            self.parked[self.seen.head] = (self.sent, self.seen)
+            while len(self.parked) > PARKED:
+                del self.parked[next(iter(self.parked))]
+        self.sent, self.seen = self.parked.pop(head, ([], None))
 
     def messages(self, request: DecisionRequest, full: list[Message], choices: list[str],
                  name: Any, descriptions: dict[str, str], budget: int) -> list[Message]:
@@ -109,6 +127,7 @@ class Conversation:
         prompt's messages) where it starts again; `choices` are the options the reply
         may name, `budget` the prompt tokens it may grow to."""
         self.pending = Seen.of(request, full, name)
+        self._switch(self.pending.head)
         if self.continues():
             grown = [*self.sent, Message("user", name(self.delta(request, choices,
                                                                  descriptions)))]
