@@ -20,7 +20,9 @@ that background load hits both alike.
 --context-length  override the config's context_length: llama.cpp's n_ctx, and so how
              long a conversation grows before it starts again ("full prompts sent").
 
-Per mode: episodes, goal reached, decisions, the new (uncached) prompt tokens of a
+Three modes: full prompts on one live KV cache (`unkept`, the backends before kept
+states), full prompts with the backend's kept states (`full`), the conversation; every
+episode starts from a cold cache. Per mode: episodes, goal reached, decisions, the new (uncached) prompt tokens of a
 decision (the ledger's prompt_tokens less cached_tokens over its calls; median over the
 decisions after an episode's first, where the conversation is under way, and mean over
 all), the new characters of a decision (its prompts rendered as ChatML, less the longest
@@ -42,7 +44,7 @@ from typing import Any
 
 from cogagent.backends import Message, TokenLedger, get_config, load_backend
 from cogagent.backends.chat import render_chatml
-from cogagent.backends.local import common_prefix
+from cogagent.backends.local import KEPT_STATES, common_prefix
 
 from cogagent.engine.episode import run_episode
 from cogagent.learn.caller import ModelCaller
@@ -62,7 +64,9 @@ from bench_goals import ask_goals  # noqa: E402
 TASKS = ("find a/an apple", "slice a/an bread", "clear the countertops", "find a/an mug",
          "pick and place a/an apple in/on a/an fridge")
 """The paper's families and pick and place, by type (every shipped kitchen has them)."""
-MODES = ("full", "conversation")
+MODES = ("unkept", "full", "conversation")
+"""Full prompts on one live KV cache (the backends before kept states), full prompts
+with the backend's kept states (options.prefix_states), and the conversation."""
 
 
 def open_backend(model: str, threads: int = 0, context_length: int = 0) -> Any:
@@ -128,9 +132,17 @@ def new_chars(exchanges: list[dict[str, Any]]) -> list[int]:
 
 
 def run_mode(backend: Any, way: DecideConfig, scene: str, task: str, seed: int,
-             max_steps: int, goals: GoalLearner | None = None) -> dict[str, Any]:
-    """One episode asked `way`: its decisions' figures."""
+             max_steps: int, goals: GoalLearner | None = None,
+             kept: int | None = None) -> dict[str, Any]:
+    """One episode asked `way` from a cold cache, `kept` KV states kept aside (None: the
+    config's): its decisions' figures."""
     backend.config = dataclasses.replace(backend.config, decide=way.table())
+    restored = getattr(backend, "restored", 0)
+    if hasattr(backend, "forget_cache"):  # the local backends
+        backend.forget_cache()
+        backend.prefix_states = (kept if kept is not None else
+                                 int(backend.config.options.get("prefix_states",
+                                                                KEPT_STATES)))
     call = ModelCaller(backend, TokenLedger())
     source = counted_source(call, goals)
     memory = ProceduralMemory(list(goals.memory) if goals is not None else [])
@@ -147,7 +159,8 @@ def run_mode(backend: Any, way: DecideConfig, scene: str, task: str, seed: int,
             "wall_seconds": wall})
     return {"task": task, "seed": seed, "ended_by": result.ended_by,
             "success": result.success, "steps": result.steps, "decisions": decisions,
-            "starts": source.conversation.starts if way.conversation else len(decisions)}
+            "starts": source.conversation.starts if way.conversation else len(decisions),
+            "restored": getattr(backend, "restored", 0) - restored}
 
 
 def summary(episodes: list[dict[str, Any]]) -> dict[str, Any]:
@@ -169,14 +182,16 @@ def summary(episodes: list[dict[str, Any]]) -> dict[str, Any]:
             "cached_tokens": sum(d["cached_tokens"] for d in every),
             "seconds_median_later": round(med(later, "seconds"), 3),
             "wall_seconds_median_later": round(med(later, "wall_seconds"), 3),
-            "starts": sum(e["starts"] for e in episodes)}
+            "starts": sum(e["starts"] for e in episodes),
+            "restored": sum(e.get("restored", 0) for e in episodes)}
 
 
 def table(results: list[dict[str, Any]]) -> str:
     lines = ["| model | mode | goal reached / episodes | decisions | new prompt tokens a "
              "decision: median (later) / mean | new chars: median (later) / mean | cache "
              "hit tokens | model s a decision, median (later) | wall s, median (later) | "
-             "full prompts sent |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "full prompts sent | kept states restored |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         for mode in MODES:
             s = r[mode]["summary"]
@@ -185,7 +200,7 @@ def table(results: list[dict[str, Any]]) -> str:
                 f"{s['decisions']} | {s['new_tokens_median_later']} / {s['new_tokens_mean']} "
                 f"| {s['new_chars_median_later']} / {s['new_chars_mean']} | "
                 f"{s['cached_tokens']} | {s['seconds_median_later']} | "
-                f"{s['wall_seconds_median_later']} | {s['starts']} |")
+                f"{s['wall_seconds_median_later']} | {s['starts']} | {s['restored']} |")
     lines += ["", "| model | mode | task | seed | ended by | goal | steps | full prompts |",
               "|---|---|---|---|---|---|---|---|"]
     for r in results:
@@ -220,8 +235,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             try:
                 way = way_of(backend, a.decide)
-                ways = {"full": way, "conversation": dataclasses.replace(way,
-                                                                         conversation=True)}
+                ways = {"unkept": way, "full": way,
+                        "conversation": dataclasses.replace(way, conversation=True)}
                 DecideConfig.parse(ways["conversation"].table())  # one it cannot converse
             except ValueError as e:
                 ap.error(f"--decide: {e}")
@@ -234,10 +249,12 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{model} {mode} episode {i + 1}/{a.episodes}: {task} (seed {seed})",
                           file=sys.stderr)
                     runs[mode].append(run_mode(backend, ways[mode], a.scene, task, seed,
-                                               a.max_steps, goals))
+                                               a.max_steps, goals,
+                                               0 if mode == "unkept" else None))
         finally:
             backend.close()
-        results.append({"model": model, **{m: {"way": ways[m].label(), "episodes": runs[m],
+        results.append({"model": model, **{m: {"way": ways[m].label() + (
+            " (no kept states)" if m == "unkept" else ""), "episodes": runs[m],
                                                 "summary": summary(runs[m])}
                                             for m in MODES}})
     return report("bench_conversation.py", argv, table(results), results, a.json)

@@ -320,6 +320,8 @@ def test_the_benchmark_runs_both_modes_on_the_same_episodes_without_weights(tmp_
     r = json.loads(out.read_text())["results"][0]
     full, talk = r["full"]["summary"], r["conversation"]["summary"]
     assert full["decisions"] == talk["decisions"] == full["starts"] == 12
+    assert r["unkept"]["summary"]["decisions"] == 12  # the same episodes, no kept states
+    assert "| baseline-first | option:examples (no kept states) | " in p.stdout
     assert talk["starts"] == 2  # one full prompt an episode
     assert talk["new_chars_median_later"] < full["new_chars_median_later"]
     # the learner's ending (the baseline's own goal rules): subtasks of other families
