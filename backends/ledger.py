@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -41,28 +41,29 @@ class LedgerEntry:
     time: float
 
 
-@dataclass
-class Totals:
-    calls: int = 0
-    prompt_tokens: int = 0
-    completion_tokens: int = 0
+@dataclass(frozen=True)
+class Totals(Usage):
+    """A ledger's Usage (calls, prompt and completion tokens) with what else it adds up:
+    cached tokens, seconds, estimated cost and failed calls."""
+
     cached_tokens: int = 0
     seconds: float = 0.0
     cost: float = 0.0
     failed: int = 0
 
-    @property
-    def usage(self) -> Usage:
-        return Usage(self.calls, self.prompt_tokens, self.completion_tokens)
-
-    def add(self, e: LedgerEntry) -> None:
-        self.calls += 1
-        self.prompt_tokens += e.prompt_tokens
-        self.completion_tokens += e.completion_tokens
-        self.cached_tokens += e.cached_tokens or 0
-        self.seconds += e.seconds
-        self.cost += e.cost
-        self.failed += 0 if e.ok else 1
+    @classmethod
+    def of_entries(cls, entries: Iterable[LedgerEntry]) -> Totals:
+        calls = prompt = completion = cached = failed = 0
+        seconds = cost = 0.0
+        for e in entries:  # added in order, as the entries were recorded
+            calls += 1
+            prompt += e.prompt_tokens
+            completion += e.completion_tokens
+            cached += e.cached_tokens or 0
+            seconds += e.seconds
+            cost += e.cost
+            failed += 0 if e.ok else 1
+        return cls(calls, prompt, completion, cached, seconds, cost, failed)
 
 
 class TokenLedger:
@@ -111,16 +112,13 @@ class TokenLedger:
         """Overall Totals, or a dict of Totals grouped by 'task', 'run', 'backend',
         'model' or 'purpose'."""
         if by is None:
-            t = Totals()
-            for e in self.entries:
-                t.add(e)
-            return t
+            return Totals.of_entries(self.entries)
         if by not in ("task", "run", "backend", "model", "purpose"):
             raise ValueError(f"cannot group ledger totals by {by!r}")
-        out: dict[str, Totals] = {}
+        groups: dict[str, list[LedgerEntry]] = {}
         for e in self.entries:
-            out.setdefault(getattr(e, by), Totals()).add(e)
-        return out
+            groups.setdefault(getattr(e, by), []).append(e)
+        return {k: Totals.of_entries(es) for k, es in groups.items()}
 
     def summary(self) -> dict[str, Any]:
         return {"total": asdict(self.totals()),  # type: ignore[arg-type]

@@ -364,7 +364,7 @@ class Bootstrap:
         return {"out": str(self.out), "rules": len(self.memory),
                 "reward": self.settings.reward, "decider": self.decider.name,
                 "families": self.state["families"], "episodes": len(self.state["episodes"]),
-                **totals.usage.to_record(), "seconds": round(totals.seconds, 1)}
+                **totals.to_record(), "seconds": round(totals.seconds, 1)}
 
 
 __all__ = ["DECIDERS", "Bootstrap", "BootstrapError", "EpisodeRecord", "LearnerConfig",
