@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from itertools import compress
 from operator import attrgetter, is_not
 
-from ..sim.types import GRIPPER, ObjectView, Observation, Position, distance
+from ..sim.types import GRIPPER, ObjectView, Observation, Position, copy_fields, distance
 
 UNEXPLORED, EXPLORED, FULLY_EXPLORED = 0, 1, 2
 _ID = attrgetter("id")
@@ -32,6 +32,11 @@ class ReceptacleKnowledge:
     explored: int = UNEXPLORED
     contents: set[str] = field(default_factory=set)
 
+    def __deepcopy__(self, memo: dict) -> ReceptacleKnowledge:
+        new = copy_fields(self)
+        new.contents = set(self.contents)  # the one field that is not immutable
+        return new
+
 
 @dataclass
 class ObjectKnowledge:
@@ -48,6 +53,9 @@ class ObjectKnowledge:
     toggleable: bool = False
     is_toggled: bool = False
     visible: bool = False
+
+    def __deepcopy__(self, memo: dict) -> ObjectKnowledge:
+        return copy_fields(self)
 
 
 class EnvironmentKnowledge:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from itertools import compress, filterfalse
 from typing import Any
 
@@ -129,7 +130,14 @@ def _parse_arg(tok: str) -> Arg | None:
 
 
 def parse_rules(text: str, source: str = "") -> list[Rule]:
-    """Parse one or more rules. Raises RuleError naming the rule, line and problem."""
+    """Parse one or more rules. Raises RuleError naming the rule, line and problem.
+    Rules are immutable, so a text parsed before is not parsed again (the decision set
+    rebuilds an agent on the hand-written rules for every item it reads)."""
+    return list(_parse(text, source))
+
+
+@lru_cache(maxsize=1024)
+def _parse(text: str, source: str) -> tuple[Rule, ...]:
     rules: list[Rule] = []
     cur: dict[str, Any] | None = None
 
@@ -196,7 +204,7 @@ def parse_rules(text: str, source: str = "") -> list[Rule]:
     finish(len(text.splitlines()) + 1)
     if not rules:
         raise RuleError("", 1, "no rule found", source)
-    return rules
+    return tuple(rules)
 
 
 MAX_CONDITIONS = 32

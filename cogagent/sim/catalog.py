@@ -8,6 +8,7 @@ receptacle restrictions, so that what succeeds here also succeeds there.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 # Large receptacles: their names and positions are known to the robot from the start.
 RECEPTACLE_TYPES: dict[str, bool] = {
@@ -127,7 +128,9 @@ def type_of(object_id: str) -> str:
     return object_id.split("_", 1)[0].split("|", 1)[0]
 
 
+@lru_cache(maxsize=1 << 16)
 def normalize_type(name: str) -> str:
     """Compare type names as the paper's `name_equal` does: case, spaces and
-    underscores do not matter (`sink basin` == `SinkBasin`)."""
-    return "".join(ch for ch in name.lower() if ch.isalnum())
+    underscores do not matter (`sink basin` == `SinkBasin`). Cached: matching and the
+    reference policy ask it of the same few thousand names over and over."""
+    return "".join(filter(str.isalnum, name.lower()))

@@ -31,6 +31,7 @@ from .types import (
     ReceptacleView,
     ResetOptions,
     StepResult,
+    copy_fields,
     distance,
 )
 from .world_state import WorldState
@@ -51,6 +52,9 @@ class _Obj:
     @property
     def props(self) -> catalog.ObjectType:
         return catalog.OBJECT_TYPES[self.type]
+
+    def __deepcopy__(self, memo: dict) -> _Obj:
+        return copy_fields(self)
 
 
 class KitchenSim(Environment):
@@ -151,10 +155,10 @@ class KitchenSim(Environment):
         return self.observe()
 
     def copy(self) -> KitchenSim:
-        """A deep copy sharing the kitchen's data file, which no step changes (the
-        look-ahead simulates options on copies)."""
-        scene = self.scene
-        return deepcopy(self, {id(scene): scene} if scene is not None else None)
+        """A deep copy sharing the kitchen's data file and its start state (frozen), which
+        no step changes (the look-ahead simulates options on copies)."""
+        shared = (self.scene, self.start_state)  # neither changes after reset
+        return deepcopy(self, {id(x): x for x in shared if x is not None})
 
     def _shuffle(self, rng: random.Random, countertop_objects: int | None, twins: int = 0,
                  nesting: bool = False) -> None:

@@ -6,7 +6,7 @@ import math
 import random
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from .world_state import WorldState
 
@@ -22,6 +22,18 @@ Position = tuple[float, float, float]
 def distance(a: Position, b: Position) -> float:
     """Floor-plane distance in metres (AI2THOR's y axis is height)."""
     return math.hypot(a[0] - b[0], a[2] - b[2])
+
+
+_T = TypeVar("_T")
+
+
+def copy_fields(obj: _T) -> _T:
+    """A new object of obj's class with the same field values: a deep copy of a thing
+    whose fields are strings, numbers, flags or None, made without deepcopy's walk (the
+    look-ahead copies the kitchen and the knowledge at every node it tries)."""
+    new = object.__new__(type(obj))
+    new.__dict__.update(obj.__dict__)
+    return new
 
 
 @dataclass(frozen=True)
