@@ -170,6 +170,7 @@ def test_decide_config_from_the_model_table_and_the_command_line():
     # what label() writes and RESULTS.md names, for the ways that do not score
     assert DecideConfig.parse({}, "option:compact") == DecideConfig("option", "compact")
     assert DecideConfig.parse({}, "option:paper").label() == "option:paper"
+    assert DecideConfig.parse(cfg.decide, "score::paper") == DecideConfig("score", "paper", "pmi")
     assert DecideConfig.parse({}) == DecideConfig("sections", "paper", "mean")
     with pytest.raises(ValueError, match="way 'guess'"):
         DecideConfig.parse({}, "guess")
@@ -177,7 +178,8 @@ def test_decide_config_from_the_model_table_and_the_command_line():
     assert DecideConfig.parse(cfg.decide, "sections") == DecideConfig("sections", "paper",
                                                                       "pmi")
     for ignored in ("sections:compact", "option:mean:compact", "score:sum:paper:x",
-                    "sections:listed"):
+                    "sections:listed", "option:", "score:pmi:", "score::",
+                    "option::conversation"):
         with pytest.raises(ValueError, match="--decide|sections way"):
             DecideConfig.parse({}, ignored)
     with pytest.raises(ValueError, match="sections way asks the paper's prompt only"):

@@ -78,7 +78,8 @@ class DecideConfig:
             if d["conversation"]:
                 parts = parts[:-1]
             d["way"] = parts[0]
-            if len(parts) > 3 or (d["way"] != "score" and len(parts) > 2):
+            if len(parts) > 3 or (d["way"] != "score" and len(parts) > 2) or (
+                    len(parts) > 1 and not parts[-1]):  # `option:` says no prompt
                 raise ValueError(f"--decide {override!r}: write WAY, WAY:PROMPT or, for "
                                  "score only, score:NORMALISATION:PROMPT")
             if d["way"] != "score" and len(parts) == 2:
