@@ -58,6 +58,7 @@ def test_the_benchmark_replays_a_recording_to_the_same_table(tmp_path):
     ways = ",".join(s["way"] for s in model_part(recorded("smollm2_quick"), MODEL)[0])
     got, stdout, summaries, results, expected_results = replay(
         "smollm2_quick", tmp_path, "--ways", ways)
+    assert results and all(r["rows"] for r in results)
     for g, e in zip(results, expected_results, strict=True):
         assert [r["option"] for r in g["rows"]] == [r["option"] for r in e["rows"]]
     assert f"| {MODEL} | " in stdout and "accuracy" in stdout

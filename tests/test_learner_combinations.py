@@ -79,7 +79,11 @@ def test_every_accepted_combination_bootstraps_end_to_end(combo, tmp_path):
     assert {d["decided_by"] for d in decisions} <= {who}
     if s.teacher:
         assert decisions, "a teacher answers every step its rules cover"
-    for name, u in json.loads((tmp_path / "utilities.json").read_text()).items():
+    utilities = json.loads((tmp_path / "utilities.json").read_text())
+    # a teacher's steps are induced, and ranked goals give goal rules; the baseline
+    # model writes no rule text and no stated goal
+    assert utilities or not (s.teacher or s.goal_rules in ("rank", "compare"))
+    for name, u in utilities.items():
         source = u["provenance"]["source"]
         assert source in {"induce", "llm", "goal"}, (name, u)
         assert source != "llm" or s.rule_writer == "llm" or name.endswith("_m")

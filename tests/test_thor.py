@@ -79,6 +79,7 @@ def test_ids_are_paper_style_and_map_both_ways() -> None:
         "Apple|+00.50|+00.90|-01.20", "Apple"
     )
     assert re.fullmatch(r"Apple_[0-9a-f]{8}", cog_id("Apple|+00.50|+00.90|-01.20", "Apple"))
+    assert obs.receptacles and obs.objects and fake.objects
     for ident in [r.id for r in obs.receptacles] + [o.id for o in obs.objects]:
         assert re.fullmatch(r"[A-Za-z]+_[0-9a-f]{8}", ident)
         assert env._to_cog[env._to_thor[ident]] == ident
