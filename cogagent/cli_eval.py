@@ -106,7 +106,8 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
     Kitchen protocol: find 5 targets (one absent: the right ending is quit) x TRIALS
     shuffles, slice 5 sliceable objects x TRIALS shuffles, clear the countertops TRIALS
     times with 5 objects on them (success per object relocated). Writes OUT/results.json,
-    OUT/results.md, OUT/success.png, OUT/tokens.png and OUT/episodes/. Exits with 1
+    OUT/results.md, OUT/success.png, OUT/tokens.png and OUT/episodes/ (with --learn also
+    OUT/learning.png, the learning curve: model tokens and success per episode). Exits with 1
     when an episode ended in an error (the results are written all the same)."""
     from . import api
     from .backends import BackendError
@@ -140,6 +141,13 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
                    "same command again to resume", err=True)
         sys.exit(130)
     click.echo(safe(f"wrote {out / 'results.json'}, {out / 'results.md'}"), err=True)
+    if results.get("learning"):
+        from .evaluation.report import LEARNING_PNG, learning_entries, learning_summary
+
+        curve = learning_entries(results["learning"], out / "results.json")
+        png = out / LEARNING_PNG
+        click.echo(safe(f"learning curve: {learning_summary(curve)}"
+                        + (f" Plotted in {png}." if png.is_file() else "")), err=True)
     if as_json:
         click.echo(json.dumps(results, indent=2, sort_keys=True))
     else:
@@ -156,7 +164,9 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
 def report(directory: str) -> None:
     """Render a bootstrap or evaluation DIRECTORY as one self-contained HTML page
     (DIRECTORY/report.html): tokens per curriculum task, the rules as decision trees,
-    the results table and plots."""
+    the results table and plots; for a run that learned while working (an `eval --learn`
+    folder, or a `--learn` folder itself) the learning curve, model tokens and success per
+    episode, also written to DIRECTORY/learning.png."""
     from .evaluation.report import write_report
 
     try:

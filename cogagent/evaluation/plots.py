@@ -141,3 +141,51 @@ def bootstrap_tokens_png(per_task: Sequence[dict[str, Any]]) -> bytes | None:
     ax.set_ylim(bottom=0)
     fig.tight_layout()
     return _png(fig, plt)
+
+
+def learning_png(curve: Sequence[dict[str, Any]]) -> bytes | None:
+    """The learning curve of a run that learned while working (`eval --learn`,
+    `run --learn`): model tokens per episode, in the order the episodes ran, above each
+    episode's success (or, where success is not known, whether it ended with done or
+    quit). `curve` is results.json's `learning`: dicts with `tokens`, `llm_calls` and
+    `success` (True, False or None) and `ended_by`."""
+    plt = _plt()
+    if plt is None or not curve:
+        return None
+    xs = list(range(1, len(curve) + 1))
+    tokens = [float(c["tokens"]) for c in curve]
+    calls = [int(c["llm_calls"]) for c in curve]
+    known = all(c.get("success") is not None for c in curve)
+    ok = [bool(c["success"]) if known else c.get("ended_by") in ("done", "quit")
+          for c in curve]
+    fig, (top, low) = plt.subplots(2, 1, sharex=True, figsize=(max(6.4, 0.18 * len(xs)), 4.6),
+                                   gridspec_kw={"height_ratios": [3, 1]})
+    top.bar(xs, tokens, 0.8, color="#7570b3")
+    if len(xs) <= 40:
+        for x, t, n in zip(xs, tokens, calls, strict=True):
+            if n:
+                top.annotate(str(n), (x, t), ha="center", va="bottom", fontsize=7)
+    top.set_ylabel("model tokens")
+    top.set_title("Learning curve: model tokens per episode"
+                  + ("\n(above each bar: its model calls)" if len(xs) <= 40 else ""),
+                  fontsize=10)
+    if max(tokens, default=0.0) <= 0:
+        top.set_ylim(0, 1)
+        top.text(0.5, 0.5, "0 tokens: no model call in any episode", transform=top.transAxes,
+                 ha="center", va="center", fontsize=11, color="#555")
+    else:
+        top.set_ylim(0, max(tokens) * 1.15)
+    low.scatter(xs, [1 if o else 0 for o in ok], c=["#1b9e77" if o else "#d95f02" for o in ok],
+                s=18, zorder=3)
+    window = min(10, len(xs))  # the running rate over the last `window` episodes
+    rate = [sum(ok[max(0, i - window + 1):i + 1]) / len(ok[max(0, i - window + 1):i + 1])
+            for i in range(len(ok))]
+    low.plot(xs, rate, color="#555", linewidth=1)
+    low.set_ylim(-0.15, 1.15)
+    low.set_yticks([0, 1])
+    low.set_yticklabels(["no", "yes"])
+    low.set_ylabel("success" if known else "done/quit")
+    low.set_xlabel(f"episode, in the order it ran (line: the rate over the last {window})",
+                   fontsize=9)
+    fig.tight_layout()
+    return _png(fig, plt)

@@ -152,6 +152,12 @@ def results_markdown(results: dict[str, Any]) -> str:
                                             f"{r[5]:.2f}"] for r in PAPER_TABLE]), "",
                   "Paired t-test p-values in the paper: " + ", ".join(
                       f"`{k}` {v}" for k, v in PAPER_TTEST.items()) + ".", ""]
+    curve = results.get("learning")
+    if curve:
+        curve = learning_entries(curve, "results.json")
+        parts += ["## Learning curve", "", learning_summary(curve), "",
+                  f"![model tokens and success per episode]({LEARNING_PNG})", "",
+                  _md_table(LEARNING_HEADER, learning_rows(curve)), ""]
     s = results.get("settings", {})
     if s:
         parts += ["## Settings", "", "```", json.dumps(s, indent=2, sort_keys=True), "```", ""]
@@ -166,12 +172,101 @@ def write_results(out: str | Path, records: Sequence[dict[str, Any]],
     write_json(out / "results.json", results)
     write_text(out / "results.md", results_markdown(results))
     for name, fn in (("success.png", plots.success_png), ("tokens.png", plots.tokens_png)):
-        png = fn(results["results"])
-        if png is not None:
-            tmp = out / f".{name}.tmp"
-            tmp.write_bytes(png)
-            tmp.replace(out / name)
+        write_png(out / name, fn(results["results"]))
+    if results.get("learning"):
+        write_png(out / LEARNING_PNG, plots.learning_png(
+            learning_entries(results["learning"], "results.json")))
     return results
+
+
+def write_png(path: Path, png: bytes | None) -> None:
+    """A figure written whole (a temporary file, then renamed); none without matplotlib."""
+    if png is not None:
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_bytes(png)
+        tmp.replace(path)
+
+
+# ------------------------------------------------------------------ learning curve
+LEARNING_PNG = "learning.png"
+LEARNING_HEADER = ["Episode", "Task", "Model calls", "Tokens", "Ended by", "Success"]
+
+
+def learning_entries(raw: Any, source: str | Path) -> list[dict[str, Any]]:
+    """A learning curve as results.json's `learning` (or a --learn folder's committed
+    episodes) holds it, checked and normalised: per episode in order its key, task,
+    model calls and tokens, ending and success (None where not known). UserFileError for
+    one that is not a list of episode objects with counts."""
+    if not isinstance(raw, list) or not all(isinstance(e, dict) for e in raw):
+        raise UserFileError(f"{source}: `learning` must be a list of episode objects, as "
+                            "`cogagent eval --learn` writes it")
+    out = []
+    for i, e in enumerate(raw, 1):
+        try:
+            u = Usage.from_record(e)
+        except (TypeError, ValueError):
+            raise UserFileError(f"{source}: `learning` episode {i}: model calls and tokens "
+                                "must be whole numbers") from None
+        success = e.get("success")
+        if success is not None and not isinstance(success, bool):
+            raise UserFileError(f"{source}: `learning` episode {i}: success must be true, "
+                                "false or null")
+        out.append({"episode": i, "key": str(e.get("key") or ""),
+                    "task": str(e.get("task") or ""), "success": success,
+                    "ended_by": str(e.get("ended_by") or ""), **u.to_record(),
+                    "tokens": u.tokens})
+    return out
+
+
+def learning_rows(curve: Sequence[dict[str, Any]]) -> list[list[Any]]:
+    return [[c["episode"], c["task"], c["llm_calls"], c["tokens"], c["ended_by"],
+             "-" if c["success"] is None else ("yes" if c["success"] else "no")]
+            for c in curve]
+
+
+def learning_summary(curve: Sequence[dict[str, Any]]) -> str:
+    """One sentence: model tokens (and successes) per episode in the first and the last
+    episodes (ten each, fewer in a short run), so that a user sees the agent stop asking."""
+    n = len(curve)
+    k = min(10, max(1, n // 2))
+
+    def part(xs: Sequence[dict[str, Any]]) -> str:
+        toks = sum(c["tokens"] for c in xs) / len(xs)
+        known = [c["success"] for c in xs if c["success"] is not None]
+        won = f", {sum(known)}/{len(known)} succeeded" if known else ""
+        return f"{toks:.1f} model tokens per episode{won}"
+
+    if n < 2:
+        return f"{n} episode: " + (part(curve) if curve else "nothing learned yet") + "."
+    return (f"{n} episodes in the order they ran. First {k}: {part(curve[:k])}; last {k}: "
+            f"{part(curve[-k:])}.")
+
+
+def learning_of_folder(d: Path) -> list[dict[str, Any]] | None:
+    """The curve of a --learn folder (made_by.txt `learn`): its committed episodes
+    (state.json), success unknown (the folder records each episode's ending)."""
+    state_path = d / "state.json"
+    made = d / "made_by.txt"
+    if not (state_path.is_file() and made.is_file()
+            and made.read_text(errors="replace").strip() == "learn"):
+        return None
+    state = read_json(state_path, "learning checkpoint")
+    if not isinstance(state, dict) or not isinstance(state.get("episodes"), list):
+        raise UserFileError(f"{state_path}: not a checkpoint cogagent wrote")
+    return learning_entries([{**e, "success": None} if isinstance(e, dict) else e
+                             for e in state["episodes"]], state_path)
+
+
+def learning_section(curve: Sequence[dict[str, Any]], png: bytes | None) -> str:
+    where = (f" The figure is also written to <code>{LEARNING_PNG}</code> in this folder."
+             if png is not None else "")
+    return "\n".join([
+        "<h2>Learning curve</h2>",
+        f"<p>Model tokens and success per episode, in the order the episodes ran: as the "
+        f"agent learns it stops asking the model. {_e(learning_summary(curve))}{where}</p>",
+        _img(png, "learning curve: model tokens and success per episode"),
+        f"<details><summary>Per episode ({len(curve)})</summary>"
+        + _html_table(LEARNING_HEADER, learning_rows(curve)) + "</details>"])
 
 
 # ---------------------------------------------------------------- bootstrap dirs
@@ -411,7 +506,11 @@ def _section(render: Callable[..., str], source: Path, *args: Any) -> str:
 def render_report(d: str | Path) -> str:
     """The HTML page for a bootstrap or evaluation directory. Raises FileNotFoundError
     when the folder holds none of results.json, a ledger or rules."""
-    d = Path(d)
+    return _render(Path(d))[0]
+
+
+def _render(d: Path) -> tuple[str, dict[str, bytes]]:
+    """The page, and the figures to write beside it (the learning curve's PNG)."""
     if not d.is_dir():
         raise FileNotFoundError(f"{d}: no such directory")
     results = None
@@ -422,24 +521,39 @@ def render_report(d: str | Path) -> str:
                                 "`cogagent eval` writes it")
     ledger = find_ledger(d)
     rules = find_rules(d, results)
-    if results is None and ledger is None and rules is None:
+    curve = None
+    if results is not None and results.get("learning"):
+        curve = learning_entries(results["learning"], d / "results.json")
+    elif results is None:
+        curve = learning_of_folder(d)
+    if results is None and ledger is None and rules is None and curve is None:
         raise FileNotFoundError(f"{d} holds no results.json, no ledger.jsonl and no rules: "
                                 "not an evaluation or bootstrap directory")
     body = [f"<h1>cogagent report: {_e(d.name or d)}</h1>"]
     if results is not None:
         body.append(_section(settings_section, d / "results.json", results))
         body.append(_section(results_section, d / "results.json", d, results))
+    figures: dict[str, bytes] = {}
+    if curve:
+        png = plots.learning_png(curve)  # checked and normalised: whole numbers
+        if png is not None:
+            figures[LEARNING_PNG] = png
+        body.append(learning_section(curve, png))
     if ledger is not None:
         body.append(_section(bootstrap_section, ledger, ledger))
     if rules is not None:
         body.append(rules_section(rules))
     return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
             f"<title>cogagent report: {_e(d.name)}</title><style>{CSS}</style></head>"
-            f"<body>\n" + "\n".join(body) + "\n</body></html>\n")
+            f"<body>\n" + "\n".join(body) + "\n</body></html>\n"), figures
 
 
 def write_report(d: str | Path) -> Path:
-    page = render_report(d)
+    """DIR/report.html, and the figures a user may want apart from it (a run that learned
+    while working: DIR/learning.png)."""
+    page, figures = _render(Path(d))
+    for name, png in figures.items():
+        write_png(Path(d) / name, png)
     path = Path(d) / "report.html"
     write_text(path, page)
     return path
