@@ -138,12 +138,13 @@ class BootstrapSummary:
 
 def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
               rule_writer: str | None = None, budget: str = "default",
-              scene: str = "train_kitchen", curriculum: str | Path | None = None,
+              scene: str | None = None, curriculum: str | Path | None = None,
               seed: int = 0, max_attempts: int | None = None, max_steps: int | None = None,
               max_revisions: int | None = None, section_scale: float | None = None,
               critic: bool | None = None, record: str | Path | None = None,
               goal_rules: str | None = None, decider: str | None = None,
               decide: str | None = None, reward: str | None = None,
+              env: str = "kitchen", games: str | Path | None = None,
               progress: Callable[[str], None] = lambda line: None,
               watch: Any = None) -> BootstrapSummary:
     """Learn rules into `out` (`cogagent bootstrap`; an existing folder resumes). `model`:
@@ -158,7 +159,14 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     kitchen's hidden state; the model ranks the goals it searches for). `decide` replaces
     the model config's [decide] (learn.decide.DecideConfig.parse). The settings are
     checked before any model loads (a BootstrapError). `progress` gets the run's lines;
-    `watch` (learn.progress) its events."""
+    `watch` (learn.progress) its events.
+
+    `env`: where it learns (envs.env_entry): `kitchen` (the default; `scene` a kitchen,
+    default train_kitchen), `textworld` (`games`, a folder of games, is the task source),
+    `ai2thor` (`scene` an AI2THOR scene), or a user's adapter (a registered name, an
+    installed package's `cogagent.envs` entry point, or `module:Class`; `scene` is given
+    to its reset, default ""). The look-ahead decider needs Environment.copy(): refused
+    for an environment that cannot be copied."""
     from .backends import BOOTSTRAP_MODEL, get_config
     from .learn.bootstrap import Bootstrap, BootstrapError
     from .learn.budgets import BUDGETS
@@ -167,6 +175,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     from .learn.decide import DecideConfig
     from .learn.selection import DEFAULT_SCALE
 
+    kind, scene, tasks = _bootstrap_env(env, scene, games)
     if budget not in BUDGETS:
         raise BootstrapError(f"unknown budget {budget!r}; choose one of {', '.join(BUDGETS)}")
     limits = BUDGETS[budget]
@@ -183,7 +192,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
         except (OSError, ValueError) as e:
             raise BootstrapError(f"--teacher: {e}") from None
     settings = LearnerConfig(
-        scene=scene, curriculum=families, seed=seed,
+        scene=scene, env=kind, curriculum=families, seed=seed,
         max_attempts=limits.max_attempts if max_attempts is None else max_attempts,
         max_steps=limits.max_steps if max_steps is None else max_steps,
         max_revisions=limits.max_revisions if max_revisions is None else max_revisions,
@@ -200,16 +209,95 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
         way = DecideConfig.parse(config.decide, decide) if decide else None
     except ValueError as e:
         raise BootstrapError(f"--decide: {e}") from None
-    settings.resolved(config is not None, config.learn if config else {}).check(
-        config is not None)  # said before the model loads
-    backend = load_model(model, record) if isinstance(model, (str, Path)) else model
-    if backend is not None:
-        settings.model = backend.config.id
-        if way is not None:
-            backend.config = replace(backend.config, decide=way.table())
-    s = Bootstrap(out, backend, settings, progress=progress, watch=watch).run()
+    resolved = settings.resolved(config is not None, config.learn if config else {})
+    resolved.check(config is not None)  # said before the model loads
+    if resolved.decider == "lookahead" and kind != "kitchen":
+        _copyable(kind)
+    environment = None if kind == "kitchen" else _open_training_env(kind)
+    try:
+        if environment is not None and tasks is None:
+            from .learn.tasks import SceneTasks
+
+            tasks = SceneTasks([scene])
+        elif tasks is not None:
+            tasks = tasks()  # the games read now: their Frotz processes closed after
+        backend = load_model(model, record) if isinstance(model, (str, Path)) else model
+        if backend is not None:
+            settings.model = backend.config.id
+            if way is not None:
+                backend.config = replace(backend.config, decide=way.table())
+        s = Bootstrap(out, backend, settings, env=environment, tasks=tasks,
+                      progress=progress, watch=watch).run()
+    finally:
+        if environment is not None:
+            environment.close()
     kept = {f.name: s[f.name] for f in fields(BootstrapSummary)}
     return BootstrapSummary(**{**kept, "out": Path(s["out"])})
+
+
+def _bootstrap_env(env: str, scene: str | None, games: str | Path | None
+                   ) -> tuple[str, str, Any]:
+    """The environment kind as the checkpoint names it, the training scene, and (TextWorld)
+    the maker of its task source; a BootstrapError naming what does not fit."""
+    from .envs import ENVS, UnknownEnvError, env_entry
+    from .learn.bootstrap import BootstrapError
+
+    text = (env or "kitchen").strip()
+    try:
+        env_entry(text)
+    except UnknownEnvError as e:
+        raise BootstrapError(f"--env: {e}") from None
+    kind = text.lower() if text.lower() in ENVS else text
+    if games is not None and kind != "textworld":
+        raise BootstrapError("--games is the task source of --env textworld; for "
+                             f"--env {kind} give --scene")
+    if kind == "textworld":
+        from .evaluation.protocol import find_games
+        from .learn.tasks import GameTasks
+
+        if games is None:
+            raise BootstrapError("--env textworld learns in TextWorld games: give --games "
+                                 "DIR (make games with `python -m cogagent.sim.tw_games`)")
+        if scene is not None:
+            raise BootstrapError("--env textworld: the games are the task source (--games);"
+                                 " leave --scene out")
+        try:
+            found = find_games(games)
+        except FileNotFoundError as e:
+            raise BootstrapError(str(e)) from None
+        return kind, str(Path(games).resolve()), lambda: GameTasks(found)
+    if kind == "ai2thor" and scene is None:
+        raise BootstrapError("--env ai2thor: give the training scene (--scene FloorPlan1, "
+                             "...)")
+    default = "train_kitchen" if kind == "kitchen" else ""
+    return kind, default if scene is None else scene, None
+
+
+def _copyable(kind: str) -> None:
+    """The look-ahead's refusal, before anything loads: its search needs copies."""
+    from .envs import UnknownEnvError, env_class
+    from .learn.bootstrap import BootstrapError
+    from .sim.types import Environment
+
+    try:
+        cls = env_class(kind)
+    except (UnknownEnvError, ImportError) as e:
+        raise BootstrapError(str(e)) from None
+    if cls.copy is Environment.copy:
+        why = cls.COPY_UNSUPPORTED or "it declares no copy()"
+        raise BootstrapError(f"the look-ahead decider searches in copies of the world, and "
+                             f"the {kind} environment cannot be copied ({why}); let the "
+                             "model decide (leave out --decider/--teacher lookahead)")
+
+
+def _open_training_env(kind: str) -> Any:
+    from .envs import UnknownEnvError, open_env
+    from .learn.bootstrap import BootstrapError
+
+    try:
+        return open_env(kind)
+    except (UnknownEnvError, ImportError) as e:
+        raise BootstrapError(str(e)) from None
 
 
 @dataclass

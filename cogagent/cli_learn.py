@@ -17,8 +17,18 @@ from .usage import Usage
 @click.command()
 @click.option("--curriculum", "curriculum_file", default=None,
               help="A curriculum file (one task family per line); default: the paper's.")
-@click.option("--scene", default="train_kitchen", show_default=True,
-              help="The training kitchen: a shipped name or a kitchen .json file.")
+@click.option("--env", "env_kind", default="kitchen", show_default=True,
+              help="Where it learns: kitchen, textworld (with --games), ai2thor (with "
+              "--scene), or your own adapter: a name registered with "
+              "cogagent.envs.register_env or an installed package's `cogagent.envs` entry "
+              "point, or module:Class (README, Your own environment).")
+@click.option("--scene", default=None,
+              help="The training scene: a kitchen's shipped name or .json file [default: "
+              "train_kitchen], an AI2THOR scene (FloorPlan1), or what your adapter's reset "
+              "takes [default: \"\"].")
+@click.option("--games", type=click.Path(file_okay=False), default=None,
+              help="--env textworld: the folder of TextWorld games whose valid tasks are "
+              "the curriculum's instances.")
 @click.option("--model", default=None,
               help=f"A model config id (see `cogagent models`) or a TOML path "
               f"[default: {BOOTSTRAP_MODEL}; none with --teacher].")
@@ -73,14 +83,19 @@ from .usage import Usage
               help="Also record every model call to this JSONL file (for the replay backend).")
 @click.option("--decide", default=None, help=DECIDE_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def bootstrap(curriculum_file, scene, model, teacher, reward, rule_writer, goal_rules, decider,
-              out, seed, budget, max_attempts, max_steps, section_scale, max_revisions, critic,
-              record, decide, as_json) -> None:
+def bootstrap(curriculum_file, env_kind, scene, games, model, teacher, reward, rule_writer,
+              goal_rules, decider, out, seed, budget, max_attempts, max_steps, section_scale,
+              max_revisions, critic, record, decide, as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum.
 
     Progress goes to standard error: a line per attempt, model call, rule learned or
     discarded (with why), and the time left at most; on a terminal also a progress bar
-    and a live line for the model call in progress (tokens so far, tokens/s)."""
+    and a live line for the model call in progress (tokens so far, tokens/s).
+
+    --env picks the environment and its task source: the kitchen's scene, TextWorld's
+    games (--games), an AI2THOR scene, or your own adapter; a family the environment has
+    nothing to pose on is reported as not posed. The look-ahead decider needs copies of
+    the world, which TextWorld and AI2THOR cannot give: refused there."""
     from . import api
     from .learn.bootstrap import BootstrapError
     from .learn.progress import watch_for
@@ -94,7 +109,8 @@ def bootstrap(curriculum_file, scene, model, teacher, reward, rule_writer, goal_
             max_steps=max_steps, max_revisions=max_revisions, section_scale=section_scale,
             critic=critic, record=record,
             goal_rules=None if goal_rules is None else "" if goal_rules == "none" else goal_rules,
-            decider=decider, decide=decide, reward=reward, progress=watch.line,
+            decider=decider, decide=decide, reward=reward, env=env_kind, games=games,
+            progress=watch.line,
             watch=watch).to_dict()
     except (BootstrapError, SceneError, BackendError) as e:
         raise click.ClickException(str(e)) from None
@@ -112,7 +128,8 @@ def bootstrap(curriculum_file, scene, model, teacher, reward, rule_writer, goal_
                         f"{Usage.from_record(summary).tokens} tokens, "
                         f"{summary['seconds']} s of model time"))
         for fam, st in summary["families"].items():
-            click.echo(safe(f"  {fam}: {st.get('result', '?')}"))
+            click.echo(safe(f"  {fam}: {st.get('result', '?')}"
+                            + (f" ({st['why']})" if st.get("why") else "")))
         click.echo(f"decided by {summary['decider']}; reward: "
                    + ("the training kitchen's goal checker (environment reward)"
                       if summary["reward"] == "env" else "the agent's own done"))

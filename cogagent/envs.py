@@ -7,12 +7,19 @@
 
 Each entry names its class by import path, so an optional simulator is imported only
 when asked for. A new adapter is one `EnvEntry` in ENVS and a pass of
-`sim.checker.check_env`.
+`sim.checker.check_env`. A user's adapter needs no change here; it is named in one of
+three ways, each as `cogagent bootstrap --env` takes it:
+
+    register_env("fridge", EnvEntry("mypkg.fridge:FridgeWorld"))   # in this process
+    [project.entry-points."cogagent.envs"]                           # an installed package
+    fridge = "mypkg.fridge:FridgeWorld"
+    open_env("mypkg.fridge:FridgeWorld")                             # the class itself
 """
 
 from __future__ import annotations
 
 import importlib
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,24 +46,75 @@ ENVS: dict[str, EnvEntry] = {
     "ai2thor": EnvEntry("cogagent.sim.thor:ThorEnv"),  # says itself what it lacks
 }
 ENV_KINDS = tuple(ENVS)
+"""The shipped kinds (the choices of `run --env` and `eval --env`)."""
+ENTRY_POINT_GROUP = "cogagent.envs"
+"""The packaging entry-point group an installed package registers its adapters in."""
+ENTRY_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 
 
 class UnknownEnvError(ValueError):
     """No such environment kind; the message lists the ones there are."""
 
 
-def open_env(kind: str = "kitchen", **kwargs: Any) -> Environment:
-    """A fresh environment of `kind` (see ENVS); keyword arguments go to its constructor.
-    Raises UnknownEnvError for an unknown kind, and ImportError (with the extra to
-    install) when an optional simulator is missing."""
-    entry = ENVS.get((kind or "kitchen").strip().lower())
+def register_env(name: str, entry: EnvEntry) -> None:
+    """Add an adapter under `name` (a plugin's, a test's); a name already taken is
+    refused."""
+    key = name.strip().lower()
+    if key in ENVS:
+        raise ValueError(f"environment {name!r} is already registered ({ENVS[key]})")
+    ENVS[key] = entry
+
+
+def _installed(name: str) -> EnvEntry | None:
+    """An adapter an installed package registers as `name` in ENTRY_POINT_GROUP."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name.strip().lower() == name:
+            return EnvEntry(ep.value)
+    return None
+
+
+def env_entry(kind: str) -> EnvEntry:
+    """Where the adapter `kind` lives: a registered name (ENVS), an installed package's
+    entry point (ENTRY_POINT_GROUP), or `module:Class` itself. UnknownEnvError for none."""
+    text = (kind or "kitchen").strip()
+    entry = ENVS.get(text.lower()) or _installed(text.lower())
+    if entry is None and ENTRY_RE.match(text):
+        entry = EnvEntry(text)
     if entry is None:
         raise UnknownEnvError(f"unknown environment {kind!r}; choose one of "
-                              f"{', '.join(ENV_KINDS)}")
+                              f"{', '.join(ENVS)}, a package's {ENTRY_POINT_GROUP} entry "
+                              "point, or module:Class")
+    return entry
+
+
+def env_class(kind: str) -> type[Environment]:
+    """The adapter class of `kind`, imported now. UnknownEnvError for an unknown kind or
+    a class that is no Environment; ImportError (with the extra to install, or the
+    module's own error) when it cannot be imported."""
+    entry = env_entry(kind)
     if entry.needs is not None:
         try:
             importlib.import_module(entry.needs)
         except ImportError:
             raise ImportError(f"the {kind} environment needs {entry.needs}: "
                               f"pip install 'cogagent[{entry.extra}]'") from None
-    return load_entry(entry.entry_point)(**kwargs)
+    try:
+        cls = load_entry(entry.entry_point)
+    except ImportError as e:
+        raise ImportError(f"cannot import the environment {entry.entry_point}: "
+                          f"{type(e).__name__}: {e}") from None
+    except AttributeError:
+        raise UnknownEnvError(f"{entry.entry_point}: the module has no such class") from None
+    if not (isinstance(cls, type) and issubclass(cls, Environment)):
+        raise UnknownEnvError(f"{entry.entry_point} is not an environment adapter (a "
+                              "subclass of cogagent.sim.types.Environment)")
+    return cls
+
+
+def open_env(kind: str = "kitchen", **kwargs: Any) -> Environment:
+    """A fresh environment of `kind` (see env_entry); keyword arguments go to its
+    constructor. Raises UnknownEnvError for an unknown kind, and ImportError (with the
+    extra to install) when an optional simulator is missing."""
+    return env_class(kind)(**kwargs)

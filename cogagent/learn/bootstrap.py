@@ -1,10 +1,12 @@
 """The bootstrapping loop over a curriculum, checkpointed after every episode.
 
-For each family: pose an instance filled at random from the training scene, run the
+For each family: pose an instance from the environment's task source (learn.tasks:
+filled at random from the training scene, or a TextWorld game's valid task), run the
 agent with the learning source (it asks the model where no rule applies or a cycle is
 found, and learns rules), learn utilities, and repeat until an instance ends `done`
-with no LLM call, or the attempt budget runs out (reported). Then the critic summarises
-the family's end condition and keeps, modifies or removes its rules.
+with no LLM call, or the attempt budget runs out (reported); a family the environment
+has nothing to pose on is reported as not posed. Then the critic summarises the
+family's end condition and keeps, modifies or removes its rules.
 
 Output folder (also a rules folder `cogagent run --rules DIR` reads):
     rules/*.rule, utilities.json   procedural memory (written as it is learned)
@@ -25,7 +27,6 @@ and no log line appears twice.
 
 from __future__ import annotations
 
-import random
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -38,7 +39,6 @@ from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
 from ..outdir import claim
 from ..productions.memory import ProceduralMemory
-from ..sim.families import family_of
 from ..sim.kitchen import KitchenSim
 from ..sim.types import Environment
 from ..usage import Usage
@@ -47,7 +47,6 @@ from .caller import ModelCaller
 from .checkpoint import NOTHING_LEARNED, is_learned, learned, roll_back
 from .config import DECIDERS, BootstrapError, LearnerConfig, Settings
 from .critic import critique_family
-from .curriculum import fill_family
 from .deciders import Decider, ModelDecider
 from .edits import MemoryEdits
 from .ending import GoalLearner, load_goals
@@ -57,6 +56,7 @@ from .lookahead import LookAhead
 from .oracle import llm_oracle
 from .progress import Watch
 from .sources import LearningSource
+from .tasks import ABSENT_EVERY, NotPosable, SceneTasks, TaskSource, absent_attempt
 from .teacher import RulesTeacher
 from .writers import ModelWriter, RuleWriter, induction_writer
 
@@ -97,11 +97,6 @@ class EpisodeRecord:
         return cls(usage=usage, **given)
 
 
-ABSENT_EVERY = 3
-"""Every third attempt of a find family poses a target the kitchen lacks, so that ending
-with `quit` is learned too (the evaluation poses one absent target in five)."""
-
-
 def _is_record(x: Any) -> bool:
     """Whether a checkpoint's episode reads as an EpisodeRecord."""
     try:
@@ -111,17 +106,13 @@ def _is_record(x: Any) -> bool:
     return True
 
 
-def absent_attempt(family: str, attempt: int) -> bool:
-    return family_of(family) == "find" and attempt % ABSENT_EVERY == 0
-
-
 def episode_seed(seed: int, family_index: int, attempt: int) -> int:
     return seed * 10_000 + family_index * 100 + attempt
 
 
 class Bootstrap:
     def __init__(self, out: str | Path, backend: Backend | None, settings: LearnerConfig, *,
-                 env: Environment | None = None,
+                 env: Environment | None = None, tasks: TaskSource | None = None,
                  progress: Callable[[str], None] = lambda s: None,
                  watch: Watch | None = None):
         settings = settings.resolved(backend is not None,
@@ -133,6 +124,8 @@ class Bootstrap:
         self.watch = watch or Watch()
         """Told of each attempt, step, model call and learning event (learn.progress)."""
         self.env = env or KitchenSim()
+        self.tasks = tasks or SceneTasks([settings.scene])
+        """Where the attempts come from (learn.tasks): the scene's world, or the games'."""
         claim(self.out, "bootstrap")  # none of another command's, no link out of it
         remove_stale_temps(self.out)
         self.state_path = self.out / "state.json"
@@ -247,6 +240,8 @@ class Bootstrap:
                 continue
             if not status.get("result"):
                 self._train_family(fi, family, source)
+            if self.state["families"].get(family, {}).get("result") == "not_posed":
+                continue  # no episode of it: nothing for the critic
             if s.critic and self.call is not None:
                 self._critic(family, families)
         return self.summary()
@@ -271,10 +266,15 @@ class Bootstrap:
                  else len(done) + 1)
         for attempt in range(first, s.max_attempts + 1):
             seed = episode_seed(s.seed, fi, attempt)
-            obs = self.env.reset(s.scene, seed)
-            absent = absent_attempt(family, attempt)
-            task = fill_family(family, self.env.world_state(), random.Random(seed),
-                               absent=absent)
+            try:
+                posed = self.tasks.pose(self.env, family, fi, attempt, seed)
+            except NotPosable as e:  # nothing of the family in this environment
+                self.state["families"][family] = {"result": "not_posed", "why": str(e)}
+                self.watch.family_done(family)
+                self._save_state()
+                self.progress(f"[{fi + 1}/{len(s.curriculum)} {family}] not posed: {e}")
+                return
+            obs, task, absent = posed.observation, posed.task, posed.absent
             self._task = task
             if self.goals is not None:
                 start = EnvironmentKnowledge()
@@ -286,7 +286,7 @@ class Bootstrap:
             self.progress(f"[{fi + 1}/{len(s.curriculum)} {family}] attempt {attempt}/"
                           f"{s.max_attempts}: {task}")
             self.watch.episode(family, attempt, task)
-            ep = run_episode(self.env, s.scene, task, self.memory, world=self.world,
+            ep = run_episode(self.env, posed.scene, task, self.memory, world=self.world,
                              source=source, seed=seed, agent_seed=seed,
                              supervisor=source.supervisor(),
                              max_steps=s.max_steps, learn_utilities=True,
@@ -367,5 +367,5 @@ class Bootstrap:
                 **totals.usage.to_record(), "seconds": round(totals.seconds, 1)}
 
 
-__all__ = ["DECIDERS", "Bootstrap", "BootstrapError", "EpisodeRecord", "LearnerConfig",
-           "Settings"]
+__all__ = ["ABSENT_EVERY", "DECIDERS", "Bootstrap", "BootstrapError", "EpisodeRecord",
+           "LearnerConfig", "Settings", "absent_attempt"]

@@ -40,6 +40,11 @@ class LearnerConfig:
     whether a model is given and its config's [learn] table."""
 
     scene: str = "train_kitchen"
+    """The training scene: a kitchen, an AI2THOR scene, an adapter's scene, or the
+    folder of TextWorld games."""
+    env: str = "kitchen"
+    """The environment kind (envs.env_entry: a shipped kind, a registered name, an
+    entry point, module:Class)."""
     model: str = ""
     curriculum: list[str] = field(default_factory=list)
     seed: int = 0
@@ -131,6 +136,8 @@ class LearnerConfig:
         """What must match for a folder to be resumed (budgets may change)."""
         ident = {"scene": self.scene, "model": self.model, "curriculum": self.curriculum,
                  "seed": self.seed}
+        if self.env != "kitchen":  # kitchen folders made before keep resuming
+            ident["env"] = self.env
         if self.teacher or self.rule_writer != "llm":  # folders made before keep resuming
             ident.update(teacher=self.teacher, rule_writer=self.rule_writer)
         if self.goal_rules:

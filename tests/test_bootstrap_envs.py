@@ -1,0 +1,213 @@
+"""`cogagent bootstrap --env` (issue 30, item 1): the learner in any environment adapter.
+The example adapter of the README (examples/fridge_env.py), named as `module:Class`, by a
+registered name and by an installed package's entry point, bootstraps with a model that
+needs no weights (baseline-first) and with a scripted one: the model decides, induction
+writes the rules, a family the world cannot pose is reported, the folder resumes from its
+checkpoint. TextWorld learns from its games' own tasks; the look-ahead, which needs
+copies of the world, is refused where the world cannot be copied."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from cogagent.backends import get_config
+from scripted import ScriptedBackend
+
+from cogagent import api
+from cogagent.envs import ENVS, EnvEntry, register_env
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+ENTRY = "fridge_env:FridgeWorld"
+CURRICULUM = ("explore a/an <receptacle>\nfind a/an <object>\nslice a/an <object>\n"
+              "clear the countertops\n")
+DONE = "special action: 'done'"
+
+
+@pytest.fixture(autouse=True)
+def examples_importable(monkeypatch):
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+
+
+def _cli(*args: str):
+    from cogagent.cli import main
+
+    return CliRunner().invoke(main, list(args))
+
+
+def _error_line(output: str) -> str:
+    lines = [x for x in output.splitlines() if x.startswith("Error:")]
+    assert len(lines) == 1, output
+    return lines[0]
+
+
+def files(d: Path) -> dict[str, bytes]:
+    return {str(f.relative_to(d)): f.read_bytes() for f in sorted(d.rglob("*")) if f.is_file()}
+
+
+def test_the_example_adapter_keeps_the_environment_contract():
+    from fridge_env import FridgeWorld
+
+    from cogagent.sim.checker import check_env
+
+    check_env(FridgeWorld(), "")
+    # the README shows its heart verbatim: the docs cannot drift from what is tested
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    section = readme[readme.index("## Bootstrapping in any environment"):]
+    shown = section.split("```python\n", 1)[1].split("```", 1)[0]
+    assert "def step(self, action):" in shown
+    assert shown in (EXAMPLES / "fridge_env.py").read_text()
+
+
+def test_the_example_adapter_bootstraps_with_the_model_deciding_and_resumes(tmp_path):
+    out = tmp_path / "boot"
+    args = ["bootstrap", "--env", ENTRY, "--model", "baseline-first", "--out", str(out),
+            "--max-attempts", "3", "--max-steps", "12", "--json"]
+    r = _cli(*args)
+    assert r.exit_code == 0, r.output
+    summary = json.loads(r.output.splitlines()[-1])
+    fams = summary["families"]
+    assert fams["explore a/an <receptacle>"]["result"] == "learned"
+    assert fams["clear the countertops"]["result"] == "learned"
+    # no sliceable thing in the fridge world: the family is not posed, and says why
+    assert fams["slice a/an <object>"] == {
+        "result": "not_posed",
+        "why": "the scene has no object to pose 'slice a/an <object>' on (in this "
+               "environment)"}
+    rules = sorted((out / "rules").glob("*.rule"))
+    assert rules and summary["rules"] == len(rules)
+    decisions = [json.loads(x) for x in (out / "decisions.jsonl").read_text().splitlines()]
+    assert {d["decided_by"] for d in decisions if "decided_by" in d} == {"baseline-first"}
+    induced = json.loads((out / "induced.json").read_text())
+    assert induced  # the rules were induced from the model's decisions
+    state = json.loads((out / "state.json").read_text())
+    assert state["settings"]["env"] == ENTRY and state["settings"]["scene"] == ""
+    tasks = [e["task"] for e in state["episodes"]]
+    assert "explore a/an Fridge_1" in tasks or "explore a/an CounterTop_1" in tasks
+    finds = [(e["attempt"], e["task"]) for e in state["episodes"]
+             if e["task"].startswith("find")]
+    # filled from what the world holds; every third attempt a thing it lacks (quit)
+    assert all((t in ("find a/an mug", "find a/an bottle")) == (a % 3 != 0) for a, t in finds)
+    # the same command again: resumed from the checkpoint, nothing run twice
+    before = files(out)
+    r = _cli(*args)
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.output.splitlines()[-1])["episodes"] == summary["episodes"]
+    after = files(out)
+    assert json.loads(after.pop("state.json")) == json.loads(before.pop("state.json"))
+    assert {k: v for k, v in after.items() if not k.startswith("logs/")} == \
+        {k: v for k, v in before.items() if not k.startswith("logs/")}
+    # the folder holds this environment's run: another is refused, not mixed in
+    r = _cli("bootstrap", "--model", "baseline-first", "--out", str(out), "--max-attempts", "3",
+             "--max-steps", "12")
+    assert r.exit_code == 1 and "holds a bootstrap with other settings" in _error_line(r.output)
+
+
+def test_a_scripted_model_decides_once_and_the_rule_finishes_the_next_attempt(tmp_path):
+    """The learner, unchanged, in the adapter: a model that ends the task at once decides
+    the first attempt; the induced rule ends the second with no model call."""
+    curriculum = tmp_path / "curriculum.txt"
+    curriculum.write_text("clear the countertops\n")
+    config = dataclasses.replace(get_config("baseline-first"), id="scripted-done",
+                                 backend="scripted")
+    model = ScriptedBackend([lambda c: DONE], config=config)
+    summary = api.bootstrap(tmp_path / "boot", model=model, env=ENTRY, curriculum=curriculum,
+                            goal_rules="", max_attempts=3, max_steps=5).to_dict()
+    assert len(model.prompts) == 1  # asked once; a second call would find no reply
+    assert summary["families"] == {"clear the countertops": {"result": "learned"}}
+    state = json.loads((tmp_path / "boot" / "state.json").read_text())
+    assert [(e["ended_by"], e["decisions"]) for e in state["episodes"]] == [("done", 1),
+                                                                             ("done", 0)]
+    (rule,) = (tmp_path / "boot" / "rules").glob("*.rule")
+    assert DONE in rule.read_text()
+
+
+def test_a_registered_name_and_an_installed_entry_point_open_the_same_adapter(tmp_path,
+                                                                              monkeypatch):
+    from fridge_env import FridgeWorld
+
+    from cogagent.envs import open_env
+
+    dist = tmp_path / "site" / "fridge_plugin-1.0.dist-info"  # an installed package
+    dist.mkdir(parents=True)
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: fridge-plugin\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text(f"[cogagent.envs]\npluggedfridge = {ENTRY}\n")
+    monkeypatch.syspath_prepend(str(tmp_path / "site"))
+    saved = dict(ENVS)
+    try:
+        register_env("Fridge", EnvEntry(ENTRY))
+        with pytest.raises(ValueError, match="already registered"):
+            register_env("fridge", EnvEntry(ENTRY))
+        assert type(open_env("fridge")) is FridgeWorld
+        assert type(open_env("pluggedfridge")) is FridgeWorld
+        for name in ("fridge", "pluggedfridge"):
+            s = api.bootstrap(tmp_path / name, model="baseline-first", env=name,
+                              curriculum=_curriculum(tmp_path), max_attempts=1, max_steps=4)
+            assert s.episodes == 3  # explore, find, clear; slice not posed
+            state = json.loads((tmp_path / name / "state.json").read_text())
+            assert state["settings"]["env"] == name
+    finally:
+        ENVS.clear()
+        ENVS.update(saved)
+
+
+def _curriculum(tmp: Path) -> Path:
+    p = tmp / "curriculum.txt"
+    p.write_text(CURRICULUM)
+    return p
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--env", "minecraft"], "--env: unknown environment 'minecraft'"),
+    (["--env", "no_such_module:World"], "cannot import the environment no_such_module:World"),
+    (["--env", "fridge_env:NoSuchClass"], "fridge_env:NoSuchClass: the module has no such"),
+    (["--env", "fridge_env:PLACES"], "is not an environment adapter"),
+    (["--env", ENTRY, "--decider", "lookahead"],
+     f"the {ENTRY} environment cannot be copied (it declares no copy())"),
+    (["--env", ENTRY, "--teacher", "lookahead"], "searches in copies of the world"),
+    (["--env", "textworld"], "--env textworld learns in TextWorld games: give --games DIR"),
+    (["--env", "kitchen", "--games", "."], "--games is the task source of --env textworld"),
+    (["--env", "ai2thor"], "--env ai2thor: give the training scene"),
+])
+def test_bootstrap_env_refusals_are_one_line_before_anything_is_written(tmp_path, args, says):
+    out = tmp_path / "boot"
+    r = _cli("bootstrap", *args, "--model", "baseline-first", "--out", str(out))
+    assert r.exit_code == 1 and says in _error_line(r.output), r.output
+    assert not out.exists()
+
+
+def test_textworld_lookahead_is_refused_with_one_line(tmp_path):
+    games = tmp_path / "games"
+    games.mkdir()
+    (games / "g.z8").write_bytes(b"")  # never read: refused before
+    r = _cli("bootstrap", "--env", "textworld", "--games", str(games), "--decider",
+             "lookahead", "--model", "baseline-first", "--out", str(tmp_path / "boot"))
+    assert r.exit_code == 1, r.output
+    assert ("the textworld environment cannot be copied (its world is the state of "
+            "TextWorld's Frotz process)") in _error_line(r.output)
+    assert not (tmp_path / "boot").exists()
+
+
+def test_textworld_bootstraps_from_its_games_own_tasks(tmp_path):
+    pytest.importorskip("textworld")
+    from cogagent.sim.tw_games import game_tasks, make_game
+
+    games = tmp_path / "games"
+    games.mkdir()
+    game = make_game("--recipe 2 --take 2 --open --cut --go 1", 3, games)
+    listed = game_tasks(game)
+    out = tmp_path / "boot"
+    s = api.bootstrap(out, model="baseline-first", env="textworld", games=games,
+                      curriculum=_curriculum(tmp_path), max_attempts=2, max_steps=6)
+    state = json.loads((out / "state.json").read_text())
+    assert state["settings"]["env"] == "textworld"
+    assert state["settings"]["scene"] == str(games.resolve())
+    posed = [e["task"] for e in state["episodes"]]
+    finds = [t for t in posed if t.startswith("find")]
+    assert finds and finds[0] in listed.find  # a task the game itself lists
+    slices = [t for t in posed if t.startswith("slice")]
+    assert all(t in listed.slice + listed.impossible for t in slices)
+    assert s.rules == len(list((out / "rules").glob("*.rule"))) and s.rules > 0
