@@ -211,3 +211,25 @@ def test_textworld_bootstraps_from_its_games_own_tasks(tmp_path):
     slices = [t for t in posed if t.startswith("slice")]
     assert all(t in listed.slice + listed.impossible for t in slices)
     assert s.rules == len(list((out / "rules").glob("*.rule"))) and s.rules > 0
+
+
+def test_ai2thor_bootstraps_in_its_scene_with_a_fake_controller(tmp_path, monkeypatch):
+    """AI2THOR's scene is the task source (against the fake controller that returns real
+    ai2thor Events); the model decides, nothing is copied."""
+    pytest.importorskip("ai2thor.server")
+    from fake_thor import factory
+
+    import cogagent.envs as envs
+    from cogagent.sim.thor import ThorEnv
+
+    real = envs.open_env
+    monkeypatch.setattr(envs, "open_env", lambda kind="kitchen", **kw: ThorEnv(
+        controller_factory=factory()) if kind == "ai2thor" else real(kind, **kw))
+    curriculum = tmp_path / "curriculum.txt"
+    curriculum.write_text("find a/an <object>\n")
+    s = api.bootstrap(tmp_path / "boot", model="baseline-first", env="ai2thor",
+                      scene="FloorPlan1", curriculum=curriculum, max_attempts=2, max_steps=4)
+    state = json.loads((tmp_path / "boot" / "state.json").read_text())
+    assert state["settings"]["env"] == "ai2thor" and state["settings"]["scene"] == "FloorPlan1"
+    assert s.episodes == 2 and all(e["task"].startswith("find a/an ")
+                                   for e in state["episodes"])
