@@ -132,3 +132,22 @@ def test_no_baselines_and_a_set_of_ones_own(tmp_path):
     got = json.loads(out.read_text(encoding="utf-8"))
     assert got["split"] == "custom" and got["set"] == str(mine)
     assert [(s["model"], s["items"]) for s in got["summaries"]] == [("baseline-first", 5)]
+
+
+@pytest.mark.slow  # 350 items and four baselines, ~20 s
+def test_the_qwen_test_split_recording_replays_to_its_table(tmp_path):
+    """The reported Qwen run on the whole test split (the learner's way, its own compare
+    goal rules ending the tasks) replays to the same per-item answers and table, with
+    the first listed option beside it as the run had it."""
+    qwen = "qwen2.5-coder-1.5b"
+    out = tmp_path / "out.json"
+    p = bench("--split", "test", "--models", qwen, "--ways", "option:examples", "--ending",
+              "compare", "--replay", str(DATA / "qwen_test_compare.jsonl"), "--json", str(out))
+    got = json.loads(out.read_text(encoding="utf-8"))
+    (summary,), (result,) = model_part(got, qwen)
+    (want,), (want_result,) = model_part(recorded("qwen_test_compare"), qwen)
+    assert summary == want and summary["items"] == 350
+    assert [r["option"] for r in result["rows"]] == [r["option"] for r in want_result["rows"]]
+    (first,), _ = model_part(got, "baseline-first")
+    assert summary["other"] - first["other"] > 0.1  # the model's own lift on the steps
+    assert f"| {qwen} | option:examples, ends: compare goals | 350 | " in p.stdout
