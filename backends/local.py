@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass
 from abc import abstractmethod
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np

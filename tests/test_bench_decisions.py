@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from cogagent.productions.base import DONE, QUIT
 
 ROOT = Path(__file__).resolve().parents[1]
