@@ -25,11 +25,12 @@ states), full prompts with the backend's kept states (`full`), the conversation;
 episode starts from a cold cache. Per mode: episodes, goal reached, decisions, the new
 (uncached) prompt tokens of a decision (the ledger's prompt_tokens less cached_tokens
 over its calls; median over the decisions after an episode's first, where the
-conversation is under way, and mean over all), the new characters of a decision (its prompts rendered as ChatML, less the longest
-prefix shared with the last call's prompt and reply: what a prefix cache would keep,
-whatever the backend), cache hit tokens, model seconds of a decision (the ledger's;
-median over the later decisions) and how often the conversation started from a full
-prompt. Then one line per episode: task, seed, how it ended, goal reached, steps.
+conversation is under way, and mean over all), the new characters of a decision (its
+prompts rendered as ChatML, less the longest prefix shared with the last call's prompt
+and reply: what a prefix cache would keep, whatever the backend), cache hit tokens,
+model seconds of a decision (the ledger's; median over the later decisions) and how
+often the conversation started from a full prompt. Then one line per episode: task,
+seed, how it ended, goal reached, steps.
 """
 
 from __future__ import annotations
