@@ -294,8 +294,7 @@ class Bootstrap:
                              end_conditions=self.end_conditions,
                              on_step=lambda r, a=attempt, t=task: self._on_step(family, a, t, r))
             source.episode_ended(ep.success if s.reward == "env"
-                                 else ep.ended_by in ("done", "quit"),
-                                 per_task=s.reward != "env")
+                                 else ep.ended_by in ("done", "quit"))
             if self.goals is not None:
                 self.goals.after_episode(family, task, ep.ended_by,
                                          ep.trace[-1].production if ep.trace else None,

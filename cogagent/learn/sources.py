@@ -17,8 +17,7 @@ from __future__ import annotations
 
 from copy import deepcopy
 
-from ..engine.agent import Decision, DecisionRequest, StepRecord
-from ..productions.base import DONE, QUIT
+from ..engine.agent import Decision, DecisionRequest
 from .caller import ModelCaller
 from .conversation import Conversation
 from .curriculum import load_descriptions
@@ -94,19 +93,14 @@ class LearningSource:
             return None
         return self(request, got)
 
-    def episode_ended(self, reached: bool | None, per_task: bool = False) -> None:
+    def episode_ended(self, reached: bool | None) -> None:
         """After an episode: where its reward says the goal was not reached (False; None:
         no verdict), the episode's decisions are no evidence (marked as failed ones are),
         and the induced rules only they supported are removed. Rules are chunked from
-        problem solving that worked, as Soar chunks a subgoal's result: with `per_task`
-        (the agent's own reward) a decision stays evidence where the task it was made
-        for ended by the agent's done or quit, a subtask whose supertask ran out of
-        steps included."""
+        problem solving that worked, as Soar chunks a subgoal's result."""
         made, self._made = self._made, []
         if reached is not False or not made:
             return
-        if per_task:
-            made = [(a, rec) for a, rec in made if not resolved(a.history, rec.step - 1)]
         for _agent, rec in made:
             self.history.mark_failed(rec)
         if self.writer is None:
@@ -139,20 +133,6 @@ class LearningSource:
         self.history.add(rec)  # False where this state's decision is already on record
         self._made.append((request.agent, rec))  # judged with this episode all the same
         return rec
-
-
-def resolved(history: list[StepRecord], i: int) -> bool:
-    """Whether the task of step `i` (its stack) ended by the agent's done or quit, its
-    subtasks' steps between."""
-    if not 0 <= i < len(history):
-        return False
-    stack = history[i].stack
-    for r in history[i:]:
-        if r.stack != stack and not r.stack.startswith(stack + " > "):
-            return False
-        if r.stack == stack and r.action in (DONE, QUIT) and r.success:
-            return True
-    return False
 
 
 class ActionOnlySource:

@@ -173,7 +173,7 @@ class WorkLearner:
 
     def episode_ended(self, result: EpisodeResult) -> None:
         """The agent's own ending is the reward, as the bootstrap's default."""
-        self.source.episode_ended(result.ended_by in ("done", "quit"), per_task=True)
+        self.source.episode_ended(result.ended_by in ("done", "quit"))
 
     def commit(self, key: str, result: EpisodeResult) -> None:
         """The checkpoint naming the episode `key`: what it learned is kept from now on."""
