@@ -49,6 +49,22 @@ def cli(*args: str, stdin: str = "", timeout: float = 120) -> subprocess.Complet
                           capture_output=True, text=True, timeout=timeout)
 
 
+def invoke(*args: str):
+    """The CLI in this process (click's runner): its result, output and exit code."""
+    from click.testing import CliRunner
+
+    from cogagent.cli import main
+
+    return CliRunner().invoke(main, list(args))
+
+
+def error_line(output: str) -> str:
+    """The one `Error:` line of a refusal (asserted to be one)."""
+    lines = [x for x in output.splitlines() if x.startswith("Error:")]
+    assert len(lines) == 1, output
+    return lines[0]
+
+
 TIMING = {"mean_seconds", "seconds"}
 
 

@@ -13,8 +13,8 @@ import json
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 from cogagent.backends import get_config
+from learn_helpers import error_line, invoke
 from scripted import ScriptedBackend
 
 from cogagent import api
@@ -30,18 +30,6 @@ DONE = "special action: 'done'"
 @pytest.fixture(autouse=True)
 def examples_importable(monkeypatch):
     monkeypatch.syspath_prepend(str(EXAMPLES))
-
-
-def _cli(*args: str):
-    from cogagent.cli import main
-
-    return CliRunner().invoke(main, list(args))
-
-
-def _error_line(output: str) -> str:
-    lines = [x for x in output.splitlines() if x.startswith("Error:")]
-    assert len(lines) == 1, output
-    return lines[0]
 
 
 def files(d: Path) -> dict[str, bytes]:
@@ -66,7 +54,7 @@ def test_the_example_adapter_bootstraps_with_the_model_deciding_and_resumes(tmp_
     out = tmp_path / "boot"
     args = ["bootstrap", "--env", ENTRY, "--model", "baseline-first", "--out", str(out),
             "--max-attempts", "3", "--max-steps", "12", "--json"]
-    r = _cli(*args)
+    r = invoke(*args)
     assert r.exit_code == 0, r.output
     summary = json.loads(r.output.splitlines()[-1])
     fams = summary["families"]
@@ -93,7 +81,7 @@ def test_the_example_adapter_bootstraps_with_the_model_deciding_and_resumes(tmp_
     assert all((t in ("find a/an mug", "find a/an bottle")) == (a % 3 != 0) for a, t in finds)
     # the same command again: resumed from the checkpoint, nothing run twice
     before = files(out)
-    r = _cli(*args)
+    r = invoke(*args)
     assert r.exit_code == 0, r.output
     assert json.loads(r.output.splitlines()[-1])["episodes"] == summary["episodes"]
     after = files(out)
@@ -101,9 +89,9 @@ def test_the_example_adapter_bootstraps_with_the_model_deciding_and_resumes(tmp_
     assert {k: v for k, v in after.items() if not k.startswith("logs/")} == \
         {k: v for k, v in before.items() if not k.startswith("logs/")}
     # the folder holds this environment's run: another is refused, not mixed in
-    r = _cli("bootstrap", "--model", "baseline-first", "--out", str(out), "--max-attempts", "3",
+    r = invoke("bootstrap", "--model", "baseline-first", "--out", str(out), "--max-attempts", "3",
              "--max-steps", "12")
-    assert r.exit_code == 1 and "holds a bootstrap with other settings" in _error_line(r.output)
+    assert r.exit_code == 1 and "holds a bootstrap with other settings" in error_line(r.output)
 
 
 def test_a_scripted_model_decides_once_and_the_rule_finishes_the_next_attempt(tmp_path):
@@ -174,8 +162,8 @@ def _curriculum(tmp: Path) -> Path:
 ])
 def test_bootstrap_env_refusals_are_one_line_before_anything_is_written(tmp_path, args, says):
     out = tmp_path / "boot"
-    r = _cli("bootstrap", *args, "--model", "baseline-first", "--out", str(out))
-    assert r.exit_code == 1 and says in _error_line(r.output), r.output
+    r = invoke("bootstrap", *args, "--model", "baseline-first", "--out", str(out))
+    assert r.exit_code == 1 and says in error_line(r.output), r.output
     assert not out.exists()
 
 
@@ -183,11 +171,11 @@ def test_textworld_lookahead_is_refused_with_one_line(tmp_path):
     games = tmp_path / "games"
     games.mkdir()
     (games / "g.z8").write_bytes(b"")  # never read: refused before
-    r = _cli("bootstrap", "--env", "textworld", "--games", str(games), "--decider",
+    r = invoke("bootstrap", "--env", "textworld", "--games", str(games), "--decider",
              "lookahead", "--model", "baseline-first", "--out", str(tmp_path / "boot"))
     assert r.exit_code == 1, r.output
     assert ("the textworld environment cannot be copied (its world is the state of "
-            "TextWorld's Frotz process)") in _error_line(r.output)
+            "TextWorld's Frotz process)") in error_line(r.output)
     assert not (tmp_path / "boot").exists()
 
 

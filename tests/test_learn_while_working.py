@@ -16,9 +16,9 @@ import time
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 from cogagent.backends import Backend, BackendEntry, Completion, get_config
 from cogagent.backends.registry import BACKENDS
+from learn_helpers import error_line, invoke
 from scripted import ScriptedBackend
 
 from cogagent import api
@@ -148,7 +148,7 @@ def test_run_learn_on_the_command_line_keeps_no_rule_from_an_unfinished_episode(
     """`cogagent run --learn`: the decisions are recorded, but an episode that did not end
     with done or quit is no evidence (the bootstrap's reward): its rules are removed."""
     learn = tmp_path / "learn"
-    r = _cli("run", TASK, "--model", "baseline-first", "--learn", str(learn), "--max-steps",
+    r = invoke("run", TASK, "--model", "baseline-first", "--learn", str(learn), "--max-steps",
              "3", "--json")
     assert r.exit_code == 3, r.output  # not succeeded: it ran out of steps
     summary = json.loads(next(x for x in r.output.splitlines() if x.startswith("{")))
@@ -264,18 +264,6 @@ def test_eval_learn_killed_with_9_then_rerun_loses_no_rule_and_counts_no_decisio
 
 
 # ----------------------------------------------------------------- refusals
-def _cli(*args: str):
-    from cogagent.cli import main
-
-    return CliRunner().invoke(main, list(args))
-
-
-def _error_line(output: str) -> str:
-    lines = [x for x in output.splitlines() if x.startswith("Error:")]
-    assert len(lines) == 1, output
-    return lines[0]
-
-
 @pytest.mark.parametrize("args, says", [
     (["run", TASK, "--learn", "L"], "--learn needs --model"),
     (["run", TASK, "--agent", "action-only", "--model", "baseline-first", "--learn", "L"],
@@ -289,20 +277,20 @@ def _error_line(output: str) -> str:
 def test_learn_is_refused_without_a_model_and_with_parallel_workers(tmp_path, monkeypatch,
                                                                      args, says):
     monkeypatch.chdir(tmp_path)
-    r = _cli(*args)
-    assert r.exit_code == 2 and says in _error_line(r.output)
+    r = invoke(*args)
+    assert r.exit_code == 2 and says in error_line(r.output)
     assert not (tmp_path / "L").exists() and not (tmp_path / "O").exists()
 
 
 def test_learn_refuses_a_folder_it_did_not_make(tmp_path):
     shipped = Path(api.load_rules("handwritten").path)
     before = files(shipped)
-    r = _cli("run", TASK, "--model", "baseline-first", "--learn", str(shipped))
-    assert r.exit_code == 1 and "will not write into it" in _error_line(r.output)
+    r = invoke("run", TASK, "--model", "baseline-first", "--learn", str(shipped))
+    assert r.exit_code == 1 and "will not write into it" in error_line(r.output)
     assert files(shipped) == before
     boot = tmp_path / "boot"
     boot.mkdir()
     (boot / "made_by.txt").write_text("bootstrap\n")
-    r = _cli("run", TASK, "--model", "baseline-first", "--learn", str(boot))
-    assert r.exit_code == 1 and "cogagent bootstrap" in _error_line(r.output)
+    r = invoke("run", TASK, "--model", "baseline-first", "--learn", str(boot))
+    assert r.exit_code == 1 and "cogagent bootstrap" in error_line(r.output)
 

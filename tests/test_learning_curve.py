@@ -11,20 +11,14 @@ import json
 import re
 
 import pytest
-from click.testing import CliRunner
 from cogagent.backends import BackendEntry
 from cogagent.backends.registry import BACKENDS
+from learn_helpers import invoke
 from test_learn_while_working import TASK, done_backend, steps_config
 
 from cogagent import api
 
 pytest.importorskip("matplotlib")
-
-
-def _cli(*args: str):
-    from cogagent.cli import main
-
-    return CliRunner().invoke(main, list(args))
 
 
 def _image(png: bytes):
@@ -46,7 +40,7 @@ def learned_eval(tmp_path_factory):
     BACKENDS["steps"] = BackendEntry("test_learn_while_working:StepsBackend")
     try:
         tmp = tmp_path_factory.mktemp("curve")
-        r = _cli("eval", "--model", str(steps_config(tmp)), "--learn", str(tmp / "learn"),
+        r = invoke("eval", "--model", str(steps_config(tmp)), "--learn", str(tmp / "learn"),
                  "--out", str(tmp / "out"), "--tasks", "find", "--trials", "1",
                  "--max-steps", "20")
     finally:
@@ -82,7 +76,7 @@ def test_report_of_an_eval_learn_dir_holds_the_curve(learned_eval, tmp_path):
     out = tmp_path / "out"
     shutil.copytree(learned_eval[0], out)
     (out / "learning.png").unlink()  # the report draws it again from results.json
-    r = _cli("report", str(out))
+    r = invoke("report", str(out))
     assert r.exit_code == 0, r.output
     page = (out / "report.html").read_text()
     png = (out / "learning.png").read_bytes()
@@ -103,7 +97,7 @@ def test_a_results_file_without_learning_reports_as_before(learned_eval, tmp_pat
     res = json.loads((learned_eval[0] / "results.json").read_text())
     del res["learning"]
     (out / "results.json").write_text(json.dumps(res))
-    r = _cli("report", str(out))
+    r = invoke("report", str(out))
     assert r.exit_code == 0, r.output
     page = (out / "report.html").read_text()
     assert "Learning curve" not in page and len(_embedded(page)) == 2
@@ -114,7 +108,7 @@ def test_the_report_of_a_learn_folder_plots_its_committed_episodes(tmp_path):
     learn = tmp_path / "learn"
     api.run_episode(TASK, scene="test_kitchen", model=done_backend(1), learn=learn)
     api.run_episode(TASK, scene="test_kitchen", model=done_backend(0), learn=learn)
-    r = _cli("report", str(learn))
+    r = invoke("report", str(learn))
     assert r.exit_code == 0, r.output
     page = (learn / "report.html").read_text()
     assert "<h2>Learning curve</h2>" in page and "Rules as decision trees" in page
@@ -136,7 +130,7 @@ def test_a_learning_list_not_as_cogagent_writes_it_is_one_line(learned_eval, tmp
     out.mkdir()
     res = json.loads((learned_eval[0] / "results.json").read_text())
     (out / "results.json").write_text(json.dumps({**res, "learning": learning}))
-    r = _cli("report", str(out))
+    r = invoke("report", str(out))
     errors = [x for x in r.output.splitlines() if x.startswith("Error:")]
     assert r.exit_code == 1 and len(errors) == 1 and says in errors[0], r.output
     assert not (out / "report.html").exists() and not (out / "learning.png").exists()
