@@ -119,7 +119,9 @@ class LocalBackend(Backend):
                                f"one of {self.ENGINES} for the {self.name} backend")
         self._lltokenizer: Any = None
         self._grammars: dict[str, Any] = {}
-        self.prefix_states = int(config.options.get("prefix_states", KEPT_STATES))
+        self.configured_states = int(config.options.get("prefix_states", KEPT_STATES))
+        """The config's number of kept states (`prefix_states` may be changed, benchmarks)."""
+        self.prefix_states = self.configured_states
         self._kept: list[KeptState] = []
         self.restored = 0
         """How many prompts started from a kept state (benchmarks report it)."""
@@ -194,13 +196,13 @@ class LocalBackend(Backend):
         """Keep the KV state of the longest prefix shared with `tokens` (at least one
         token is left to evaluate), from the live cache or a kept one; returns its
         length."""
-        live = list(self._cached_ids())
+        live = self._cached_ids()
         common = common_prefix(live, tokens)
         if self.prefix_states:
             common = self._swap(live, common, tokens)
         return self._keep(min(common, len(tokens) - 1))
 
-    def _swap(self, live: list[int], common: int, tokens: list[int]) -> int:
+    def _swap(self, live: Sequence[int], common: int, tokens: list[int]) -> int:
         """Copy the live cache aside where `tokens` would cut STATE_MIN or more of it,
         and start from the kept state sharing the most with `tokens` where that is
         STATE_MIN more than the live cache shares; the prefix length now live."""
@@ -219,7 +221,7 @@ class LocalBackend(Backend):
         self.restored += 1
         return shared
 
-    def _keep_aside(self, live: list[int]) -> None:
+    def _keep_aside(self, live: Sequence[int]) -> None:
         data = self._save_state()
         if data is None:
             return

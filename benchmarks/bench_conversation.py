@@ -45,7 +45,7 @@ from typing import Any
 
 from cogagent.backends import Message, TokenLedger, get_config, load_backend
 from cogagent.backends.chat import render_chatml
-from cogagent.backends.local import KEPT_STATES, common_prefix
+from cogagent.backends.local import common_prefix
 
 from cogagent.engine.episode import run_episode
 from cogagent.learn.caller import ModelCaller
@@ -136,14 +136,12 @@ def run_mode(backend: Any, way: DecideConfig, scene: str, task: str, seed: int,
              max_steps: int, goals: GoalLearner | None = None,
              kept: int | None = None) -> dict[str, Any]:
     """One episode asked `way` from a cold cache, `kept` KV states kept aside (None: the
-    config's): its decisions' figures."""
+    backend's as loaded): its decisions' figures."""
     backend.config = dataclasses.replace(backend.config, decide=way.table())
     restored = getattr(backend, "restored", 0)
     if hasattr(backend, "forget_cache"):  # the local backends
         backend.forget_cache()
-        backend.prefix_states = (kept if kept is not None else
-                                 int(backend.config.options.get("prefix_states",
-                                                                KEPT_STATES)))
+        backend.prefix_states = kept if kept is not None else backend.configured_states
     call = ModelCaller(backend, TokenLedger())
     source = counted_source(call, goals)
     memory = ProceduralMemory(list(goals.memory) if goals is not None else [])
