@@ -23,12 +23,18 @@ _PLAIN_MODE = _plain_mode()
 
 def write_text(path: str | Path, text: str) -> None:
     """Write to a temporary file in the same folder, fsync, then rename over the target."""
+    write_bytes(path, text.encode("utf-8"))
+
+
+def write_bytes(path: str | Path, data: bytes) -> None:
+    """write_text's way for bytes (a figure): a fresh temporary file, never one a link
+    names, renamed over the target."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, _PLAIN_MODE)  # mkstemp makes 0600; a rules folder is shared

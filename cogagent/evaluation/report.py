@@ -10,7 +10,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..atomic import read_jsonl, write_json, write_text
+from ..atomic import read_jsonl, write_bytes, write_json, write_text
 from ..productions.explain import provenance_label
 from ..sim.families import TASK_FAMILIES
 from ..usage import Usage
@@ -180,11 +180,9 @@ def write_results(out: str | Path, records: Sequence[dict[str, Any]],
 
 
 def write_png(path: Path, png: bytes | None) -> None:
-    """A figure written whole (a temporary file, then renamed); none without matplotlib."""
+    """A figure written whole (atomic.write_bytes); none without matplotlib."""
     if png is not None:
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_bytes(png)
-        tmp.replace(path)
+        write_bytes(path, png)
 
 
 # ------------------------------------------------------------------ learning curve
