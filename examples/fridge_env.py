@@ -1,8 +1,10 @@
-"""A whole environment adapter (README, "Your own environment"): a mug on a countertop
-and a bottle in a closed fridge, three metres apart. `cogagent bootstrap --env
-fridge_env:FridgeWorld` learns in it (with examples/ on PYTHONPATH), as the tests do."""
+"""A whole environment adapter (README, "Bootstrapping in any environment"): a mug on a
+countertop and a bottle in a closed fridge, three metres apart. `cogagent bootstrap --env
+fridge_env:FridgeWorld` learns in it (with examples/ on PYTHONPATH), and `cogagent run` and
+`eval` with the same --env work in it, as the tests do."""
 
 from cogagent.sim import types as sim
+from cogagent.sim.actions import same_motor_action
 from cogagent.sim.world_state import WorldState
 
 PLACES = {"CounterTop_1": 0.0, "Fridge_1": 3.0}  # receptacle id -> x position (metres)
@@ -55,8 +57,8 @@ class FridgeWorld(sim.Environment):
     def legal_actions(self):
         return list(self._moves())
 
-    def step(self, action):
-        do = self._moves().get(action)
+    def step(self, action):  # `put X on Y` or `in Y` is `put X in/on Y` (as rules write it)
+        do = next((f for a, f in self._moves().items() if same_motor_action(a, action)), None)
         if do is not None:
             do()
         return sim.StepResult(self.observe(), do is not None,
