@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from .envs import open_env
+from .envs import default_scene, env_kind, open_env
 from .usage import Usage
 
 __all__ = ["BootstrapSummary", "EvalResults", "RuleSet", "bootstrap", "evaluate",
@@ -69,7 +69,7 @@ def _rules_path(rules: RuleSet | str | Path | None) -> str | Path | None:
     return rules.path if isinstance(rules, RuleSet) else rules
 
 
-def run_episode(task: str, *, scene: str = "test_kitchen",
+def run_episode(task: str, *, scene: str | None = None,
                 rules: RuleSet | str | Path | None = None, model: Any = None,
                 agent: str = "bootstrapped", env: Any = None, seed: int | None = None,
                 max_steps: int = 100, on_step: Callable[[Any], None] | None = None,
@@ -77,10 +77,12 @@ def run_episode(task: str, *, scene: str = "test_kitchen",
     """One episode of `task` (`cogagent run`): the bootstrapped agent on `rules` (asking
     `model`, an id or a loaded backend, where no rule applies; learning nothing), or the
     action-only baseline (`agent="action-only"`, needs a model). `env`: an open
-    environment, or a kind (`kitchen`, `textworld`, `ai2thor`; for TextWorld `scene` is
-    the game file). `learn`: a folder the bootstrapped agent learns in while it works
-    (learn.working: its rules, the model's decisions chunked into them; a new folder
-    starts as a copy of `rules`, or empty without them). Returns
+    environment, or a kind as `--env` takes it (envs.env_kind: `kitchen`, `textworld`,
+    `ai2thor`, a user's adapter; for TextWorld `scene` is the game file). `scene`
+    defaults to the testing kitchen, "" for a user's adapter (envs.default_scene).
+    `learn`: a folder the bootstrapped agent learns in while it works (learn.working: its
+    rules, the model's decisions chunked into them; a new folder starts as a copy of
+    `rules`, or empty without them). Returns
     engine.agent.EpisodeResult (`success`, `ended_by`, `steps`, `usage`, `trace`,
     `to_dict()`)."""
     from .learn.runner import run_task
@@ -95,6 +97,11 @@ def run_episode(task: str, *, scene: str = "test_kitchen",
     learner = WorkLearner(learn, backend, rules=_rules_path(rules)) \
         if learn is not None else None
     own = env is None or isinstance(env, str)
+    if scene is None:
+        from .sim.kitchen import KitchenSim
+
+        scene = default_scene(env_kind(env) if own else
+                              "kitchen" if isinstance(env, KitchenSim) else "")
     environment = open_env(env or "kitchen") if own else env
     try:
         result = run_task(environment, scene, task, agent=agent,
@@ -239,15 +246,13 @@ def _bootstrap_env(env: str, scene: str | None, games: str | Path | None
                    ) -> tuple[str, str, Any]:
     """The environment kind as the checkpoint names it, the training scene, and (TextWorld)
     the maker of its task source; a BootstrapError naming what does not fit."""
-    from .envs import ENVS, UnknownEnvError, env_entry
+    from .envs import UnknownEnvError, default_scene, env_kind
     from .learn.bootstrap import BootstrapError
 
-    text = (env or "kitchen").strip()
     try:
-        env_entry(text)
+        kind = env_kind(env)
     except UnknownEnvError as e:
         raise BootstrapError(f"--env: {e}") from None
-    kind = text.lower() if text.lower() in ENVS else text
     if games is not None and kind != "textworld":
         raise BootstrapError("--games is the task source of --env textworld; for "
                              f"--env {kind} give --scene")
@@ -269,8 +274,7 @@ def _bootstrap_env(env: str, scene: str | None, games: str | Path | None
     if kind == "ai2thor" and scene is None:
         raise BootstrapError("--env ai2thor: give the training scene (--scene FloorPlan1, "
                              "...)")
-    default = "train_kitchen" if kind == "kitchen" else ""
-    return kind, default if scene is None else scene, None
+    return kind, default_scene(kind, "train_kitchen") if scene is None else scene, None
 
 
 def _copyable(kind: str) -> None:

@@ -1,4 +1,5 @@
-"""What several commands share: opening a model backend from --model and its options."""
+"""What several commands share: opening a model backend from --model and its options,
+--env's kinds."""
 
 from __future__ import annotations
 
@@ -17,6 +18,22 @@ allow_python_option = click.option(
     "code, so only for a folder you trust (or list the folder in "
     "~/.config/cogagent/allow-python, one absolute path a line).")
 """The --allow-python flag of every command that runs a rules folder."""
+
+
+USER_ENV_HELP = ("or your own adapter: a name registered with cogagent.envs.register_env or "
+                 "an installed package's `cogagent.envs` entry point, or module:Class "
+                 "(README, Bootstrapping in any environment).")
+"""The tail of every command's --env help: the user's adapters it takes (envs.env_kind)."""
+
+
+def env_kind_of(text: str) -> str:
+    """--env's kind (envs.env_kind), or the one-line error every command gives for it."""
+    from .envs import UnknownEnvError, env_kind
+
+    try:
+        return env_kind(text)
+    except UnknownEnvError as e:
+        raise click.ClickException(f"--env: {e}") from None
 
 
 def open_backend(model: str, record: str | None = None, decide: str | None = None):

@@ -8,9 +8,9 @@ from collections import Counter
 
 import click
 
-from .cli_common import allow_python_option
+from .cli_common import USER_ENV_HELP, allow_python_option, env_kind_of
 from .engine.episode import format_step
-from .envs import ENV_KINDS, open_env
+from .envs import UnknownEnvError, default_scene, env_class, open_env
 from .productions.explain import provenance_label, to_dot, to_mermaid
 from .productions.memory import ProceduralMemory
 from .productions.rule_lang import RuleError
@@ -34,13 +34,22 @@ def _load_memory(rules: str | None) -> ProceduralMemory:
     return memory
 
 
+def _env_class(kind: str) -> type:
+    """envs.env_class with its errors (no such module or class, an optional simulator
+    missing) as click errors."""
+    try:
+        return env_class(kind)
+    except (ImportError, UnknownEnvError) as e:
+        raise click.ClickException(f"--env {kind}: {e}") from None
+
+
 def _open_env(kind: str):
     """envs.open_env with its errors (a missing optional simulator) as click errors."""
     from .sim.thor import ThorUnavailableError
 
     try:
         return open_env(kind)
-    except (ImportError, ThorUnavailableError) as e:
+    except (ImportError, ThorUnavailableError, UnknownEnvError) as e:
         raise click.ClickException(f"--env {kind}: {e}") from None
 
 
@@ -74,11 +83,13 @@ def _unknown_ids(task: str, scene: str) -> list[str]:
 
 @click.command()
 @click.argument("task")
-@click.option("--scene", default="test_kitchen", show_default=True,
-              help="A shipped kitchen name or a kitchen .json file (or an AI2THOR scene).")
-@click.option("--env", "env_kind", type=click.Choice(ENV_KINDS), default="kitchen",
-              show_default=True, help="The simulator: the embedded kitchen, TextWorld or "
-              "AI2THOR.")
+@click.option("--scene", default=None,
+              help="A shipped kitchen name or a kitchen .json file (or an AI2THOR scene, or "
+              "what your adapter's reset takes) [default: test_kitchen; \"\" for your "
+              "adapter].")
+@click.option("--env", "env_kind", default="kitchen", show_default=True,
+              help="The simulator: kitchen (embedded), textworld (with --game), ai2thor, "
+              + USER_ENV_HELP)
 @click.option("--game", default=None, help="A TextWorld game file (with --env textworld).")
 @click.option("--rules", default=None, help="A rules folder, or a shipped rule set by name "
               "(default: the shipped default set).")
@@ -102,8 +113,8 @@ def _unknown_ids(task: str, scene: str) -> list[str]:
 @click.option("--seed", type=int, default=None, help="Shuffle where small objects start.")
 @click.option("--max-steps", type=click.IntRange(min=1), default=100, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON summary at the end.")
-def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | None, agent: str,
-        model: str | None, record: str | None, decide: str | None, learn: str | None,
+def run(task: str, scene: str | None, env_kind: str, game: str | None, rules: str | None,
+        agent: str, model: str | None, record: str | None, decide: str | None, learn: str | None,
         allow_python: bool, seed: int | None, max_steps: int, as_json: bool) -> None:
     """Run one episode of TASK, like "slice a/an apple", with a rule set or the baseline.
 
@@ -121,16 +132,20 @@ def run(task: str, scene: str, env_kind: str, game: str | None, rules: str | Non
     if learn is not None and agent != "bootstrapped":
         raise click.UsageError("--learn is for the bootstrapped agent (the action-only "
                                "agent has no rules to learn)")
+    env_kind = env_kind_of(env_kind)
     if env_kind == "textworld":
         if game is None:
             raise click.UsageError("--env textworld needs --game PATH (a TextWorld game file)")
         scene = game
     elif game is not None:
         raise click.UsageError("--game is only for --env textworld")
+    elif scene is None:
+        scene = default_scene(env_kind)
     if env_kind == "kitchen" and (unknown := _unknown_ids(task, scene)):
         raise click.ClickException(
             f"the task names {', '.join(unknown)}, which the kitchen {scene} does not have "
             f"(`cogagent scenes` lists each kitchen's receptacles and objects)")
+    _env_class(env_kind)  # an adapter that cannot be imported: said before any model loads
     backend = None
     if model is not None:
         from .cli_common import open_backend

@@ -8,7 +8,7 @@ import sys
 import click
 
 from .backends import BOOTSTRAP_MODEL, BackendError
-from .cli_common import DECIDE_HELP
+from .cli_common import DECIDE_HELP, USER_ENV_HELP
 from .learn.budgets import BUDGETS, DEFAULT_BUDGET, budget_help
 from .terminal import safe
 from .usage import Usage
@@ -19,9 +19,7 @@ from .usage import Usage
               help="A curriculum file (one task family per line); default: the paper's.")
 @click.option("--env", "env_kind", default="kitchen", show_default=True,
               help="Where it learns: kitchen, textworld (with --games), ai2thor (with "
-              "--scene), or your own adapter: a name registered with "
-              "cogagent.envs.register_env or an installed package's `cogagent.envs` entry "
-              "point, or module:Class (README, Your own environment).")
+              "--scene), " + USER_ENV_HELP)
 @click.option("--scene", default=None,
               help="The training scene: a kitchen's shipped name or .json file [default: "
               "train_kitchen], an AI2THOR scene (FloorPlan1), or what your adapter's reset "

@@ -8,7 +8,7 @@
 Each entry names its class by import path, so an optional simulator is imported only
 when asked for. A new adapter is one `EnvEntry` in ENVS and a pass of
 `sim.checker.check_env`. A user's adapter needs no change here; it is named in one of
-three ways, each as `cogagent bootstrap --env` takes it:
+three ways, each as `cogagent bootstrap`, `run` and `eval` take `--env` (env_kind):
 
     register_env("fridge", EnvEntry("mypkg.fridge:FridgeWorld"))   # in this process
     [project.entry-points."cogagent.envs"]                           # an installed package
@@ -46,7 +46,7 @@ ENVS: dict[str, EnvEntry] = {
     "ai2thor": EnvEntry("cogagent.sim.thor:ThorEnv"),  # says itself what it lacks
 }
 ENV_KINDS = tuple(ENVS)
-"""The shipped kinds (the choices of `run --env` and `eval --env`)."""
+"""The shipped kinds; `--env` takes these and a user's adapter (env_kind)."""
 ENTRY_POINT_GROUP = "cogagent.envs"
 """The packaging entry-point group an installed package registers its adapters in."""
 ENTRY_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
@@ -87,6 +87,22 @@ def env_entry(kind: str) -> EnvEntry:
                               f"{', '.join(ENVS)}, a package's {ENTRY_POINT_GROUP} entry "
                               "point, or module:Class")
     return entry
+
+
+def env_kind(text: str | None) -> str:
+    """The kind `--env TEXT` names, as a checkpoint or results.json records it: a shipped
+    or registered name in lower case, an entry point's name or `module:Class` as given
+    (nothing imported yet). UnknownEnvError for none (the one-line message of every
+    command's `--env`)."""
+    text = (text or "kitchen").strip()
+    env_entry(text)
+    return text.lower() if text.lower() in ENVS else text
+
+
+def default_scene(kind: str, kitchen: str = "test_kitchen") -> str:
+    """What `reset` gets where no scene is given: the shipped kitchen `kitchen` for a
+    shipped kind, "" for a user's adapter (its reset takes what it likes)."""
+    return kitchen if kind in ENV_KINDS else ""
 
 
 def env_class(kind: str) -> type[Environment]:
