@@ -9,8 +9,7 @@ from pathlib import Path
 
 import click
 
-from .cli_common import allow_python_option
-from .envs import ENV_KINDS
+from .cli_common import USER_ENV_HELP, allow_python_option
 from .terminal import MAX_MESSAGE_CHARS, safe
 from .usage import Usage
 
@@ -59,8 +58,9 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
 @click.option("--record", is_flag=True,
               help="Record every completion under OUT/recordings/, a file an episode "
               "(replayable with --replay OUT/recordings).")
-@click.option("--scene", default="test_kitchen", show_default=True,
-              help="Kitchen name or file (kitchen), or AI2THOR scene (ai2thor).")
+@click.option("--scene", default=None,
+              help="Kitchen name or file (kitchen), AI2THOR scene (ai2thor), or what your "
+              "adapter's reset takes [default: test_kitchen; \"\" for your adapter].")
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Output folder; an interrupted evaluation resumes from it.")
 @click.option("--agents", default=None,
@@ -77,8 +77,10 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
               "ray [default: start a local Ray].")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Base seed: trial t of every target uses shuffle seed SEED+t.")
-@click.option("--env", "env_kind", type=click.Choice(ENV_KINDS),
-              default="kitchen", show_default=True)
+@click.option("--env", "env_kind", default="kitchen", show_default=True,
+              help="The simulator: kitchen (embedded), textworld (with --games), ai2thor, "
+              + USER_ENV_HELP + " An adapter's tasks are filled from its world as in "
+              "AI2THOR: the objects its world_state() holds after reset(--scene).")
 @click.option("--games", type=click.Path(file_okay=False), default=None,
               help="Folder of TextWorld games (--env textworld); every game's valid tasks.")
 @click.option("--tasks", default=None,
@@ -97,7 +99,7 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
 @allow_python_option
 @click.option("--json", "as_json", is_flag=True, help="Print results.json to standard output.")
 def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: bool,
-             scene: str, out_dir: str, agents: str | None, workers: int, executor: str,
+             scene: str | None, out_dir: str, agents: str | None, workers: int, executor: str,
              address: str | None, seed: int,
              env_kind: str, games: str | None, tasks: str | None, trials: int, max_steps: int,
              learn: str | None, allow_python: bool, as_json: bool) -> None:
@@ -105,10 +107,13 @@ def eval_cmd(rules: str | None, model: str | None, replay: str | None, record: b
 
     Kitchen protocol: find 5 targets (one absent: the right ending is quit) x TRIALS
     shuffles, slice 5 sliceable objects x TRIALS shuffles, clear the countertops TRIALS
-    times with 5 objects on them (success per object relocated). Writes OUT/results.json,
-    OUT/results.md, OUT/success.png, OUT/tokens.png and OUT/episodes/ (with --learn also
-    OUT/learning.png, the learning curve: model tokens and success per episode). Exits with 1
-    when an episode ended in an error (the results are written all the same)."""
+    times with 5 objects on them (success per object relocated). In AI2THOR and your own
+    adapter the targets are the types of the objects the scene's reset makes, and the
+    countertops hold what it puts there; on TextWorld every game's valid tasks. Writes
+    OUT/results.json, OUT/results.md, OUT/success.png, OUT/tokens.png and OUT/episodes/ (with
+    --learn also OUT/learning.png, the learning curve: model tokens and success per
+    episode). Exits with 1 when an episode ended in an error (the results are written all
+    the same)."""
     from . import api
     from .backends import BackendError
     from .evaluation.api import EvalError, EvalUsageError

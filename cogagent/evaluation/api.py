@@ -48,7 +48,9 @@ class EvalRequest:
     model: str | None = None
     replay: str | None = None
     record: bool = False
-    scene: str = "test_kitchen"
+    scene: str | None = None
+    """A kitchen name or file, an AI2THOR scene, what a user's adapter's reset takes (None:
+    the testing kitchen; "" for a user's adapter: envs.default_scene)."""
     agents: list[str] | None = None
     """None: both agents with a model, the bootstrapped agent alone without."""
     workers: int = 1
@@ -58,6 +60,8 @@ class EvalRequest:
     address: str | None = None
     seed: int = 0
     env: str = "kitchen"
+    """Where the episodes run, as `--env` names it (envs.env_kind): kitchen, textworld,
+    ai2thor, or a user's adapter (its targets are filled from its world, as AI2THOR's)."""
     games: str | None = None
     tasks: list[str] | None = None
     """Families to run (None: the whole protocol)."""
@@ -108,13 +112,25 @@ def _replay_file(replay: str, out: Path) -> str:
     return str(p.resolve())
 
 
-def _thor_types(scene: str) -> list[str]:
-    """The object types of an AI2THOR scene, from one reset (sorted by id)."""
-    from ..envs import open_env
+def _world_types(kind: str, scene: str) -> list[str]:
+    """The object types of the world `kind`'s reset(scene) makes, sorted by id: what the
+    protocol's targets are chosen from where there is no kitchen file (an AI2THOR scene,
+    a user's adapter). A user's adapter that cannot open or reset is an EvalError."""
+    from ..envs import ENV_KINDS, UnknownEnvError, open_env
 
-    with open_env("ai2thor") as env:
-        env.reset(scene, None)
-        state = env.world_state()
+    try:
+        env = open_env(kind)
+    except (ImportError, UnknownEnvError) as e:
+        raise EvalError(f"--env {kind}: {e}") from None
+    with env:
+        try:
+            env.reset(scene, None)
+            state = env.world_state()
+        except Exception as e:  # a user's adapter's own error, said in one line
+            if kind in ENV_KINDS:
+                raise
+            raise EvalError(f"--env {kind}: reset({scene!r}) and world_state() failed: "
+                            f"{type(e).__name__}: {e}") from None
     out: list[str] = []
     for oid in sorted(state.objects):
         t = state.objects[oid][0]
@@ -201,9 +217,15 @@ def _checked_agents(req: EvalRequest, log: Callable[[str], None]) -> list[str]:
 def plan(req: EvalRequest, log: Callable[[str], None] = _say
          ) -> tuple[list[proto.EpisodeSpec], EvalSettings, dict[str, Any]]:
     """Check the request and list its episodes: (specs, settings, results metadata)."""
+    from ..envs import ENV_KINDS, UnknownEnvError, default_scene, env_entry, env_kind
     from ..productions.memory import ruleset_path
 
     out = Path(req.out)
+    try:
+        kind = env_kind(req.env)
+    except UnknownEnvError as e:
+        raise EvalError(f"--env: {e}") from None
+    scene = default_scene(kind) if req.scene is None else req.scene
     python = "run" if req.allow_python else "refuse"
     agents = _checked_agents(req, log)
     rules_path = None
@@ -219,7 +241,7 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
         rules_path = Path(learn)  # go: what they start from is the evaluation's identity
     fams = {"families": list(req.tasks)} if req.tasks else {}
     scene_used: str | None
-    if req.env == "textworld":
+    if kind == "textworld":
         if not req.games:
             raise EvalUsageError("--env textworld needs --games DIR (make games with "
                                  "`python -m cogagent.sim.tw_games --help`)")
@@ -230,37 +252,57 @@ def plan(req: EvalRequest, log: Callable[[str], None] = _say
             raise EvalError(str(e)) from None
         targets: dict[str, Any] = {"games": games}
         scene_used = None
-        world_hash = world_fingerprint(req.env, None, games)
+        world_hash = world_fingerprint(kind, None, games)
     else:
         try:
-            types = _thor_types(req.scene) if req.env == "ai2thor" else None
+            # no kitchen file: the targets from the world the scene's reset makes
+            types = None if kind == "kitchen" else _world_types(kind, scene)
             specs = proto.kitchen_protocol(
-                req.scene, agents, seed=req.seed, trials=req.trials, types=types,
-                env=req.env,
-                clear_objects=None if req.env == "ai2thor" else proto.CLEAR_OBJECTS, **fams)
-            tg = proto.kitchen_targets(req.scene, types)
+                scene, agents, seed=req.seed, trials=req.trials, types=types, env=kind,
+                clear_objects=proto.CLEAR_OBJECTS if kind == "kitchen" else None, **fams)
+            tg = proto.kitchen_targets(scene, types)
         except (FileNotFoundError, ValueError, RuntimeError) as e:
             raise EvalError(str(e)) from None
+        if kind not in ENV_KINDS:
+            _adapter_targets(kind, scene, tg, req.tasks, log)
         targets = {"find": list(tg.find_present), "find_absent": list(tg.find_absent),
                    "slice": list(tg.slice)}
-        scene_used = req.scene
-        world_hash = world_fingerprint(req.env, req.scene)
+        scene_used = scene
+        world_hash = world_fingerprint(kind, scene)
     if not specs:
         raise EvalError("the protocol is empty: no task to run")
     settings = EvalSettings(out=str(out.resolve()),
                             rules=str(rules_path) if rules_path else None,
                             rules_hash=rules_hash, world_hash=world_hash,
                             model=req.model,
-                            replay=None, record=req.record, env=req.env,
+                            replay=None, record=req.record, env=kind,
+                            env_entry=None if kind in ENV_KINDS else env_entry(kind).entry_point,
                             max_steps=req.max_steps, python=python, learn=learn)
     meta = {"settings": {"rules": settings.rules, "rules_hash": settings.rules_hash,
-                         "model": req.model, "replay": bool(req.replay), "env": req.env,
+                         "model": req.model, "replay": bool(req.replay), "env": kind,
                          "scene": scene_used, "seed": req.seed, "max_steps": req.max_steps,
                          "agents": agents, "tasks": req.tasks, "trials": req.trials,
                          **({"learn": learn, "learn_from": req.rules}
                             if learn is not None else {})},
             "protocol": targets}
     return specs, settings, meta
+
+
+def _adapter_targets(kind: str, scene: str, tg: proto.Targets, tasks: list[str] | None,
+                     log: Callable[[str], None]) -> None:
+    """A user's adapter's targets, said: a family its world has no target for is left out
+    with a line (as a kitchen with fewer candidates gets fewer targets), and a world with no
+    object of a type the catalog knows, where find or slice is asked, is an EvalError
+    naming what the adapter must provide."""
+    fams = set(tasks or proto.FAMILIES)
+    if (fams & {"find", "slice"}) and not tg.find_present and not tg.slice:
+        raise EvalError(
+            f"--env {kind}: no find or slice target in scene {scene!r}: the protocol's tasks "
+            "are filled from the objects the adapter's world_state() holds after "
+            "reset(scene), of the types cogagent.sim.catalog knows (pickupable ones for "
+            "find, sliceable ones for slice); give it such objects, or --tasks clear")
+    if "slice" in fams and not tg.slice:
+        log(f"--env {kind}: no sliceable object in scene {scene!r}: slice is not posed")
 
 
 def _check_rules(rules_path: Path, python: str) -> str:

@@ -59,6 +59,9 @@ class EvalSettings:
     record: bool = False
     """Record every completion under OUT/recordings/ (replayable with --replay)."""
     env: str = "kitchen"
+    env_entry: str | None = None
+    """The `module:Class` a worker opens for a user's adapter (a name registered in this
+    process means nothing in a spawned one); None: `env` itself."""
     max_steps: int = 150
     python: str = "refuse"
     """What to do with the rules folder's Python rules (ProceduralMemory.load)."""
@@ -98,7 +101,10 @@ def rules_fingerprint(rules_dir: str | Path | None) -> str:
 
 def world_fingerprint(env: str, scene: str | None, games: Sequence[str] = ()) -> str:
     """A hash of the kitchen file's content (or the AI2THOR scene's name, or every game
-    file's content): a rerun with another or an edited scene never reuses an episode."""
+    file's content, or a user's adapter's scene and source file): a rerun with another or
+    an edited scene or adapter never reuses an episode."""
+    from ..envs import ENV_KINDS
+
     h = hashlib.sha256(env.encode())
     if env == "kitchen" and scene is not None:
         from ..sim.scene_file import load_scene
@@ -106,6 +112,14 @@ def world_fingerprint(env: str, scene: str | None, games: Sequence[str] = ()) ->
         h.update(Path(load_scene(scene).path).read_bytes())
     elif scene is not None:
         h.update(scene.encode())
+    if env not in ENV_KINDS:
+        import inspect
+
+        from ..envs import env_class
+
+        source = inspect.getsourcefile(env_class(env))
+        if source is not None:
+            h.update(Path(source).read_bytes())
     for g in games:
         h.update(str(g).encode())
         h.update(Path(g).read_bytes())
@@ -235,7 +249,7 @@ def _worker_state(settings: EvalSettings, tag: str) -> dict[str, Any]:
         from ..envs import open_env
 
         release_worker()
-        _WORKER["env"] = open_env(settings.env)
+        _WORKER["env"] = open_env(settings.env_entry or settings.env)
         _WORKER["backend"] = make_backend(settings, tag)
         _WORKER["fingerprint"] = (settings.fingerprint, settings.out)
     return _WORKER

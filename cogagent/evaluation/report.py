@@ -61,9 +61,9 @@ def ruleset_label(rules: str | Path | None) -> str:
 
 
 def paper_protocol(results: dict[str, Any]) -> bool:
-    """Whether the paper's AI2THOR figures compare: its protocol in a kitchen, not
-    TextWorld's every valid task of every game."""
-    return (results.get("settings") or {}).get("env", "kitchen") != "textworld"
+    """Whether the paper's AI2THOR figures compare: its protocol in a kitchen or AI2THOR,
+    not TextWorld's every valid task of every game, nor a user's adapter's world."""
+    return (results.get("settings") or {}).get("env", "kitchen") in ("kitchen", "ai2thor")
 
 
 def build_results(records: Sequence[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any]:
