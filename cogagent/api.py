@@ -20,10 +20,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .envs import open_env
 from .usage import Usage
+
+if TYPE_CHECKING:
+    from .learn.config import LearnerConfig
 
 __all__ = ["BootstrapSummary", "EvalResults", "RuleSet", "bootstrap", "evaluate",
            "load_model", "load_rules", "open_env", "run_episode"]
@@ -167,48 +170,19 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     installed package's `cogagent.envs` entry point, or `module:Class`; `scene` is given
     to its reset, default ""). The look-ahead decider needs Environment.copy(): refused
     for an environment that cannot be copied."""
-    from .backends import BOOTSTRAP_MODEL, get_config
-    from .learn.bootstrap import Bootstrap, BootstrapError
-    from .learn.budgets import BUDGETS
-    from .learn.config import TEACHERS, LearnerConfig
-    from .learn.curriculum import load_curriculum, load_descriptions
-    from .learn.decide import DecideConfig
-    from .learn.selection import DEFAULT_SCALE
+    from .backends import BOOTSTRAP_MODEL
+    from .learn.bootstrap import Bootstrap
+    from .learn.config import TEACHERS
 
     kind, scene, tasks = _bootstrap_env(env, scene, games)
-    if budget not in BUDGETS:
-        raise BootstrapError(f"unknown budget {budget!r}; choose one of {', '.join(BUDGETS)}")
-    limits = BUDGETS[budget]
-    try:
-        families = load_curriculum(curriculum)
-        descriptions = load_descriptions(curriculum)
-    except (OSError, ValueError) as e:
-        raise BootstrapError(str(e)) from None
-    if teacher is not None and teacher not in TEACHERS:  # "" is no teacher: an error
-        from .learn.teacher import RulesTeacher
-
-        try:
-            RulesTeacher(teacher)  # a bad folder is said now, before any model loads
-        except (OSError, ValueError) as e:
-            raise BootstrapError(f"--teacher: {e}") from None
-    settings = LearnerConfig(
-        scene=scene, env=kind, curriculum=families, seed=seed,
-        max_attempts=limits.max_attempts if max_attempts is None else max_attempts,
-        max_steps=limits.max_steps if max_steps is None else max_steps,
-        max_revisions=limits.max_revisions if max_revisions is None else max_revisions,
-        scale=DEFAULT_SCALE if section_scale is None else section_scale, critic=critic,
-        descriptions=descriptions, rule_writer=rule_writer, teacher=teacher or "",
+    settings = _learner_settings(
+        kind, scene, budget=budget, curriculum=curriculum, teacher=teacher, seed=seed,
+        max_attempts=max_attempts, max_steps=max_steps, max_revisions=max_revisions,
+        section_scale=section_scale, critic=critic, rule_writer=rule_writer,
         goal_rules=goal_rules, decider=decider, reward=reward)
     if model is None and (not teacher or teacher in TEACHERS):  # the look-ahead's goals
         model = BOOTSTRAP_MODEL
-    config = (get_config(model) if isinstance(model, (str, Path))
-              else model.config if model is not None else None)
-    if decide and config is None:
-        raise BootstrapError("--decide says how a model is asked; give one (--model)")
-    try:
-        way = DecideConfig.parse(config.decide, decide) if decide else None
-    except ValueError as e:
-        raise BootstrapError(f"--decide: {e}") from None
+    config, way = _model_config(model, decide)
     resolved = settings.resolved(config is not None, config.learn if config else {})
     resolved.check(config is not None)  # said before the model loads
     if resolved.decider == "lookahead" and kind != "kitchen":
@@ -233,6 +207,65 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
             environment.close()
     kept = {f.name: s[f.name] for f in fields(BootstrapSummary)}
     return BootstrapSummary(**{**kept, "out": Path(s["out"])})
+
+
+def _learner_settings(kind: str, scene: str, *, budget: str,
+                      curriculum: str | Path | None, teacher: str | None, seed: int,
+                      max_attempts: int | None, max_steps: int | None,
+                      max_revisions: int | None, section_scale: float | None,
+                      critic: bool | None, rule_writer: str | None, goal_rules: str | None,
+                      decider: str | None, reward: str | None) -> LearnerConfig:
+    """The learn.config.LearnerConfig that bootstrap's arguments ask for: the budget's
+    limits with the `max_*` overrides, the curriculum read, a teacher folder tried;
+    a BootstrapError for what does not fit, said before any model loads."""
+    from .learn.bootstrap import BootstrapError
+    from .learn.budgets import BUDGETS
+    from .learn.config import TEACHERS, LearnerConfig
+    from .learn.curriculum import load_curriculum, load_descriptions
+    from .learn.selection import DEFAULT_SCALE
+
+    if budget not in BUDGETS:
+        raise BootstrapError(f"unknown budget {budget!r}; choose one of {', '.join(BUDGETS)}")
+    limits = BUDGETS[budget]
+    try:
+        families = load_curriculum(curriculum)
+        descriptions = load_descriptions(curriculum)
+    except (OSError, ValueError) as e:
+        raise BootstrapError(str(e)) from None
+    if teacher is not None and teacher not in TEACHERS:  # "" is no teacher: an error
+        from .learn.teacher import RulesTeacher
+
+        try:
+            RulesTeacher(teacher)  # a bad folder is said now, before any model loads
+        except (OSError, ValueError) as e:
+            raise BootstrapError(f"--teacher: {e}") from None
+    return LearnerConfig(
+        scene=scene, env=kind, curriculum=families, seed=seed,
+        max_attempts=limits.max_attempts if max_attempts is None else max_attempts,
+        max_steps=limits.max_steps if max_steps is None else max_steps,
+        max_revisions=limits.max_revisions if max_revisions is None else max_revisions,
+        scale=DEFAULT_SCALE if section_scale is None else section_scale, critic=critic,
+        descriptions=descriptions, rule_writer=rule_writer, teacher=teacher or "",
+        goal_rules=goal_rules, decider=decider, reward=reward)
+
+
+def _model_config(model: Any, decide: str | None) -> tuple[Any, Any]:
+    """The model's config (None with no model), read without loading the model, and the
+    way of asking `decide` sets in place of its [decide] (None: the config's own); a
+    BootstrapError for a `decide` without a model or one that does not parse."""
+    from .backends import get_config
+    from .learn.bootstrap import BootstrapError
+    from .learn.decide import DecideConfig
+
+    config = (get_config(model) if isinstance(model, (str, Path))
+              else model.config if model is not None else None)
+    if decide and config is None:
+        raise BootstrapError("--decide says how a model is asked; give one (--model)")
+    try:
+        way = DecideConfig.parse(config.decide, decide) if decide else None
+    except ValueError as e:
+        raise BootstrapError(f"--decide: {e}") from None
+    return config, way
 
 
 def _bootstrap_env(env: str, scene: str | None, games: str | Path | None
