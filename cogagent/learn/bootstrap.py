@@ -34,6 +34,7 @@ from typing import Any
 
 from ..atomic import remove_stale_temps, write_json
 from ..backends import Backend, TokenLedger
+from ..engine.agent import EpisodeResult
 from ..engine.episode import run_episode
 from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
@@ -306,18 +307,7 @@ class Bootstrap:
                                 rules_total=len(self.memory), decisions=ep.decisions)
             self.state["episodes"].append(rec.to_dict())
             self._save_state()
-            decider = ("the teacher" if s.teacher else "the look-ahead" if s.decider
-                       else "the model")
-            self.progress(f"    {ep.ended_by} in {ep.steps} steps, {ep.decisions} decided by "
-                          f"{decider}, "
-                          f"{ep.usage.calls} LLM calls, {ep.usage.tokens} tokens, "
-                          + (f"{rec.rules_learned} rules learned" if rec.rules_learned >= 0
-                             else f"{-rec.rules_learned} fewer rules")
-                          + f" ({rec.rules_total} in all), "
-                          + ("the agent's reward: no goal checker asked"
-                             if ep.success is None else
-                             f"goal {'reached' if ep.success else 'not reached'} "
-                             "(environment reward)"))
+            self.progress(self._episode_line(ep, rec))
             self.watch.episode_done(family, attempt)
             if ep.decisions == 0 and ep.ended_by == ("quit" if absent else "done"):
                 result = "learned"
@@ -335,6 +325,23 @@ class Bootstrap:
         if result == "budget":
             self.progress(f"    {family}: no attempt finished on the rules alone within "
                           f"{s.max_attempts} attempts")
+
+    def _episode_line(self, ep: EpisodeResult, rec: EpisodeRecord) -> str:
+        """The progress line under an attempt: how it ended, who decided how many steps,
+        its model calls and tokens, the rules it left, and whose reward judged it."""
+        s = self.settings
+        decider = ("the teacher" if s.teacher else "the look-ahead" if s.decider
+                   else "the model")
+        return (f"    {ep.ended_by} in {ep.steps} steps, {ep.decisions} decided by "
+                f"{decider}, "
+                f"{ep.usage.calls} LLM calls, {ep.usage.tokens} tokens, "
+                + (f"{rec.rules_learned} rules learned" if rec.rules_learned >= 0
+                   else f"{-rec.rules_learned} fewer rules")
+                + f" ({rec.rules_total} in all), "
+                + ("the agent's reward: no goal checker asked"
+                   if ep.success is None else
+                   f"goal {'reached' if ep.success else 'not reached'} "
+                   "(environment reward)"))
 
     def _on_step(self, family: str, attempt: int, task: str, r) -> None:
         self.watch.step(r.llm)
