@@ -15,6 +15,7 @@ How the model is asked:
 Who writes a rule (a RuleWriter):
     writers.py      RuleWriter, InductionWriter, ModelWriter
     induce.py       rules built from decisions in code (chunking)
+    decision_facts.py  a decision as an induced rule sees it: its things bound, what holds
     induced.py      an induced rule's record (induced.json), and what learning did
     rulegen.py      the model writes a rule (the paper's two steps), checked by replay
     shapes.py       options as the shapes of rule actions (what becomes a variable)
