@@ -18,6 +18,11 @@ allow_python_option = click.option(
     "~/.config/cogagent/allow-python, one absolute path a line).")
 """The --allow-python flag of every command that runs a rules folder."""
 
+rules_option = click.option(
+    "--rules", default=None,
+    help="A rules folder, or a shipped rule set by name (default: the shipped default set).")
+"""The --rules option of every command that runs a rules folder (run, eval, practice)."""
+
 
 def open_backend(model: str, record: str | None = None, decide: str | None = None):
     """Load a model config by id or path; click-friendly errors. `decide` (--decide)

@@ -8,7 +8,7 @@ from collections import Counter
 
 import click
 
-from .cli_common import allow_python_option
+from .cli_common import allow_python_option, rules_option
 from .engine.episode import format_step
 from .envs import ENV_KINDS, open_env
 from .productions.explain import provenance_label, to_dot, to_mermaid
@@ -80,8 +80,7 @@ def _unknown_ids(task: str, scene: str) -> list[str]:
               show_default=True, help="The simulator: the embedded kitchen, TextWorld or "
               "AI2THOR.")
 @click.option("--game", default=None, help="A TextWorld game file (with --env textworld).")
-@click.option("--rules", default=None, help="A rules folder, or a shipped rule set by name "
-              "(default: the shipped default set).")
+@rules_option
 @click.option("--agent", type=click.Choice(["bootstrapped", "action-only"]),
               default="bootstrapped", show_default=True,
               help="bootstrapped: the rules (asking --model for one action where they run "

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from .cli_common import allow_python_option
+from .cli_common import allow_python_option, rules_option
 from .envs import ENV_KINDS
 from .terminal import MAX_MESSAGE_CHARS, safe
 from .usage import Usage
@@ -47,9 +47,7 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
 
 
 @click.command("eval")
-@click.option("--rules", default=None,
-              help="A rules folder, or a shipped rule set by name (default: the shipped "
-                   "default set).")
+@rules_option
 @click.option("--model", default=None,
               help="Model id or config file (see `cogagent models`). Needed by the "
                    "action-only agent; without it the bootstrapped agent runs on rules alone.")

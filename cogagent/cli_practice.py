@@ -7,12 +7,12 @@ from collections import Counter
 
 import click
 
+from .cli_common import rules_option
 from .terminal import safe
 
 
 @click.command()
-@click.option("--rules", default=None, help="A rules folder, or a shipped rule set by name "
-              "(default: the shipped default set).")
+@rules_option
 @click.option("--out", required=True, help="The rules folder to write: the rules as they "
               "are, and utilities.json as learned.")
 @click.option("--scene", default="train_kitchen", show_default=True,
