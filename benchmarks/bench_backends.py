@@ -41,6 +41,7 @@ import platform
 import shlex
 import statistics
 import sys
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from cogagent.backends import (
@@ -157,21 +158,28 @@ def bench_backend(model_id: str, threads: int | None, repeats: int, max_tokens: 
     return out
 
 
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
+    """A bench's table as RESULTS.md quotes it: the lines of a Markdown table, a column
+    for each of `header`, a line for each row (its cells as str() writes them)."""
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
+            *("| " + " | ".join(map(str, row)) + " |" for row in rows)]
+
+
 def table(results: list[dict[str, Any]]) -> str:
-    lines = [
-        "| backend (model, threads) | prompt tok/s free / constrained | completion tok/s free "
-        "/ constrained | constraint overhead (free / constrained rate) | prefix cache: "
-        "cached / prompt tokens | warm / cold prompt seconds |",
-        "|---|---|---|---|---|---|"]
+    rows = []
     for r in results:
         f, c, pc = r["free"], r["constrained"], r["prefix_cache"]
-        lines.append(
-            f"| {r['backend']} ({r['model']}, {r['threads']}) | {f['prompt_tok_per_s']} / "
-            f"{c['prompt_tok_per_s']} | {f['completion_tok_per_s']} / "
-            f"{c['completion_tok_per_s']} | {r['constraint_overhead']:.2f} | "
-            f"{pc['cached_tokens']} / {pc['prompt_tokens']} | {pc['warm_prompt_seconds']} / "
-            f"{pc['cold_prompt_seconds']} = {pc['warm_over_cold']:.2f} |")
-    return "\n".join(lines)
+        rows.append([f"{r['backend']} ({r['model']}, {r['threads']})",
+                     f"{f['prompt_tok_per_s']} / {c['prompt_tok_per_s']}",
+                     f"{f['completion_tok_per_s']} / {c['completion_tok_per_s']}",
+                     f"{r['constraint_overhead']:.2f}",
+                     f"{pc['cached_tokens']} / {pc['prompt_tokens']}",
+                     f"{pc['warm_prompt_seconds']} / {pc['cold_prompt_seconds']} = "
+                     f"{pc['warm_over_cold']:.2f}"])
+    return "\n".join(markdown_table(
+        ["backend (model, threads)", "prompt tok/s free / constrained",
+         "completion tok/s free / constrained", "constraint overhead (free / constrained rate)",
+         "prefix cache: cached / prompt tokens", "warm / cold prompt seconds"], rows))
 
 
 def main(argv: list[str] | None = None) -> int:

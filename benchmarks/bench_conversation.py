@@ -59,7 +59,7 @@ from cogagent.productions.memory import ProceduralMemory
 from cogagent.sim.kitchen import KitchenSim
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # also under PYTHONSAFEPATH
-from bench_backends import report  # noqa: E402
+from bench_backends import markdown_table, report  # noqa: E402
 from bench_goals import ask_goals  # noqa: E402
 
 TASKS = ("find a/an apple", "slice a/an bread", "clear the countertops", "find a/an mug",
@@ -186,28 +186,22 @@ def summary(episodes: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def table(results: list[dict[str, Any]]) -> str:
-    lines = ["| model | mode | goal reached / episodes | decisions | new prompt tokens a "
-             "decision: median (later) / mean | new chars: median (later) / mean | cache "
-             "hit tokens | model s a decision, median (later) | wall s, median (later) | "
-             "full prompts sent | kept states restored |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in results:
-        for mode in MODES:
-            s = r[mode]["summary"]
-            lines.append(
-                f"| {r['model']} | {r[mode]['way']} | {s['goal_reached']} / {s['episodes']} | "
-                f"{s['decisions']} | {s['new_tokens_median_later']} / {s['new_tokens_mean']} "
-                f"| {s['new_chars_median_later']} / {s['new_chars_mean']} | "
-                f"{s['cached_tokens']} | {s['seconds_median_later']} | "
-                f"{s['wall_seconds_median_later']} | {s['starts']} | {s['restored']} |")
-    lines += ["", "| model | mode | task | seed | ended by | goal | steps | full prompts |",
-              "|---|---|---|---|---|---|---|---|"]
-    for r in results:
-        for mode in MODES:
-            for e in r[mode]["episodes"]:
-                lines.append(f"| {r['model']} | {mode} | {e['task']} | {e['seed']} | "
-                             f"{e['ended_by']} | {e['success']} | {e['steps']} | "
-                             f"{e['starts']} |")
+    modes = [(r, mode, r[mode]["summary"]) for r in results for mode in MODES]
+    lines = markdown_table(
+        ["model", "mode", "goal reached / episodes", "decisions",
+         "new prompt tokens a decision: median (later) / mean",
+         "new chars: median (later) / mean", "cache hit tokens",
+         "model s a decision, median (later)", "wall s, median (later)",
+         "full prompts sent", "kept states restored"],
+        ([r["model"], r[mode]["way"], f"{s['goal_reached']} / {s['episodes']}",
+          s["decisions"], f"{s['new_tokens_median_later']} / {s['new_tokens_mean']}",
+          f"{s['new_chars_median_later']} / {s['new_chars_mean']}", s["cached_tokens"],
+          s["seconds_median_later"], s["wall_seconds_median_later"], s["starts"],
+          s["restored"]] for r, mode, s in modes))
+    lines += ["", *markdown_table(
+        ["model", "mode", "task", "seed", "ended by", "goal", "steps", "full prompts"],
+        ([r["model"], mode, e["task"], e["seed"], e["ended_by"], e["success"], e["steps"],
+          e["starts"]] for r in results for mode in MODES for e in r[mode]["episodes"]))]
     return "\n".join(lines)
 
 
