@@ -19,6 +19,11 @@ allow_python_option = click.option(
     "~/.config/cogagent/allow-python, one absolute path a line).")
 """The --allow-python flag of every command that runs a rules folder."""
 
+rules_option = click.option(
+    "--rules", default=None,
+    help="A rules folder, or a shipped rule set by name (default: the shipped default set).")
+"""The --rules option of every command that runs a rules folder (run, eval, practice)."""
+
 
 USER_ENV_HELP = ("or your own adapter: a name registered with cogagent.envs.register_env or "
                  "an installed package's `cogagent.envs` entry point, or module:Class "
