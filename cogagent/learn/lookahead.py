@@ -31,13 +31,13 @@ from ..productions.base import DONE, MOTOR_PREFIX, SUBTASK_PREFIX, Situation
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import RuleProduction
 from ..sim.actions import strip_prefix
-from ..sim.catalog import RECEPTACLE_TYPES, normalize_type
+from ..sim.catalog import normalize_type
 from ..sim.families import slot_of, task_family, task_variables
 from ..sim.types import GRIPPER, CopyUnsupported, Environment
 from .deciders import Answer, as_answer
 from .ending import _named_types, holds
 from .rulegen import curriculum_family
-from .selection import fills
+from .selection import RECEPTACLES, fills
 
 MAX_DEPTH = 5
 """Options in a sequence: pick and place into a closed cabinet takes five (find, pick up,
@@ -46,7 +46,6 @@ MAX_NODES = 1000
 """Options simulated per decision, at most (a few ms each in the training kitchen)."""
 SUBTASK_STEPS = 40
 """Steps a simulated subtask may take (it is pruned unless it ends `done`)."""
-RECEPTACLE_WORDS = frozenset(normalize_type(t) for t in RECEPTACLE_TYPES)
 
 
 @dataclass
@@ -91,7 +90,7 @@ def candidate_ids(k: EnvironmentKnowledge, task: str, family: str, *,
     typed = set(ids)
     ids |= {o.location for o in k.objects.values()
             if o.id in typed and o.location not in (None, GRIPPER)}
-    if not words - RECEPTACLE_WORDS:  # about receptacles only: what is in/on them
+    if not words - RECEPTACLES:  # about receptacles only: what is in/on them
         ids |= {o.id for o in k.objects.values() if o.location in typed}
     if k.gripper:
         ids.add(k.gripper)
@@ -190,7 +189,7 @@ def family_tools(family: str) -> set[str]:
     """The receptacle types a family needs beside its slots' (clearing's countertops),
     as normalize_type writes them."""
     tf = task_family(family)
-    return {normalize_type(t) for t in (tf.tools if tf else ())} & RECEPTACLE_WORDS
+    return {normalize_type(t) for t in (tf.tools if tf else ())} & RECEPTACLES
 
 
 def violations(goal: RuleProduction, task: str, k: EnvironmentKnowledge,
@@ -436,7 +435,7 @@ class LookAhead:
         subtasks = []
         fam_of: dict[str, str] = {}
         for fam in offered:
-            for filled in fills(fam, sit, tuple(sorted(words - RECEPTACLE_WORDS))):
+            for filled in fills(fam, sit, tuple(sorted(words - RECEPTACLES))):
                 if not agent.stack.blacklisted_subtask(filled) \
                         and filled.lower() != task.strip().lower():
                     subtasks.append(filled)
@@ -447,7 +446,7 @@ class LookAhead:
         if served:  # a learned subtask looks for the task's things
             ids = candidate_ids(k, task, family, explore=False)
         clearing = not task_variables(task, family) and bool(words) \
-            and not words - RECEPTACLE_WORDS  # a task about receptacles only
+            and not words - RECEPTACLES  # a task about receptacles only
         out = [SUBTASK_PREFIX + s for s in subtasks if names_only(s, fam_of[s], ids, words)
                or (clearing and puts_away(s, fam_of[s], k, words))]
         out += [MOTOR_PREFIX + a for a in node.env.legal_actions()

@@ -19,7 +19,8 @@ from ..productions.base import (
     SUBTASK_PREFIX,
     Situation,
 )
-from ..sim.families import slot_of, task_variables
+from ..sim.catalog import RECEPTACLE_TYPES, normalize_type
+from ..sim.families import slot_of, task_family, task_variables
 from .caller import ModelCaller
 from .curriculum import describe_task, named_by_id
 from .prompts import (
@@ -41,6 +42,7 @@ SECTIONS: tuple[tuple[str, int], ...] = (
 OPTION_SECTION = "Option Suggestion"
 SLOT_RE = re.compile(r"<([a-z_][a-z0-9_]*)>")
 MAX_FILLS = 400
+RECEPTACLES = frozenset(normalize_type(t) for t in RECEPTACLE_TYPES)
 """Most filled-in subtask options per family in the constraint (two slots of ~20)."""
 DEFAULT_SCALE = 0.5
 """Section bounds are the paper-sized ones times this: small local models write less,
@@ -57,17 +59,23 @@ def reply_tokens(sections: list[tuple[str, int]]) -> int:
     return section_tokens([s for s in sections if s[0] != OPTION_SECTION]) + 120
 
 
-def fills(family: str, situation: Situation, extra_types: tuple[str, ...] = ()) -> list[str]:
+def fills(family: str, situation: Situation, extra_types: tuple[str, ...] = (),
+          able: bool = False) -> list[str]:
     """A parameterised subtask with every slot filled the way the curriculum poses the
     family's tasks (so its learned rules serve it): known receptacles for the receptacle
     slots (`sim.families.slot_of`), known objects otherwise; by id or by lower-case type as
     curriculum.named_by_id says. `extra_types` are object types offered though none has
-    been seen yet (finding an apple is the first step of slicing one)."""
+    been seen yet (finding an apple is the first step of slicing one). `able`: an object
+    slot takes only things the agent has seen to have its slot's property (`Slot.want`:
+    a stove knob, seen not to be pickupable, is no thing to pick and place)."""
     env = situation.env
     out = [family]
     for slot in SLOT_RE.findall(family):
-        receptacle_slot = slot_of(family, slot).kind == "receptacle"
+        kind = slot_of(family, slot)
+        receptacle_slot = kind.kind == "receptacle"
         things = env.receptacles if receptacle_slot else env.objects
+        if able and not receptacle_slot:
+            things = {i: o for i, o in things.items() if getattr(o, kind.want, True)}
         values = (sorted(things) if named_by_id(family, slot)
                   else sorted({t.type.lower() for t in things.values()}
                               | ({t.lower() for t in extra_types} if not receptacle_slot
@@ -86,10 +94,13 @@ class Options:
 
 def unseen_types(request: DecisionRequest) -> tuple[str, ...]:
     """Object types an object slot may name before one has been seen: those the tasks on
-    the stack name (slice a/an apple -> apple) and the knife that slicing needs."""
+    the stack name (slice a/an apple -> apple) and the object tools their families use
+    (the knife of slicing)."""
     families = [o[len(SUBTASK_PREFIX):] for o in request.options
                 if o.startswith(SUBTASK_PREFIX)]
-    out = {"knife"}
+    out = {t for frame in request.agent.stack.frames
+           if (f := task_family(frame.task)) is not None for t in f.tools
+           if t not in RECEPTACLES}
     for frame in request.agent.stack.frames:
         for family in families:
             for slot, value in task_variables(frame.task, family).items():
@@ -117,7 +128,7 @@ def build_options(request: DecisionRequest, end_conditions: dict[str, str], *,
             # Shown even before anything is known to fill it with (then not legal): the
             # recorded test exchanges were made so; hiding it is a prompt change.
             if fixed:
-                filled = [f for f in fills(family, request.situation, unseen_types(request))
+                filled = [f for f in fills(family, request.situation, unseen_types(request), True)
                           if not request.agent.stack.blacklisted_subtask(f)]
             else:
                 filled = fills(family, request.situation)

@@ -15,6 +15,7 @@ from typing import Any
 from ..backends import Message
 from ..engine.agent import DecisionRequest
 from ..productions.base import DONE, QUIT, SUBTASK_PREFIX, Situation
+from ..sim.actions import MOTOR_PREFIX
 from ..sim.catalog import normalize_type
 from ..sim.families import task_family, task_variables
 from .curriculum import describe_task
@@ -261,16 +262,40 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
         kinds = Counter(normalize_type(r.type) for r in env.receptacles.values()
                         if normalize_type(r.type) not in wanted)
         types |= {k for k, _ in kinds.most_common(1)}  # where most things are kept
+    held = env.objects.get(env.gripper) if env.gripper else None
+    used = tools(request.situation.task, env)
+    free_hand = bool(used) and (held is None or normalize_type(held.type) not in used)
     keep = []
     for o in legal:
         values = option_kind(o, request)[1]  # none: done, quit, a task without slots
         if all(v in shown if v in env.receptacles or v in env.objects
                else normalize_type(v) in types for v in values) \
+                and not beside_the_task(o, values, env, types, free_hand) \
                 and not achieved_already(o, request.situation, achieved):
             rank = next((k for k, ids in enumerate(about) if any(
                 v in ids or normalize_type(v) in ids for v in values)), len(about))
             keep.append((rank, o))
     return [o for _, o in sorted(keep, key=lambda k: k[0])]
+
+
+def beside_the_task(option: str, values: list[str], env: Any, types: set[str],
+                    free_hand: bool = False) -> bool:
+    """A motor action on a thing of a type the task neither names nor uses, unless the
+    gripper holds it (putting it down frees the gripper); or, unless the task needs the
+    gripper for a tool (`free_hand`), carrying a thing the task is about to a place of a
+    type it does not name. Qwen picked up what lay in view and put the task's thing down
+    where it stood on most of the place steps it got wrong."""
+    if not option.startswith(MOTOR_PREFIX):
+        return False
+
+    def relevant(ident: str) -> bool:
+        x = env.objects.get(ident) or env.receptacles.get(ident)
+        return normalize_type(ident) in types or (x is not None and normalize_type(x.type) in types)
+    things = [v for v in values if v in env.objects]
+    if any(not relevant(v) and env.objects[v].location != "RobotGripper" for v in things[:1]):
+        return True
+    return not free_hand and len(values) > 1 and values[0] in env.objects \
+        and relevant(values[0]) and not relevant(values[-1])
 
 
 Achieved = Callable[[str, Situation], bool]
