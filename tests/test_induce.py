@@ -276,3 +276,32 @@ def test_a_specific_rule_fires_only_where_the_task_had_got_as_far_as_its_decisio
     # the model moving there with the apple in view too: one rule, the difference dropped
     both = rule_after(True, first, probe)
     assert both.precondition(probe.situation())[0] and both.precondition(first.situation())[0]
+
+
+def test_a_model_decided_subtask_rule_needs_its_slots_property_of_what_it_fills():
+    """A rule attending to putting away a thing it binds (`pick and place a/an <a1> ...`)
+    from the model's decision (`specific`) requires the slot's property of it
+    (`Slot.want`, pickupable): from putting away the bread it must not attend to putting
+    away the stove knob beside it, which cannot be picked up."""
+    clear, place = "clear the countertops", "pick and place a/an <object> in/on a/an <receptacle>"
+    counter = ("CounterTop_eeeeeeee", "CounterTop", 0, False, None, 1,
+               ("Bread_dddddddd", "StoveKnob_ffffffff"))
+    k = knowledge("CounterTop_eeeeeeee", [counter, CAB_A],
+                  [("Bread_dddddddd", "Bread", "CounterTop_eeeeeeee", True),
+                   ("StoveKnob_ffffffff", "StoveKnob", "CounterTop_eeeeeeee", True)])
+    k.objects["StoveKnob_ffffffff"].pickupable = False
+    act = f"{SUBTASK_PREFIX}pick and place a/an bread in/on a/an cabinet"
+    d = DecisionRecord(clear, clear, act, options(k, act), [], k, decided_by="test")
+    for specific, says in ((True, True), (False, False)):
+        memory = ProceduralMemory()
+        Inducer(memory, [clear, place, FIND], specific=specific).learn(d, [d])
+        (p,) = list(memory)
+        assert ("pickupable(<a1>)" in p.source_text()) == says
+        knob_only = knowledge("CounterTop_eeeeeeee", [counter[:6] + (("StoveKnob_ffffffff",),),
+                                                      CAB_A],
+                              [("StoveKnob_ffffffff", "StoveKnob", "CounterTop_eeeeeeee", True)])
+        knob_only.objects["StoveKnob_ffffffff"].pickupable = False
+        knob = DecisionRecord(clear, clear, act, options(knob_only), [], knob_only,
+                              decided_by="test")
+        assert p.precondition(d.situation())[0]
+        assert p.precondition(knob.situation())[0] != specific

@@ -28,9 +28,10 @@ from typing import Any
 
 from ..atomic import write_json
 from ..knowledge.world import WorldKnowledge
-from ..productions.base import DONE, QUIT
+from ..productions.base import DONE, QUIT, SUBTASK_PREFIX
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import Rule, RuleError, RuleProduction
+from ..sim.families import slot_of, task_family, task_variables
 from ..userfile import UserFileError, read_json
 from .decision_facts import DecisionFacts
 from .edits import MemoryEdits
@@ -129,7 +130,26 @@ class Inducer(DecisionFacts):
             if len(kinds) != 1:
                 return None
             out.append(("receptacle" if kinds == {"R"} else "object") + f"(<{t.value}>)")
-        return out
+        return out + (self._slot_properties(rule) if self.specific else [])
+
+    @staticmethod
+    def _slot_properties(rule: InducedRule) -> list[str]:
+        """For a rule attending to a subtask, the property each thing it fills an object
+        slot with must have (`Slot.want`: `pickupable(<a1>)` for pick and place): one
+        model decision to put away the bread must not make a rule that attends to
+        putting away the stove knob. Only for the model decider (`specific`): the
+        look-ahead's set was induced without."""
+        action = render_action(rule.key, rule.terms)
+        if not action.startswith(SUBTASK_PREFIX):
+            return []
+        task = action[len(SUBTASK_PREFIX):]
+        sub = task_family(task)
+        if sub is None:
+            return []
+        things = {f"<{t.value}>" for t in rule.terms if t.kind == "var"}
+        return [f"{slot_of(sub.pattern, slot).want}({value})"
+                for slot, value in task_variables(task, sub.pattern).items()
+                if value in things and slot_of(sub.pattern, slot).kind == "object"]
 
     def compose(self, rule: InducedRule, feats: list[Feature], binders: list[str]
                 ) -> RuleProduction | None:

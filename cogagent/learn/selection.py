@@ -74,12 +74,14 @@ def fills(family: str, situation: Situation, extra_types: tuple[str, ...] = (),
         kind = slot_of(family, slot)
         receptacle_slot = kind.kind == "receptacle"
         things = env.receptacles if receptacle_slot else env.objects
+        seen = {t.type.lower() for t in things.values()}
         if able and not receptacle_slot:
             things = {i: o for i, o in things.items() if getattr(o, kind.want, True)}
+        extra = set() if receptacle_slot else {t.lower() for t in extra_types}
+        if able:  # an unseen type only where nothing of it has been seen
+            extra -= seen
         values = (sorted(things) if named_by_id(family, slot)
-                  else sorted({t.type.lower() for t in things.values()}
-                              | ({t.lower() for t in extra_types} if not receptacle_slot
-                                 else set())))
+                  else sorted({t.type.lower() for t in things.values()} | extra))
         out = [t.replace(f"<{slot}>", v, 1) for t in out for v in values][:MAX_FILLS]
     return [t for t in out if not SLOT_RE.search(t)]
 
@@ -98,14 +100,16 @@ def unseen_types(request: DecisionRequest) -> tuple[str, ...]:
     (the knife of slicing)."""
     families = [o[len(SUBTASK_PREFIX):] for o in request.options
                 if o.startswith(SUBTASK_PREFIX)]
+    env = request.situation.env
     out = {t for frame in request.agent.stack.frames
            if (f := task_family(frame.task)) is not None for t in f.tools
            if t not in RECEPTACLES}
     for frame in request.agent.stack.frames:
         for family in families:
             for slot, value in task_variables(frame.task, family).items():
-                if slot_of(family, slot).kind == "object":
-                    out.add(value.lower())
+                if slot_of(family, slot).kind == "object":  # a thing named by id: its type
+                    out.add(env.objects[value].type.lower() if value in env.objects
+                            else value.lower())
     return tuple(sorted(out))
 
 
