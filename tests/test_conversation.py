@@ -283,10 +283,11 @@ class CharBackend(LocalBackend):
 @pytest.mark.parametrize("way", ["option", "score"])
 def test_a_local_backend_reads_only_the_delta_of_a_conversation(way):
     """New (uncached) prompt tokens, conversation against full prompts: in the
-    conversation each decision after the first reads no more than its delta's turn (the
+    conversation each call after the first reads no more than its delta's turn (the
     last prompt and the reply are in the cache), asked by score as well (the situation's
     prefix is evaluated once for its candidates, and the next decision's prompt begins
-    with it)."""
+    with it, but for the chosen option's turn); asked by option it reads fewer in all
+    than full prompts."""
     new, calls = {}, {}
     for decide in ({**WAY, "way": way, "normalise": "sum"},
                    {**TALK, "way": way, "normalise": "sum"}):
@@ -298,10 +299,14 @@ def test_a_local_backend_reads_only_the_delta_of_a_conversation(way):
         talk = "conversation" in decide
         new[talk] = [e.prompt_tokens - e.cached_tokens for e in call.ledger.entries]
         calls[talk] = call.log.exchanges
-    assert sum(new[True]) < sum(new[False])
-    if way == "option":  # one call a decision
-        for fresh, asked in zip(new[True][1:], calls[True][1:], strict=True):
-            assert fresh <= len(asked["messages"][-1]["content"].encode()) + 64
+    assert len(new[True]) == len(calls[True]) >= 6
+    # scored, the cache ends at the last candidate, so the chosen option's turn is read
+    # again before the delta (and the kept prefix of full prompts saves about as much)
+    slack = 64 if way == "option" else 256
+    for fresh, asked in zip(new[True][1:], calls[True][1:], strict=True):
+        assert fresh <= len(asked["messages"][-1]["content"].encode()) + slack
+    if way == "option":
+        assert sum(new[True]) < sum(new[False])
 
 
 def test_the_benchmark_runs_both_modes_on_the_same_episodes_without_weights(tmp_path):
