@@ -16,8 +16,8 @@ from cogagent.learn.decide import CONTENT_FREE, DecideConfig, Scorer, choose_act
 from cogagent.learn.decision_set import item_request
 from cogagent.learn.ids import HASHED_ID, ShortIds, option_kind
 from cogagent.learn.selection import build_options
-from cogagent.learn.views import messages_for
-from cogagent.productions.base import DONE, QUIT, SUBTASK_PREFIX
+from cogagent.learn.views import messages_for, prompt_view
+from cogagent.productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX
 
 DECISION_SET = Path(__file__).resolve().parents[1] / "benchmarks" / "data" / "decisions.jsonl"
 
@@ -616,3 +616,41 @@ def test_the_examples_answering_done_are_left_out_where_done_is_not_legal(items)
     full = [m.content for m in messages_for(req, [], build_options(req, {}), {}, "examples")
             if m.role == "assistant"]
     assert DONE in full
+
+
+def test_the_listed_view_leaves_out_what_the_task_neither_names_nor_uses(items):
+    """No motor action on a thing of a type the stack neither names nor uses, but for
+    putting down what the gripper holds; and no carrying the task's thing to a place of
+    a type it does not name, but where its tool needs the hand (the cilantro put down to
+    pick up the knife)."""
+    from cogagent.sim.catalog import normalize_type
+    from cogagent.sim.families import task_family, task_variables
+
+    carried = freed = unrelated = 0
+    for it in items:
+        req = item_request(it)
+        env = req.situation.env
+        options = build_options(req, {})
+        listing = prompt_view(req, [], options, {}, "examples")[1]
+        top = it["stack"][-1]
+        fam = task_family(top)
+        if fam is None or fam.name not in ("place", "slice"):
+            continue
+        named = {normalize_type(v) for v in task_variables(top, fam.pattern).values()}
+        used = {normalize_type(x) for t in it["stack"] if (f := task_family(t)) is not None
+                for x in (*task_variables(t, f.pattern).values(), *f.tools)}  # the stack's
+        picks = [o for o in options.legal if o.startswith(f"{MOTOR_PREFIX}pick up ")
+                 and normalize_type(env.objects[o.split()[-1]].type) not in used]
+        assert not set(picks) & set(listing), it["id"]
+        unrelated += bool(picks)
+        if not env.gripper or normalize_type(env.objects[env.gripper].type) not in named:
+            continue
+        things = {**env.objects, **env.receptacles}
+        elsewhere = {o for o in options.legal if o.startswith(f"{MOTOR_PREFIX}put ")
+                     and normalize_type(things[o.split()[-1]].type) not in used}
+        if fam.name == "place":
+            assert not elsewhere & set(listing), it["id"]
+            carried += bool(elsewhere)
+        else:  # the knife needs the hand
+            freed += bool(elsewhere & set(listing))
+    assert carried > 3 and freed >= 1 and unrelated > 3

@@ -18,6 +18,7 @@ from ..productions.base import DONE, QUIT, SUBTASK_PREFIX, Situation
 from ..sim.actions import MOTOR_PREFIX
 from ..sim.catalog import normalize_type
 from ..sim.families import task_family, task_variables
+from ..sim.types import GRIPPER
 from .curriculum import describe_task
 from .ids import ShortIds, option_kind
 from .prompts import bullet, knowledge_fields, render, system_prompt, template
@@ -285,17 +286,15 @@ def beside_the_task(option: str, values: list[str], env: Any, types: set[str],
     gripper for a tool (`free_hand`), carrying a thing the task is about to a place of a
     type it does not name. Qwen picked up what lay in view and put the task's thing down
     where it stood on most of the place steps it got wrong."""
-    if not option.startswith(MOTOR_PREFIX):
-        return False
+    if not option.startswith(MOTOR_PREFIX) or not values or values[0] not in env.objects:
+        return False  # a move, or an action on a receptacle: a step of searching
 
     def relevant(ident: str) -> bool:
         x = env.objects.get(ident) or env.receptacles.get(ident)
         return normalize_type(ident) in types or (x is not None and normalize_type(x.type) in types)
-    things = [v for v in values if v in env.objects]
-    if any(not relevant(v) and env.objects[v].location != "RobotGripper" for v in things[:1]):
-        return True
-    return not free_hand and len(values) > 1 and values[0] in env.objects \
-        and relevant(values[0]) and not relevant(values[-1])
+    if not relevant(values[0]):
+        return env.objects[values[0]].location != GRIPPER
+    return not free_hand and len(values) > 1 and not relevant(values[-1])
 
 
 Achieved = Callable[[str, Situation], bool]
