@@ -11,7 +11,9 @@ DECIDE_HELP = ("How the model is asked for an option: sections (the paper's repl
                "or score, optionally :NORMALISE (sum, mean, pmi, yesno) and :PROMPT (paper, "
                "compact, listed, examples), e.g. score:pmi:compact or option:paper, and "
                "on the listed prompts :conversation (the episode as one growing chat), "
-               "e.g. option:examples:conversation [default: the model config's [decide]].")
+               "e.g. option:examples:conversation; where a teacher decides the steps it "
+               "still says how the world-knowledge oracle is asked (score: no generation) "
+               "[default: the model config's [decide]].")
 
 allow_python_option = click.option(
     "--allow-python", is_flag=True, help="Run the rules folder's Python rules (python/*.py): "
