@@ -42,8 +42,10 @@ SECTIONS: tuple[tuple[str, int], ...] = (
 OPTION_SECTION = "Option Suggestion"
 SLOT_RE = re.compile(r"<([a-z_][a-z0-9_]*)>")
 MAX_FILLS = 400
-RECEPTACLES = frozenset(normalize_type(t) for t in RECEPTACLE_TYPES)
 """Most filled-in subtask options per family in the constraint (two slots of ~20)."""
+RECEPTACLES = frozenset(normalize_type(t) for t in RECEPTACLE_TYPES)
+"""The catalog's receptacle types: a family's tool of these (clearing's countertops) is
+no object to find before one is seen."""
 DEFAULT_SCALE = 0.5
 """Section bounds are the paper-sized ones times this: small local models write less,
 and a CPU decodes about 10 tokens a second."""
@@ -71,12 +73,12 @@ def fills(family: str, situation: Situation, extra_types: tuple[str, ...] = (),
     env = situation.env
     out = [family]
     for slot in SLOT_RE.findall(family):
-        kind = slot_of(family, slot)
-        receptacle_slot = kind.kind == "receptacle"
+        spec = slot_of(family, slot)
+        receptacle_slot = spec.kind == "receptacle"
         things = env.receptacles if receptacle_slot else env.objects
         seen = {t.type.lower() for t in things.values()}
         if able and not receptacle_slot:
-            things = {i: o for i, o in things.items() if getattr(o, kind.want, True)}
+            things = {i: o for i, o in things.items() if getattr(o, spec.want, True)}
         extra = set() if receptacle_slot else {t.lower() for t in extra_types}
         if able:  # an unseen type only where nothing of it has been seen
             extra -= seen
@@ -132,7 +134,8 @@ def build_options(request: DecisionRequest, end_conditions: dict[str, str], *,
             # Shown even before anything is known to fill it with (then not legal): the
             # recorded test exchanges were made so; hiding it is a prompt change.
             if fixed:
-                filled = [f for f in fills(family, request.situation, unseen_types(request), True)
+                filled = [f for f in fills(family, request.situation, unseen_types(request),
+                                           able=True)
                           if not request.agent.stack.blacklisted_subtask(f)]
             else:
                 filled = fills(family, request.situation)

@@ -248,7 +248,8 @@ def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | 
     type, `names_types` false, as in clearing, also the types of the things shown on
     what it uses, of the receptacles shown and the type most receptacles it is not about
     are of: its pick-and-place subtasks), with done and quit, but not a subtask achieved
-    already by the agent's goal rules (achieved_already); those acting on what the
+    already by the agent's goal rules (achieved_already) nor a motor action beside the
+    task (beside_the_task); those acting on what the
     current task is about first, then on what the stack's others are about (`about`, in
     that order: Qwen moved to the first receptacle listed on half the explore steps it
     got wrong). The reply is one of these (prompt_view: the grammar offers no other)."""
