@@ -179,6 +179,7 @@ def test_textworld_lookahead_is_refused_with_one_line(tmp_path):
     assert not (tmp_path / "boot").exists()
 
 
+@pytest.mark.slow  # a whole bootstrap in generated games, ~9 s
 def test_textworld_bootstraps_from_its_games_own_tasks(tmp_path):
     pytest.importorskip("textworld")
     from cogagent.sim.tw_games import game_tasks, make_game

@@ -356,6 +356,7 @@ def learned_rules(out: Path) -> dict[str, list[str]]:
     return by_family
 
 
+@pytest.mark.slow  # a whole look-ahead bootstrap, ~8 s
 def test_a_bootstrap_learns_explore_and_find_with_no_step_from_the_model(tmp_path):
     summary, backend = bootstrap(tmp_path, FAMILIES, 4)
     assert summary["families"] == {EXPLORE: {"result": "learned"},
