@@ -305,3 +305,36 @@ def test_a_model_decided_subtask_rule_needs_its_slots_property_of_what_it_fills(
                               decided_by="test")
         assert p.precondition(d.situation())[0]
         assert p.precondition(knob.situation())[0] != specific
+
+
+def test_for_the_model_which_place_it_searched_first_is_no_counter_example():
+    """The model explores the cabinet, then (the cabinet explored) the drawer, where the
+    rule learned from the first would explore the fridge, the nearer one: for the model's
+    decisions (`specific`) the rule that would also explore the drawer agrees (the engine
+    chooses among a rule's bindings) and generalises; for a teacher's, which place comes
+    first is its choice, and the rule must say why (a second rule or a condition naming
+    the drawer's type)."""
+    drawer = ("Drawer_dddddddd", "Drawer", 5, True, False, 0, ())
+    k1 = knowledge(None, [CAB_A, FRIDGE, drawer])
+    d1 = decision(FIND, "find a/an apple", f"{SUBTASK_PREFIX}explore a/an Cabinet_aaaaaaaa",
+                  k1, f"{SUBTASK_PREFIX}{EXPLORE}")
+    cab_a = ("Cabinet_aaaaaaaa", "Cabinet", 1, True, True, 2, ())
+    k2 = knowledge("Cabinet_aaaaaaaa", [cab_a, FRIDGE, drawer])
+    d2 = decision(FIND, "find a/an apple", f"{SUBTASK_PREFIX}explore a/an Drawer_dddddddd",
+                  k2, f"{SUBTASK_PREFIX}{EXPLORE}")
+    for specific in (True, False):
+        memory, hist = ProceduralMemory(), DecisionHistory()
+        ind = Inducer(memory, FAMILIES, specific=specific)
+        kinds = []
+        for d in (d1, d2):
+            hist.add(d)
+            kinds += [e.kind for e in ind.learn(d, hist.records)]
+        if specific:
+            assert kinds == ["learned", "generalised"]
+            (p,) = memory
+            assert "Drawer" not in p.source_text() and "Fridge" not in p.source_text()
+        else:
+            assert kinds != ["learned", "generalised"]
+        for p in memory:  # every rule agrees with every decision, whoever decided
+            for d in (d1, d2):
+                assert ind.consistent(p, d, d.key in ind.rules[p.name].support)

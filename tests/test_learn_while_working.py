@@ -156,7 +156,10 @@ def test_run_learn_on_the_command_line_keeps_no_rule_from_an_unfinished_episode(
     assert f"learning in {learn}: 0 rules after 1 episodes" in r.output
     assert len(decision_keys(learn)) == 3 and not list((learn / "rules").glob("*.rule"))
     events = [json.loads(x)["event"] for x in (learn / "logs" / "events.jsonl").open()]
-    assert events == ["rule_learned"] * 3 + ["rule_removed"] * 3  # learned, then removed
+    # learned (a move to another receptacle may generalise a rule), then every rule removed
+    made = events[:3]
+    assert set(made) <= {"rule_learned", "rule_generalised"} and made[0] == "rule_learned"
+    assert events[3:] == ["rule_removed"] * made.count("rule_learned")
 
 
 # --------------------------------------------------------------- eval --learn
@@ -169,8 +172,10 @@ def test_eval_learn_runs_in_order_reports_calls_per_episode_and_resumes(
     curve = res["learning"]
     assert [c["episode"] for c in curve] == [1, 2, 3, 4, 5]
     assert all(c["ended_by"] == "done" for c in curve), curve
-    assert curve[0]["llm_calls"] == 3 and all("tokens" in c for c in curve)
-    assert sum(c["llm_calls"] for c in curve[1:]) < 3 * 4  # later episodes ask less
+    # the first asks (a rule learned from its first move may serve its later ones)
+    first = curve[0]["llm_calls"]
+    assert first >= 2 and all("tokens" in c for c in curve)
+    assert sum(c["llm_calls"] for c in curve[1:]) < first * 4  # later episodes ask less
     assert res["settings"]["learn"] == str((tmp_path / "learn").resolve())
     assert len(set(decision_keys(tmp_path / "learn"))) == len(decision_keys(tmp_path / "learn"))
     learned = files(tmp_path / "learn")

@@ -182,7 +182,8 @@ class Inducer(DecisionFacts):
             return True
         if any(same_action(got, a) for a in [d.action, *d.acceptable]):
             return True
-        return any(refines(got, a, sit) or (same_up_to_type(got, a, sit)
+        return any(refines(got, a, sit) or ((same_up_to_type(got, a, sit)
+                                             or self.specific and other_places(got, a, sit))
                                             and p.can_give(sit, a))
                    for a in [d.action, *d.acceptable])
 
@@ -370,6 +371,17 @@ class Inducer(DecisionFacts):
         prov["decisions"] = len(rule.support)
         self.edits.replace(p, prov)
         self.rules[rule.name] = rule
+
+
+def other_places(a: str, b: str, sit) -> bool:
+    """Whether two options differ only in which receptacles they name: for the model's
+    decisions (Inducer.specific), which place it searched first is no evidence against a
+    rule that would also search it (the engine chooses among a rule's bindings); which
+    object it took is (the knife, not the egg)."""
+    x, y = a.split(), b.split()
+    return len(x) == len(y) and all(u == v or (u in sit.env.receptacles
+                                               and v in sit.env.receptacles)
+                                    for u, v in zip(x, y, strict=True))
 
 
 def check_history(p: RuleProduction, history: list[DecisionRecord], own: DecisionRecord,
