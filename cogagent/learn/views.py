@@ -144,7 +144,7 @@ def compact_view(request: DecisionRequest, history: list[tuple[str, str]], legal
     for i, _ in things:  # a thing shown, and where it lies
         ids |= {i, env.objects[i].location}
     names, used = named_by(stack[-1]), tools(stack[-1], env)
-    about = ([to_get(env, used or names) | not_seen(env, names),
+    about = ([to_get(env, used or names) | not_seen(env, used or names),
               focus(env, names | used) | to_get(env, names),
               focus(env, wanted)] if named_types else
              [focus(env, set(), [i for i, _ in task_things]), focus(env, wanted)])
@@ -232,9 +232,12 @@ def to_get(env: Any, types: set[str]) -> set[str]:
 
 
 def not_seen(env: Any, types: set[str]) -> set[str]:
-    """The object types a task names of which no thing has been seen: to be found
-    before anything is done with them (Qwen, putting away bread it had not found, moved
-    between the cabinets for 60 steps with `find a/an bread` listed after the moves)."""
+    """The object types of `types` of which no thing has been seen: to be found before
+    anything is done with them, as to_get's things are got first (Qwen, putting away
+    bread it had not found, moved between the cabinets for 60 steps with `find a/an
+    bread` listed after the moves). Called with to_get's types: a tool before the thing
+    it is used on (finding the lettuce first, Qwen picked it up and put it away again
+    instead of fetching the knife: slicing failed all six attempts)."""
     places = {normalize_type(r.type) for r in env.receptacles.values()}
     seen = {normalize_type(o.type) for o in env.objects.values()}
     return set(types) - places - seen
