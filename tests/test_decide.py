@@ -654,3 +654,37 @@ def test_the_listed_view_leaves_out_what_the_task_neither_names_nor_uses(items):
         else:  # the knife needs the hand
             freed += bool(elsewhere & set(listing))
     assert carried > 3 and freed >= 1 and unrelated > 3
+
+
+def test_the_listed_view_puts_finding_what_the_task_must_get_and_has_not_seen_first(items):
+    """Where nothing of a type the current task must get (its tool, else what it carries)
+    has been seen, finding it is listed before every move: Qwen, putting away bread it
+    had not found, moved between the cabinets; and the tool before the thing it is used
+    on (finding the lettuce first, Qwen picked it up instead of fetching the knife)."""
+    from cogagent.sim.catalog import normalize_type
+    from cogagent.sim.families import task_family, task_variables
+
+    seen_first = {"place": 0, "slice": 0}
+    for it in items:
+        req = item_request(it)
+        env = req.situation.env
+        top = it["stack"][-1]
+        fam = task_family(top)
+        if fam is None or fam.name not in seen_first:
+            continue
+        listing = prompt_view(req, [], build_options(req, {}), {}, "examples")[1]
+        places = {normalize_type(r.type) for r in env.receptacles.values()}
+        known = {normalize_type(o.type) for o in env.objects.values()}
+        tools = {normalize_type(t) for t in fam.tools} - places
+        must = tools or {normalize_type(v) for v in task_variables(top, fam.pattern).values()}
+        for t in sorted(must - places - known):
+            find = f"{SUBTASK_PREFIX}find a/an {t}"
+            if find not in listing:
+                continue
+            moves = [i for i, o in enumerate(listing) if o.startswith(MOTOR_PREFIX)]
+            assert all(listing.index(find) < i for i in moves), (it["id"], listing)
+            others = [i for i, o in enumerate(listing) if o.startswith(
+                f"{SUBTASK_PREFIX}find a/an ") and o != find]
+            assert all(listing.index(find) < i for i in others), (it["id"], listing)
+            seen_first[fam.name] += bool(moves)
+    assert seen_first["place"] >= 1 and seen_first["slice"] >= 3, seen_first
