@@ -223,9 +223,10 @@ def _uncommitted(learn: Path) -> bool:
 @pytest.mark.slow
 def test_eval_learn_killed_with_9_then_rerun_loses_no_rule_and_counts_no_decision_twice(
         tmp_path):
-    """Killed by the model at its 2nd, 3rd or 5th call (the first two inside the first
-    episode, with decisions on disk no checkpoint holds) and at a moment by the clock
-    (kill -9 from outside); each rerun ends as the uninterrupted run did."""
+    """Killed by the model at its 2nd call (inside the first episode, with decisions on
+    disk no checkpoint holds), at the first call of a later episode and at its last call,
+    and at a moment by the clock (kill -9 from outside); each rerun ends as the
+    uninterrupted run did."""
 
     model = str(steps_config(tmp_path))
 
@@ -241,12 +242,16 @@ def test_eval_learn_killed_with_9_then_rerun_loses_no_rule_and_counts_no_decisio
     assert r.returncode == 0, r.stderr
     whole = _learned(tmp_path / "whole-learn")
     assert whole["rules"] and len(set(whole["decisions"])) == len(whole["decisions"])
-    for kill_at in (2, 3, 5):
+    results = json.loads((tmp_path / "whole-out" / "results.json").read_text())
+    calls = [c["llm_calls"] for c in results["learning"]]
+    first, total = calls[0], sum(calls)
+    assert first >= 2 and total > first  # a kill inside the first episode, one after it
+    for kill_at in sorted({2, first + 1, total}):
         name = f"self{kill_at}"
         r = subprocess.run(_eval_process(args(name)), capture_output=True, text=True,
                            timeout=120, env=_env(kill_at=kill_at))
         assert r.returncode == -signal.SIGKILL, r.stderr
-        if kill_at < 4:  # inside the first episode, after one or two of its decisions
+        if kill_at <= first:  # inside the first episode, after some of its decisions
             assert _uncommitted(tmp_path / f"{name}-learn")
         r = subprocess.run(_eval_process(args(name)), capture_output=True, text=True,
                            timeout=120)
