@@ -74,8 +74,8 @@ def reinduce(run: Path, out: Path, *, specific: bool = True) -> dict:
         goal: forget its decisions, as sources.episode_ended does."""
         nonlocal episode
         last = by_key[episode[-1]] if episode else None
-        new_episode = next_rec is None or last is None or next_rec.task != last.task \
-            or next_rec.step <= last.step
+        # steps count the episode's, subtasks' included: a new episode starts again
+        new_episode = next_rec is None or last is None or next_rec.step <= last.step
         if marks and new_episode:
             for ev in ind.forget(set(episode)):
                 counts[ev.kind] = counts.get(ev.kind, 0) + 1
@@ -100,8 +100,7 @@ def reinduce(run: Path, out: Path, *, specific: bool = True) -> dict:
             counts[ev.kind] = counts.get(ev.kind, 0) + 1
     settle(None)
     for name in ind.rules:
-        (out / "rules" / f"{name}.rule").write_text(memory.productions[name].source_text()
-                                                     + "\n")
+        (out / "rules" / f"{name}.rule").write_text(memory.productions[name].source_text())
     return {"decisions": len(hist), "induced": len(ind.rules), **counts}
 
 

@@ -28,7 +28,7 @@ from typing import Any
 
 from ..atomic import write_json
 from ..knowledge.world import WorldKnowledge
-from ..productions.base import DONE, QUIT, SUBTASK_PREFIX
+from ..productions.base import DONE, QUIT, SUBTASK_PREFIX, Situation
 from ..productions.memory import ProceduralMemory
 from ..productions.rule_lang import Rule, RuleError, RuleProduction
 from ..sim.families import slot_of, task_family, task_variables
@@ -171,8 +171,9 @@ class Inducer(DecisionFacts):
     def consistent(self, p: RuleProduction, d: DecisionRecord, own: bool) -> bool:
         """Whether rule p agrees with decision d: in its own decisions it fires with the
         option chosen (or the same on another thing of that type that it would also
-        take); elsewhere it does not fire, or fires with the option chosen there. Options
-        are compared as the environment takes them (`same_action`)."""
+        take; for the model's, `specific`, on any receptacle it would also take:
+        other_places); elsewhere it does not fire, or fires with the option chosen there.
+        Options are compared as the environment takes them (`same_action`)."""
         sit = self._sit(d)
         ok, _ = p.precondition(sit)
         if not ok:
@@ -373,7 +374,7 @@ class Inducer(DecisionFacts):
         self.rules[rule.name] = rule
 
 
-def other_places(a: str, b: str, sit) -> bool:
+def other_places(a: str, b: str, sit: Situation) -> bool:
     """Whether two options differ only in which receptacles they name: for the model's
     decisions (Inducer.specific), which place it searched first is no evidence against a
     rule that would also search it (the engine chooses among a rule's bindings); which

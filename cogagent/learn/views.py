@@ -237,7 +237,9 @@ def not_seen(env: Any, types: set[str]) -> set[str]:
     bread it had not found, moved between the cabinets for 60 steps with `find a/an
     bread` listed after the moves). Called with to_get's types: a tool before the thing
     it is used on (finding the lettuce first, Qwen picked it up and put it away again
-    instead of fetching the knife: slicing failed all six attempts)."""
+    instead of fetching the knife: slicing failed all six attempts). A thing the task
+    names by id (clearing's `pick and place a/an Bread_1 ...`) is no type and counts
+    too: the options on it come first (measured so; to_get does not match ids)."""
     places = {normalize_type(r.type) for r in env.receptacles.values()}
     seen = {normalize_type(o.type) for o in env.objects.values()}
     return set(types) - places - seen
