@@ -12,9 +12,12 @@ decisions. Choose on the dev kitchen (home_kitchen); report the testing kitchen.
 RUN is a bootstrap folder (cogagent bootstrap --out RUN, rule writer `induce`). Its rules
 that induction did not write (goal and ending rules) are kept as they are. The order of
 learning is the run's: each decision is taken in the order it was recorded; the
-decisions of an episode that missed its goal (its `failed_key` lines, written as it
-ended) are forgotten where the run forgot them; a decision marked failed mid-episode (its
-action failed) is only marked.
+decisions of an episode that missed its goal (every one marked by `failed_key` lines as
+it ended) are forgotten where the run forgot them; a decision marked failed mid-episode
+(its action failed) is only marked. Not replayed: a decision made again in a state on
+record is on file once, and the run learned from it again where the harness does not
+(5deeeea's run: clearing's first decision, forgotten after each failed attempt and
+learned again in the next; 27 of its 29 rules come out byte for byte, that one missing).
 """
 
 from __future__ import annotations
@@ -70,13 +73,16 @@ def reinduce(run: Path, out: Path, *, specific: bool = True) -> dict:
     counts: dict[str, int] = {}
 
     def settle(next_rec: DecisionRecord | None) -> None:
-        """Marks followed by a new episode (or the end) ended an episode that missed its
-        goal: forget its decisions, as sources.episode_ended does."""
+        """Marks followed by a new episode (or the end), with every decision of the
+        episode marked, ended an episode that missed its goal: forget its decisions, as
+        sources.episode_ended does."""
         nonlocal episode
         last = by_key[episode[-1]] if episode else None
         # steps count the episode's, subtasks' included: a new episode starts again
         new_episode = next_rec is None or last is None or next_rec.step <= last.step
-        if marks and new_episode:
+        # an episode that missed its goal has every decision marked (its action failing
+        # marks only one)
+        if marks and new_episode and all(by_key[k].failed for k in episode):
             for ev in ind.forget(set(episode)):
                 counts[ev.kind] = counts.get(ev.kind, 0) + 1
         marks.clear()
