@@ -40,23 +40,26 @@ from cogagent.userfile import UserFileError, read_json, read_text
 
 
 def _lines(run: Path) -> list[dict]:
+    """decisions.jsonl's lines in order, the failure marks among them (DecisionHistory
+    folds them into the records); a last line cut by a kill is left out, as there."""
+    lines = read_text(run / "decisions.jsonl", "decisions file").splitlines()
     out = []
-    for n, line in enumerate(read_text(run / "decisions.jsonl", "decisions file").splitlines(), 1):
+    for n, line in enumerate(lines, 1):
         if line.strip():
             try:
                 out.append(json.loads(line))
             except ValueError:
+                if n == len(lines):
+                    break
                 raise UserFileError(f"{run}/decisions.jsonl:{n}: not JSON") from None
     return out
 
 
 def reinduce(run: Path, out: Path, *, specific: bool = True) -> dict:
-    """Write OUT/rules: the run's non-induced rules and the rules induced again from its
-    decisions. Returns counts of what induction did."""
+    """Write OUT/rules (OUT must not exist): the run's non-induced rules and the rules
+    induced again from its decisions. Returns counts of what induction did."""
     induced = {r["name"] for r in read_json(run / "induced.json", "induced rules file")["rules"]}
-    if out.exists():
-        shutil.rmtree(out)
-    (out / "rules").mkdir(parents=True)
+    (out / "rules").mkdir(parents=True)  # FileExistsError on a folder already there
     memory = ProceduralMemory()
     for f in sorted((run / "rules").glob("*.rule")):
         if f.stem not in induced:
@@ -125,6 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--teacher", action="store_true",
                     help="the run's decider was a teacher (induction not `specific`)")
     a = ap.parse_args(argv)
+    if a.out.exists():  # never a folder of the user's emptied, nor old evaluations resumed
+        print(f"reinduce: {a.out} exists: give a new folder", file=sys.stderr)
+        return 1
     try:
         t0 = time.time()
         got = reinduce(a.run, a.out / "induced", specific=not a.teacher)

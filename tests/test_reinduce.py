@@ -41,3 +41,11 @@ def test_a_folder_that_is_no_bootstrap_is_a_one_line_error(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and r.stderr.startswith("reinduce: ")
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    # an OUT already there is refused, not emptied
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "mine.txt").write_text("keep")
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "reinduce.py"),
+                        str(tmp_path / "run"), str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and "exists" in r.stderr
+    assert (tmp_path / "out" / "mine.txt").read_text() == "keep"
