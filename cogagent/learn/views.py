@@ -240,17 +240,21 @@ def not_seen(env: Any, types: set[str]) -> set[str]:
     instead of fetching the knife: slicing failed all six attempts). A thing the task
     names by id (clearing's `pick and place a/an Bread_1 ...`) is no type and counts
     too: the options on it come first (measured so; to_get does not match ids)."""
-    places = {normalize_type(r.type) for r in env.receptacles.values()}
     seen = {normalize_type(o.type) for o in env.objects.values()}
-    return set(types) - places - seen
+    return set(types) - place_types(env) - seen
 
 
 def tools(task: str, env: Any) -> set[str]:
     """The object types a task's family uses (the knife of slicing; not the countertop
     of clearing, a receptacle)."""
     f = task_family(task)
-    kinds = {normalize_type(r.type) for r in env.receptacles.values()}
-    return set(f.tools) - kinds if f is not None else set()
+    return set(f.tools) - place_types(env) if f is not None else set()
+
+
+def place_types(env: Any) -> set[str]:
+    """The kitchen's receptacle types, normalised: a task's word of these names a place,
+    not a thing to get."""
+    return {normalize_type(r.type) for r in env.receptacles.values()}
 
 
 def listed_options(request: DecisionRequest, legal: list[str], shown: set[str | None],
