@@ -95,7 +95,10 @@ def episode(env, scene: str, task: str, seed: int | None, wander: float, rng: ra
             tag: dict, reset_kwargs: dict | None = None, max_steps: int = 60) -> list[dict]:
     obs = env.reset(scene, seed, options=reset_kwargs)
     sink: list[dict] = []
+    # revisits kept: its random wandering (and so the labelled sets and the worked
+    # examples made from them) stays as it was made before the engine left them out
     agent = Recorder(handwritten(), seed=seed or 0, learn_utilities=False, wander=wander,
+                     avoid_revisits=False,
                      wander_rng=rng, sink=sink, tag={**tag, "task_root": task, "seed": seed})
     agent.run(env, task, max_steps=max_steps, observation=obs)
     return sink

@@ -85,7 +85,7 @@ def cycle_broken(backend: Backend, tmp: Path) -> dict:
         return learning(req)
 
     res = run_episode(KitchenSim(), "train_kitchen", "find a/an apple", mem, source=source,
-                      seed=1, max_steps=6)
+                      seed=1, max_steps=6, avoid_revisits=False)  # the cycle check alone
     return {"result": res, "requests": requests}
 
 

@@ -43,7 +43,8 @@ def settings() -> Settings:
     return Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(CURRICULUM),
                     descriptions=load_descriptions(CURRICULUM),
                     seed=0, max_attempts=1, max_steps=4, max_revisions=1,
-                    reward="env")  # made before the agent's own done was the default
+                    reward="env",  # made before the agent's own done was the default
+                    avoid_revisits=False)  # and before the engine left revisits out
 
 
 @pytest.fixture(scope="module")

@@ -130,7 +130,7 @@ def test_cycle_asks_the_source_with_the_looping_option_blacklisted():
         return Decision(DONE, "break the loop", usage=Usage(1, 7))
 
     env = KitchenSim()
-    res = Agent(ProceduralMemory(rules), source=source).run(
+    res = Agent(ProceduralMemory(rules), source=source, avoid_revisits=False).run(
         env, "t", observation=env.reset("train_kitchen"), max_steps=20)
     assert res.ended_by == "done"
     assert len(requests) == 1 and requests[0].reason == "cycle"
@@ -145,10 +145,60 @@ def test_cycle_asks_the_source_with_the_looping_option_blacklisted():
 def test_cycle_without_source_takes_another_rule_or_stops():
     c1, c2, rules = back_and_forth()
     env = KitchenSim()
-    res = Agent(ProceduralMemory(rules)).run(env, "t", observation=env.reset("train_kitchen"),
-                                             max_steps=50)
+    res = Agent(ProceduralMemory(rules), avoid_revisits=False).run(
+        env, "t", observation=env.reset("train_kitchen"), max_steps=50)
     assert res.ended_by == "no_rule" and "loops" in res.detail
     assert res.steps < 10
+
+
+def test_a_move_back_into_a_state_the_task_has_been_in_is_left_out_before_the_loop():
+    c1, c2, rules = back_and_forth()
+    requests = []
+
+    def source(req):
+        requests.append(req)
+        return Decision(DONE, "nothing new to see", usage=Usage(1, 7))
+
+    env = KitchenSim()
+    res = Agent(ProceduralMemory(rules), source=source).run(
+        env, "t", observation=env.reset("train_kitchen"), max_steps=20)
+    # start -> c2 -> c1 -> c2 (each a new state: at c1 the robot saw c1's contents), then
+    # going back to c1 would only repeat the state the robot was in there: no rule may
+    # take it, so the source is asked (no_rule, not a cycle: the loop never closed),
+    # without that move among its options.
+    assert [r.action for r in res.trace[:3]] == [f"motor action: move to {c}"
+                                                 for c in (c2, c1, c2)]
+    assert len(requests) == 1 and requests[0].reason == "no_rule"
+    assert requests[0].situation.location == c2 and requests[0].blacklisted == []
+    assert f"motor action: move to {c1}" not in requests[0].options
+    assert any(o.startswith("motor action: move to ") for o in requests[0].options)
+    assert res.ended_by == "done" and res.steps == 4
+    # Without a source the rules stop there, sooner than the cycle check stops them.
+    env = KitchenSim()
+    alone = Agent(ProceduralMemory(rules)).run(env, "t", observation=env.reset("train_kitchen"),
+                                               max_steps=50)
+    assert alone.ended_by == "no_rule" and alone.steps == 3
+    env = KitchenSim()
+    kept = Agent(ProceduralMemory(rules), avoid_revisits=False).run(
+        env, "t", observation=env.reset("train_kitchen"), max_steps=50)
+    assert kept.steps > alone.steps
+
+
+def test_a_move_is_a_revisit_only_where_the_knowledge_is_the_same():
+    """Coming back with something new in the gripper (or anything else learned since) is
+    a new state: the move is offered."""
+    c1, c2, _ = back_and_forth()
+    env = KitchenSim()
+    agent = Agent(ProceduralMemory())
+    agent.env_knowledge.update(env.reset("train_kitchen"))
+    agent.stack.push("t", agent.state())
+    for r in (c1, c2, c1):  # c2's contents seen from c2, then back at c1
+        before = agent.state()
+        agent.env_knowledge.update(env.step(f"move to {r}").observation)
+        agent.stack.top.graph.add(before, None, f"motor action: move to {r}", agent.state())
+    assert agent.revisits(env, agent.state()) == {f"motor action: move to {c2}"}
+    other = agent.state()[:1] + ("Apple_0",) + agent.state()[2:]  # something now held
+    assert agent.revisits(env, other) == set()
 
 
 def test_no_applicable_production_is_reported():

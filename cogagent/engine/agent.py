@@ -18,11 +18,13 @@ from ..knowledge.environment import EnvironmentKnowledge
 from ..knowledge.world import WorldKnowledge
 from ..productions.base import DONE, MOTOR_PREFIX, QUIT, SUBTASK_PREFIX, Production, Situation
 from ..productions.memory import ProceduralMemory
-from ..sim.actions import strip_prefix
+from ..sim.actions import VERB, strip_prefix
 from ..sim.types import Environment
 from ..usage import Usage
 from .tasks import TaskStack
 from .utility import GAMMA, reward_path
+
+MOVE_PREFIX = VERB["move"].words + " "
 
 DEFAULT_TEMPERATURE = 0.1
 """Softmax temperature T in P(P_i) ∝ exp(U(P_i)/T). The paper writes T = 1; the authors'
@@ -120,6 +122,7 @@ class Agent:
         gamma: float = GAMMA,
         end_conditions: dict[str, str] | None = None,
         on_step: Callable[[StepRecord], None] | None = None,
+        avoid_revisits: bool = True,
     ):
         self.memory = memory
         self.world = world or WorldKnowledge()
@@ -131,6 +134,8 @@ class Agent:
         self.gamma = gamma
         self.end_conditions = end_conditions or {}
         self.on_step = on_step
+        self.avoid_revisits = avoid_revisits
+        """Leave out moves back into a state the task has been in (revisits)."""
         self.env_knowledge = EnvironmentKnowledge()
         self.stack = TaskStack()
         self.history: list[StepRecord] = []
@@ -189,7 +194,8 @@ class Agent:
         state = self.state()
         sit = self.situation()
         blocked = frame.blacklist.get(state, set())
-        applicable = self.applicable(env, sit, blocked)
+        avoid = blocked | self.revisits(env, state)
+        applicable = self.applicable(env, sit, avoid)
         production: Production | None = None
         purpose = ""
         llm = False
@@ -197,7 +203,7 @@ class Agent:
             reason = "cycle" if blocked else "no_rule"
             decision = None
             if self.source is not None:
-                opts = [o for o in self.options(env) if o not in blocked]
+                opts = [o for o in self.options(env) if o not in avoid]
                 decision = self.source(DecisionRequest(sit, opts, sorted(blocked), reason, self))
             if decision is not None:
                 result.decisions += 1
@@ -232,6 +238,22 @@ class Agent:
                     llm = decision.usage.calls > 0
                     production, action, purpose = None, decision.action, decision.purpose
         return self._execute(env, result, state, production, action, purpose, llm)
+
+    def revisits(self, env: Environment, state: tuple) -> set[str]:
+        """The moves that would bring the agent back to a state this task has already
+        been in: `move to X` where the task's graph holds this very knowledge with the
+        robot in front of X. Nothing the agent could learn there is new (it absorbed what
+        X shows when it stood there with this knowledge), and no shortest path passes a
+        state twice, so such a move is left out of the options as the cycle check's
+        blacklist is, before the loop rather than after it: for rules and model alike.
+        Only moves: their outcome is the agent's to predict, from its own knowledge."""
+        if not self.avoid_revisits:
+            return set()
+        seen = self.stack.top.graph.edges
+        here, rest = state[0], state[1:]
+        return {MOTOR_PREFIX + a for a in env.legal_actions()
+                if a.startswith(MOVE_PREFIX) and (dst := a[len(MOVE_PREFIX):]) != here
+                and (dst, *rest) in seen}
 
     def applicable(self, env: Environment, sit: Situation, blocked: set[str]
                    ) -> list[tuple[Production, str]]:

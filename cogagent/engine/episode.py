@@ -26,6 +26,7 @@ def run_episode(
     on_step=None,
     options: ResetOptions | None = None,
     score: bool = True,
+    avoid_revisits: bool = True,
 ) -> EpisodeResult:
     """Run `task` once in `scene` (`options`: the environment's reset options). The goal
     checker reads the environment's ground truth after the agent has finished; nothing of
@@ -35,7 +36,7 @@ def run_episode(
     start = env.world_state()
     agent = Agent(memory, world, source=source, supervisor=supervisor, seed=agent_seed,
                   learn_utilities=learn_utilities, end_conditions=end_conditions,
-                  on_step=on_step)
+                  on_step=on_step, avoid_revisits=avoid_revisits)
     result = agent.run(env, task, max_steps=max_steps, observation=obs)
     if score:  # the one success rule, the same as `cogagent eval`'s
         result.success = score_episode(task, result.ended_by, start,

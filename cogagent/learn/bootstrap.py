@@ -293,6 +293,7 @@ class Bootstrap:
                              max_steps=s.max_steps, learn_utilities=True,
                              score=s.reward == "env",
                              end_conditions=self.end_conditions,
+                             avoid_revisits=s.avoid_revisits,
                              on_step=lambda r, a=attempt, t=task: self._on_step(family, a, t, r))
             source.episode_ended(ep.success if s.reward == "env"
                                  else ep.ended_by in ("done", "quit"))

@@ -73,6 +73,9 @@ class LearnerConfig:
     [default: the model config's [learn] decider]."""
     reward: str | None = None
     """What tells training an episode reached its goal (REWARDS) [default: agent]."""
+    avoid_revisits: bool = True
+    """Leave out of every step's options the moves back into a state the task has been
+    in (engine.agent.Agent.revisits); off only to replay runs recorded before it."""
 
     def resolved(self, has_model: bool, learn: dict[str, Any] | None = None
                  ) -> LearnerConfig:
@@ -146,6 +149,8 @@ class LearnerConfig:
             ident["decider"] = self.decider
         if self.reward not in (None, "env"):  # folders made before were env-rewarded
             ident["reward"] = self.reward
+        if not self.avoid_revisits:
+            ident["avoid_revisits"] = False
         return ident
 
 
