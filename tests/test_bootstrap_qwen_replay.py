@@ -44,7 +44,7 @@ def settings() -> Settings:
                     descriptions=load_descriptions(CURRICULUM),
                     seed=0, max_attempts=1, max_steps=4, max_revisions=1,
                     reward="env",  # made before the agent's own done was the default
-                    avoid_revisits=False)  # and before the engine left revisits out
+                    avoid_revisits=False, drop_detours=False)  # and before the engine left revisits out
 
 
 @pytest.fixture(scope="module")

@@ -455,3 +455,32 @@ def test_no_rule_attends_to_a_subtask_its_goal_rule_says_is_achieved():
     agent, res, attended = run("induce")
     assert not agent.achieved(attended[0], agent.situation())
     assert len(attended) > len(set(attended))
+
+
+def test_the_detours_of_a_task_are_the_steps_off_its_shortest_way_to_its_end():
+    g = TransitionGraph("s")
+    for src, action, dst in [("s", "a", "A"), ("A", "b", "B"), ("B", "back", "A"),
+                             ("A", "c", "C")]:
+        g.add(src, None, action, dst)
+    assert [a for _, _, a in g.path_edges("C")] == ["a", "c"]
+    assert g.detours("C") == {("A", "b"), ("B", "back")}
+    assert g.detours("nowhere") == set()
+
+
+def test_an_agent_keeps_the_detours_of_each_task_that_ended_done():
+    """Picking a thing up and putting it back where it was is a way round to the same
+    state: once the task ends done, both steps are detours; the move is not."""
+    env = KitchenSim()
+    obs = env.reset("train_kitchen")
+    c1 = counters()[0]
+    env.step(f"move to {c1}")
+    thing = next(o.id for o in env.observe().objects
+                 if o.pickupable and o.parent == c1)
+    env.reset("train_kitchen")
+    script = iter([f"motor action: move to {c1}", f"motor action: pick up {thing}",
+                   f"motor action: put {thing} on {c1}", DONE])
+    agent = Agent(ProceduralMemory(), source=lambda req: Decision(next(script)))
+    res = agent.run(env, f"explore a/an {c1}", observation=obs, max_steps=10)
+    assert res.ended_by == "done" and res.steps == 4
+    assert {a for _, a in agent.detours} == {f"motor action: pick up {thing}",
+                                             f"motor action: put {thing} on {c1}"}

@@ -125,3 +125,53 @@ def test_learning_source_learns_a_rule_that_serves_the_next_task():
     r2 = run_episode(KitchenSim(), "test_kitchen", "find a/an egg", mem, source=src)
     assert (r2.ended_by, r2.success, r2.usage.calls) == ("done", True, 0)
     assert not backend.replies
+
+
+def test_a_detour_in_an_episode_that_reached_its_goal_teaches_no_rule(tmp_path):
+    """A decider that picks a thing up and puts it back before ending the task: the
+    episode ends done, and the two decisions off its shortest way are marked as no
+    evidence (as a failed episode's are) and the rules only they supported removed; the
+    move on the way stays learned."""
+    from cogagent.learn.deciders import Answer
+    from cogagent.learn.edits import MemoryEdits
+    from cogagent.learn.log import RunLog
+    from cogagent.learn.writers import induction_writer
+    from cogagent.sim.scene_file import load_scene
+
+    c1 = sorted(r.id for r in load_scene("train_kitchen").receptacles
+                if r.type == "CounterTop")[0]
+    env = KitchenSim()
+    env.reset("train_kitchen")
+    env.step(f"move to {c1}")
+    thing = next(o.id for o in env.observe().objects
+                 if o.pickupable and o.parent == c1)
+    script = iter([f"motor action: move to {c1}", f"motor action: pick up {thing}",
+                   f"motor action: put {thing} on {c1}", DONE])
+
+    class Scripted:
+        name, free, chunks_contents = "scripted", False, False
+
+        def decide(self, request):
+            return Answer(next(script), "scripted")
+
+        def supervisor(self, learned):
+            return None
+
+    families = ["explore a/an <receptacle>"]
+    mem, history, log = ProceduralMemory(), DecisionHistory(), RunLog()
+    decider = Scripted()
+    src = LearningSource(decider, induction_writer(decider, mem, families, tmp_path, history,
+                                                   log, MemoryEdits(mem)),
+                         families=families, history=history, log=log)
+    r = run_episode(KitchenSim(), "train_kitchen", f"explore a/an {c1}", mem, source=src,
+                    max_steps=10, score=False)
+    assert r.ended_by == "done" and r.decisions == 4
+    learned = {p.rule.action for p in mem.productions.values()}
+    assert any(f"put <" in a for a in learned)  # learned while the episode ran
+    src.episode_ended(True)
+    marked = {rec.action for rec in history.records if rec.failed}
+    assert marked == {f"motor action: pick up {thing}", f"motor action: put {thing} on {c1}"}
+    actions = [p.rule.action for p in mem.productions.values()]
+    assert not any(a.startswith(("motor action: pick up", "motor action: put"))
+                   for a in actions)
+    assert any(a.startswith("motor action: move to") for a in actions)

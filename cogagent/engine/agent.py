@@ -136,6 +136,10 @@ class Agent:
         self.on_step = on_step
         self.avoid_revisits = avoid_revisits
         """Leave out moves back into a state the task has been in (revisits)."""
+        self.detours: set[tuple[tuple, str]] = set()
+        """(state, action) of the steps of a task that ended done which were off the
+        shortest way from its start to its end (TransitionGraph.detours), over the
+        agent's episodes: the learner takes no evidence from them."""
         self.env_knowledge = EnvironmentKnowledge()
         self.stack = TaskStack()
         self.history: list[StepRecord] = []
@@ -307,6 +311,8 @@ class Agent:
         if action in (DONE, QUIT):
             ok = action == DONE
             finished = self.stack.pop(ok)
+            if ok:
+                self.detours |= finished.graph.detours(state)
             if ok and self.learn_utilities:
                 self._reward(finished, state, production)
             if self.stack:

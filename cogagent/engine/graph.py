@@ -41,19 +41,36 @@ class TransitionGraph:
 
     def shortest_path(self, dst: State) -> list[str | None] | None:
         """Production names along the shortest path from the start to dst (BFS), or None."""
-        prev: dict[State, tuple[State, str | None]] = {}
+        edges = self.path_edges(dst)
+        return None if edges is None else [prod for _, prod, _ in edges]
+
+    def path_edges(self, dst: State) -> list[tuple[State, str | None, str]] | None:
+        """(state, production, action) of each edge along the shortest path from the
+        start to dst (BFS), or None where dst is not reached."""
+        prev: dict[State, tuple[State, str | None, str]] = {}
         queue, seen = deque([self.start]), {self.start}
         while queue:
             node = queue.popleft()
             if node == dst:
-                path: list[str | None] = []
+                path: list[tuple[State, str | None, str]] = []
                 while node != self.start:
-                    node, prod = prev[node][0], prev[node][1]
-                    path.append(prod)
+                    src, prod, action = prev[node]
+                    path.append((src, prod, action))
+                    node = src
                 return path[::-1]
-            for prod, _, nxt in self.edges.get(node, ()):
+            for prod, action, nxt in self.edges.get(node, ()):
                 if nxt not in seen:
                     seen.add(nxt)
-                    prev[nxt] = (node, prod)
+                    prev[nxt] = (node, prod, action)
                     queue.append(nxt)
         return None
+
+    def detours(self, dst: State) -> set[tuple[State, str]]:
+        """(state, action) of every edge off the shortest path from the start to dst:
+        steps that the task, once it ended at dst, shows were not needed."""
+        path = self.path_edges(dst)
+        if path is None:
+            return set()
+        on = {(src, action) for src, _, action in path}
+        return {(src, action) for src, out in self.edges.items() for _, action, _ in out
+                if (src, action) not in on}

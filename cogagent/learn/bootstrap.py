@@ -229,7 +229,8 @@ class Bootstrap:
         s = self.settings
         families = s.curriculum
         source = LearningSource(self.decider, self.writer, call=self.call, families=families,
-                                history=self.history, log=self.log)
+                                history=self.history, log=self.log,
+                                drop_detours=s.drop_detours)
         self._save_state()  # the folder says what run it holds from the first moment
         if self.state["episodes"]:
             self.progress(f"resuming {self.out}: {len(self.state['episodes'])} episodes "

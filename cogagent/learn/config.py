@@ -76,6 +76,9 @@ class LearnerConfig:
     avoid_revisits: bool = True
     """Leave out of every step's options the moves back into a state the task has been
     in (engine.agent.Agent.revisits); off only to replay runs recorded before it."""
+    drop_detours: bool = True
+    """Take no evidence from the decisions an episode that reached its goal showed were
+    detours (LearningSource.episode_ended); off only to replay runs recorded before it."""
 
     def resolved(self, has_model: bool, learn: dict[str, Any] | None = None
                  ) -> LearnerConfig:
@@ -149,8 +152,6 @@ class LearnerConfig:
             ident["decider"] = self.decider
         if self.reward not in (None, "env"):  # folders made before were env-rewarded
             ident["reward"] = self.reward
-        if not self.avoid_revisits:
-            ident["avoid_revisits"] = False
         return ident
 
 

@@ -40,8 +40,10 @@ class LearningSource:
 
     def __init__(self, decider: Decider, writer: RuleWriter | None = None, *,
                  call: ModelCaller | None = None, families: list[str] | None = None,
-                 history: DecisionHistory | None = None, log: RunLog | None = None):
+                 history: DecisionHistory | None = None, log: RunLog | None = None,
+                 drop_detours: bool = True):
         self.decider = decider
+        self.drop_detours = drop_detours
         self.writer = writer
         self.call = call
         self.families = families if families is not None else getattr(decider, "families",
@@ -97,15 +99,28 @@ class LearningSource:
         """After an episode: where its reward says the goal was not reached (False; None:
         no verdict), the episode's decisions are no evidence (marked as failed ones are),
         and the induced rules only they supported are removed. Rules are chunked from
-        problem solving that worked, as Soar chunks a subgoal's result."""
+        problem solving that worked, as Soar chunks a subgoal's result. Where it was
+        reached, so are the decisions the episode showed were detours (Agent.detours: off
+        the shortest way of a task that ended done; the wrong box opened, the thing put
+        down and picked up again): the utilities reward only that way, and the rules
+        learn only from it."""
         made, self._made = self._made, []
-        if reached is not False or not made:
+        if not made:
             return
-        for _agent, rec in made:
+        if reached is False:
+            wasted = made
+        elif not self.drop_detours:
+            return
+        else:
+            wasted = [(a, rec) for a, rec in made
+                      if (rec.env.state_key(), rec.action) in getattr(a, "detours", ())]
+        if not wasted:
+            return
+        for _agent, rec in wasted:
             self.history.mark_failed(rec)
         if self.writer is None:
             return
-        for kind, rule, family, detail in self.writer.forget({rec.key for _a, rec in made}):
+        for kind, rule, family, detail in self.writer.forget({rec.key for _a, rec in wasted}):
             self.outcomes.append(kind)
             self.log.event(f"rule_{kind}", family=family, rule_name=rule, detail=detail)
 
