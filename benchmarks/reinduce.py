@@ -13,8 +13,9 @@ RUN is a bootstrap folder (cogagent bootstrap --out RUN, rule writer `induce`). 
 that induction did not write (goal and ending rules) are kept as they are. The order of
 learning is the run's: each decision is taken in the order it was recorded; the
 decisions of an episode that missed its goal (every one marked by `failed_key` lines as
-it ended) are forgotten where the run forgot them; a decision marked failed mid-episode
-(its action failed) is only marked. Not replayed: a decision made again in a state on
+it ended) are forgotten where the run forgot them, and so are the detours of one that
+reached it (marked as it ended); a decision marked failed mid-episode (its action
+failed) is only marked. Not replayed: a decision made again in a state on
 record is on file once, and the run learned from it again where the harness does not
 (5deeeea's run: clearing's first decision, forgotten after each failed attempt and
 learned again in the next; 27 of its 29 rules come out byte for byte, that one missing).
@@ -32,7 +33,7 @@ from pathlib import Path
 from cogagent import api
 from cogagent.evaluation.protocol import KITCHEN_SHUFFLE
 from cogagent.learn.history import DecisionRecord
-from cogagent.learn.induce import Inducer
+from cogagent.learn.induce import DETOURS, NOT_REACHED, Inducer
 from cogagent.learn.practice import practice
 from cogagent.productions.memory import ProceduralMemory
 from cogagent.productions.rule_lang import compile_rules
@@ -76,17 +77,20 @@ def reinduce(run: Path, out: Path, *, specific: bool = True) -> dict:
     counts: dict[str, int] = {}
 
     def settle(next_rec: DecisionRecord | None) -> None:
-        """Marks followed by a new episode (or the end), with every decision of the
-        episode marked, ended an episode that missed its goal: forget its decisions, as
+        """Marks followed by a new episode (or the end) were made as the episode ended:
+        with every decision of it marked, it missed its goal, and its decisions are
+        forgotten; else the marked ones were its detours, and they are; as
         sources.episode_ended does."""
         nonlocal episode
         last = by_key[episode[-1]] if episode else None
         # steps count the episode's, subtasks' included: a new episode starts again
         new_episode = next_rec is None or last is None or next_rec.step <= last.step
         # an episode that missed its goal has every decision marked (its action failing
-        # marks only one)
-        if marks and new_episode and all(by_key[k].failed for k in episode):
-            for ev in ind.forget(set(episode)):
+        # marks only one); one that reached it, its detours (marked as it ended)
+        if marks and new_episode:
+            failed = all(by_key[k].failed for k in episode)
+            gone = set(episode) if failed else set(marks) & set(episode)
+            for ev in ind.forget(gone, NOT_REACHED if failed else DETOURS):
                 counts[ev.kind] = counts.get(ev.kind, 0) + 1
         marks.clear()
         if new_episode:

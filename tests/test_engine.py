@@ -484,3 +484,18 @@ def test_an_agent_keeps_the_detours_of_each_task_that_ended_done():
     assert res.ended_by == "done" and res.steps == 4
     assert {a for _, a in agent.detours} == {f"motor action: pick up {thing}",
                                              f"motor action: put {thing} on {c1}"}
+
+
+def test_a_move_that_showed_nothing_new_and_was_followed_by_another_move_is_a_detour():
+    m = "motor action: move to "
+    g = TransitionGraph((None, "K0"))
+    steps = [((None, "K0"), m + "A", ("A", "K0")),     # nothing new at A, then a move
+             (("A", "K0"), m + "B", ("B", "K1")),      # B showed something (K1)
+             (("B", "K1"), m + "C", ("C", "K1")),      # nothing new at C, then opened it
+             (("C", "K1"), "motor action: open C", ("C", "K2")),
+             (("C", "K2"), m + "D", ("D", "K2")),      # nothing new, then a subtask
+             (("D", "K2"), "attend to subtask: explore a/an D", ("D", "K3"))]
+    for src, action, dst in steps:
+        g.add(src, None, action, dst)
+    assert g.detours(("D", "K3"), m) == {((None, "K0"), m + "A")}
+    assert g.detours(("D", "K3")) == set()  # the shortest way alone: every step on it

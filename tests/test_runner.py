@@ -134,6 +134,7 @@ def test_a_detour_in_an_episode_that_reached_its_goal_teaches_no_rule(tmp_path):
     move on the way stays learned."""
     from cogagent.learn.deciders import Answer
     from cogagent.learn.edits import MemoryEdits
+    from cogagent.learn.induce import DETOURS
     from cogagent.learn.log import RunLog
     from cogagent.learn.writers import induction_writer
     from cogagent.sim.scene_file import load_scene
@@ -168,7 +169,10 @@ def test_a_detour_in_an_episode_that_reached_its_goal_teaches_no_rule(tmp_path):
     assert r.ended_by == "done" and r.decisions == 4
     learned = {p.rule.action for p in mem.productions.values()}
     assert any(f"put <" in a for a in learned)  # learned while the episode ran
+    events = []
+    log.listeners.append(lambda kind, fields: events.append((kind, fields.get("detail"))))
     src.episode_ended(True)
+    assert events and all(e == ("rule_removed", DETOURS) for e in events)
     marked = {rec.action for rec in history.records if rec.failed}
     assert marked == {f"motor action: pick up {thing}", f"motor action: put {thing} on {c1}"}
     actions = [p.rule.action for p in mem.productions.values()]

@@ -138,8 +138,8 @@ class Agent:
         """Leave out moves back into a state the task has been in (revisits)."""
         self.detours: set[tuple[tuple, str]] = set()
         """(state, action) of the steps of a task that ended done which were off the
-        shortest way from its start to its end (TransitionGraph.detours), over the
-        agent's episodes: the learner takes no evidence from them."""
+        shortest way from its start to its end, or moves for nothing
+        (TransitionGraph.detours): the learner takes no evidence from them."""
         self.env_knowledge = EnvironmentKnowledge()
         self.stack = TaskStack()
         self.history: list[StepRecord] = []
@@ -312,7 +312,7 @@ class Agent:
             ok = action == DONE
             finished = self.stack.pop(ok)
             if ok:
-                self.detours |= finished.graph.detours(state)
+                self.detours |= finished.graph.detours(state, MOTOR_PREFIX + MOVE_PREFIX)
             if ok and self.learn_utilities:
                 self._reward(finished, state, production)
             if self.stack:

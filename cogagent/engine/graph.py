@@ -15,6 +15,8 @@ class TransitionGraph:
     def __init__(self, start: State):
         self.start = start
         self.edges: dict[State, list[tuple[str | None, str, State]]] = {start: []}
+        self.steps: list[tuple[State, str, State]] = []
+        """Every edge in the order taken: (state, action, next state)."""
 
     def reaches(self, src: State, dst: State) -> bool:
         """Depth-first search: is there a path from src to dst?"""
@@ -32,6 +34,7 @@ class TransitionGraph:
     def add(self, src: State, production: str | None, action: str, dst: State) -> bool:
         """Add an edge; True if it closes a cycle (dst already leads back to src)."""
         cycle = self.reaches(dst, src)
+        self.steps.append((src, action, dst))
         self.edges.setdefault(src, []).append((production, action, dst))
         self.edges.setdefault(dst, [])
         return cycle
@@ -65,12 +68,21 @@ class TransitionGraph:
                     queue.append(nxt)
         return None
 
-    def detours(self, dst: State) -> set[tuple[State, str]]:
-        """(state, action) of every edge off the shortest path from the start to dst:
-        steps that the task, once it ended at dst, shows were not needed."""
+    def detours(self, dst: State, move: str = "") -> set[tuple[State, str]]:
+        """(state, action) of the steps that the task, once it ended at dst, shows were not
+        needed: every edge off the shortest path from the start to dst; and, given the
+        prefix of a move (`move`), each move that showed nothing new (the state's first
+        part, the robot's place, is all that changed) and was followed at once by another
+        move: the robot went there for nothing."""
         path = self.path_edges(dst)
         if path is None:
             return set()
         on = {(src, action) for src, _, action in path}
-        return {(src, action) for src, out in self.edges.items() for _, action, _ in out
-                if (src, action) not in on}
+        out = {(src, action) for src, edges in self.edges.items() for _, action, _ in edges
+               if (src, action) not in on}
+        if move:
+            for (src, action, nxt), (_, after, _) in zip(self.steps, self.steps[1:]):
+                if action.startswith(move) and after.startswith(move) \
+                        and isinstance(src, tuple) and src[1:] == nxt[1:]:
+                    out.add((src, action))
+        return out

@@ -57,6 +57,9 @@ from .shapes import (
     same_action,
 )
 
+NOT_REACHED = "its decisions were made in episodes that did not reach their goal"
+DETOURS = "its decisions were detours of episodes that reached their goal"
+
 MAX_CONDITIONS = 8
 """Conditions a rule may gain beyond the binders of its action's things."""
 OWN_RANK = 2
@@ -344,10 +347,11 @@ class Inducer(DecisionFacts):
         self.save()
         return events
 
-    def forget(self, keys: set[str]) -> list[Event]:
-        """Take decisions out of every rule's support (their episode did not reach its
-        goal); a rule no decision supports any more is removed. Its conditions stay: they
-        agree with the decisions left, which are fewer."""
+    def forget(self, keys: set[str], why: str = NOT_REACHED) -> list[Event]:
+        """Take decisions out of every rule's support (`why`: their episode did not reach
+        its goal, or they were its detours); a rule no decision supports any more is
+        removed. Its conditions stay: they agree with the decisions left, which are
+        fewer."""
         events = []
         for r in list(self.rules.values()):
             if not keys & set(r.support):
@@ -360,8 +364,7 @@ class Inducer(DecisionFacts):
                 continue
             self.edits.remove(r.name)
             del self.rules[r.name]
-            events.append(Event("removed", r.name, r.family, "its decisions were made in "
-                                "episodes that did not reach their goal"))
+            events.append(Event("removed", r.name, r.family, why))
         self.save()
         return events
 

@@ -120,7 +120,8 @@ class LearningSource:
             self.history.mark_failed(rec)
         if self.writer is None:
             return
-        for kind, rule, family, detail in self.writer.forget({rec.key for _a, rec in wasted}):
+        for kind, rule, family, detail in self.writer.forget({rec.key for _a, rec in wasted},
+                                                             detours=reached is not False):
             self.outcomes.append(kind)
             self.log.event(f"rule_{kind}", family=family, rule_name=rule, detail=detail)
 

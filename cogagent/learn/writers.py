@@ -21,7 +21,7 @@ from .caller import ModelCaller
 from .deciders import Answer, Decider
 from .edits import MemoryEdits
 from .history import DecisionHistory, DecisionRecord
-from .induce import Inducer, check_history
+from .induce import DETOURS, NOT_REACHED, Inducer, check_history
 from .log import RunLog
 from .rulegen import DEFAULT_MAX_REVISIONS, write_rule
 
@@ -40,9 +40,11 @@ class RuleWriter(Protocol):
         """(the kinds of what it did: learned, generalised, rejected, ...; the rule the
         step is credited to, or None)."""
 
-    def forget(self, keys: set[str]) -> list[tuple[str, str, str, str]]:
-        """Drop decisions from the rules' support: (kind, rule, family, why) of each
-        change."""
+    def forget(self, keys: set[str], detours: bool = False
+               ) -> list[tuple[str, str, str, str]]:
+        """Drop decisions from the rules' support (`detours`: they were detours of an
+        episode that reached its goal; else its episode did not): (kind, rule, family,
+        why) of each change."""
 
 
 class InductionWriter:
@@ -66,8 +68,10 @@ class InductionWriter:
                            rule=ev.text or None)
         return kinds, None  # the rule fires from the next matching state on
 
-    def forget(self, keys: set[str]) -> list[tuple[str, str, str, str]]:
-        return [(ev.kind, ev.rule, ev.family, ev.detail) for ev in self.inducer.forget(keys)]
+    def forget(self, keys: set[str], detours: bool = False
+               ) -> list[tuple[str, str, str, str]]:
+        return [(ev.kind, ev.rule, ev.family, ev.detail) for ev in self.inducer.forget(
+            keys, DETOURS if detours else NOT_REACHED)]
 
 
 def induction_writer(decider: Decider, memory: ProceduralMemory, families: list[str],
@@ -124,7 +128,8 @@ class ModelWriter:
         MemoryEdits(memory).add(p, p.provenance)
         return [outcome.status], p
 
-    def forget(self, keys: set[str]) -> list[tuple[str, str, str, str]]:
+    def forget(self, keys: set[str], detours: bool = False
+               ) -> list[tuple[str, str, str, str]]:
         return []  # the model's rules stand on their own decision
 
 
