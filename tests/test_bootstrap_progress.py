@@ -41,7 +41,8 @@ def test_the_replayed_bootstrap_reports_calls_rules_and_time_left(tmp_path):
     settings = Settings(scene="train_kitchen", model=MODEL, curriculum=load_curriculum(paper),
                         descriptions=load_descriptions(paper),
                         seed=0, max_attempts=1, max_steps=4, max_revisions=1,
-                        avoid_revisits=False, drop_detours=False)  # recorded before revisits were left out
+                        # recorded before revisits were left out and detours dropped
+                        avoid_revisits=False, drop_detours=False)
     Bootstrap(tmp_path, replay_backend(DATA / f"{MODEL}.jsonl", MODEL, PAPERS_WAY), settings,
               progress=watch.line, watch=watch).run()
     ledger = [json.loads(x) for x in (tmp_path / "ledger.jsonl").read_text().splitlines()]

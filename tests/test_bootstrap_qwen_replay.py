@@ -44,7 +44,8 @@ def settings() -> Settings:
                     descriptions=load_descriptions(CURRICULUM),
                     seed=0, max_attempts=1, max_steps=4, max_revisions=1,
                     reward="env",  # made before the agent's own done was the default
-                    avoid_revisits=False, drop_detours=False)  # and before the engine left revisits out
+                    # and before revisits were left out and detours dropped
+                    avoid_revisits=False, drop_detours=False)
 
 
 @pytest.fixture(scope="module")

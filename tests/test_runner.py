@@ -168,7 +168,7 @@ def test_a_detour_in_an_episode_that_reached_its_goal_teaches_no_rule(tmp_path):
                     max_steps=10, score=False)
     assert r.ended_by == "done" and r.decisions == 4
     learned = {p.rule.action for p in mem.productions.values()}
-    assert any(f"put <" in a for a in learned)  # learned while the episode ran
+    assert any("put <" in a for a in learned)  # learned while the episode ran
     events = []
     log.listeners.append(lambda kind, fields: events.append((kind, fields.get("detail"))))
     src.episode_ended(True)

@@ -81,7 +81,7 @@ class TransitionGraph:
         out = {(src, action) for src, edges in self.edges.items() for _, action, _ in edges
                if (src, action) not in on}
         if move:
-            for (src, action, nxt), (_, after, _) in zip(self.steps, self.steps[1:]):
+            for (src, action, nxt), (_, after, _) in zip(self.steps, self.steps[1:], strict=False):
                 if action.startswith(move) and after.startswith(move) \
                         and isinstance(src, tuple) and src[1:] == nxt[1:]:
                     out.add((src, action))

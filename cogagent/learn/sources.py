@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from copy import deepcopy
 
-from ..engine.agent import Decision, DecisionRequest
+from ..engine.agent import Agent, Decision, DecisionRequest
 from .caller import ModelCaller
 from .conversation import Conversation
 from .curriculum import load_descriptions
@@ -51,7 +51,7 @@ class LearningSource:
         self.log = log if log is not None else (call.log if call is not None else RunLog())
         self.history = history if history is not None else DecisionHistory()
         self.outcomes: list[str] = []
-        self._made: list[tuple[object, DecisionRecord]] = []
+        self._made: list[tuple[Agent, DecisionRecord]] = []
         """This episode's recorded decisions, with the agent that asked (its history says
         whether each action then failed)."""
 
@@ -101,9 +101,9 @@ class LearningSource:
         and the induced rules only they supported are removed. Rules are chunked from
         problem solving that worked, as Soar chunks a subgoal's result. Where it was
         reached, so are the decisions the episode showed were detours (Agent.detours: off
-        the shortest way of a task that ended done; the wrong box opened, the thing put
-        down and picked up again): the utilities reward only that way, and the rules
-        learn only from it."""
+        the shortest way of a task that ended done, as a thing put down and picked up
+        again where it lay; or a move that showed nothing new, straight on to another
+        place): the utilities reward only that way, and the rules learn only from it."""
         made, self._made = self._made, []
         if not made:
             return
@@ -113,7 +113,7 @@ class LearningSource:
             return
         else:
             wasted = [(a, rec) for a, rec in made
-                      if (rec.env.state_key(), rec.action) in getattr(a, "detours", ())]
+                      if (rec.env.state_key(), rec.action) in a.detours]
         if not wasted:
             return
         for _agent, rec in wasted:
