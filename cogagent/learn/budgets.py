@@ -29,9 +29,9 @@ BUDGETS = {
                     "and the critic: 51 min, 81 calls; --teacher lookahead: 47 s, 30 "
                     "calls)"),
     "default": Budget(6, 60, DEFAULT_MAX_REVISIONS,
-                      "18 min, measured on partly shared cores (194 model calls; its set "
-                      "solves 26 / 45 of the testing kitchen, 22 / 45 and 11 / 45 in runs "
-                      "before; "
+                      "10-17 min, measured on partly shared cores (111-156 model calls; "
+                      "its sets solve 38 / 45, 22 / 45 and 30 / 45 of the testing kitchen "
+                      "on seeds 0-2; "
                       "--teacher lookahead: 2 min 42 s, 30 calls)"),
     "paper": Budget(10, 150, DEFAULT_MAX_REVISIONS,
                     "not run on the default path (about 2.5 times the default's steps; "
