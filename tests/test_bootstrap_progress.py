@@ -171,7 +171,7 @@ def test_budgets_set_the_limits_and_options_override_them(tmp_path):
     assert r.exit_code == 0 and "attempt 2/2: " in r.output
     help_text = " ".join(CliRunner().invoke(main, ["bootstrap", "--help"]).output.split())
     assert "quick: 1 attempt of 4 steps, 1 revision, not measured on the default" in help_text
-    assert "default: 6 attempts of 60 steps, 2 revisions, 18 min, measured" in help_text
+    assert "default: 6 attempts of 60 steps, 2 revisions, 10-17 min, measured" in help_text
 
 
 def test_the_paper_budget_is_the_papers_loop_capped_past_its_1400_steps(tmp_path):
