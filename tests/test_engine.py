@@ -201,6 +201,44 @@ def test_a_move_is_a_revisit_only_where_the_knowledge_is_the_same():
     assert agent.revisits(env, other) == set()
 
 
+def test_a_subtask_that_ended_with_the_knowledge_the_agent_has_now_is_left_out():
+    """A subtask run again after nothing was learned would end as it did, the robot
+    having only walked: rules may not take it and the source's options lack it."""
+    c1, c2 = counters()[:2]
+    last = lambda s: s.previous_tasks[-1][0] if s.previous_tasks else ""  # noqa: E731
+    rules = [python_rule("to_b", "t", lambda s: last(s) != "task b", "attend to subtask: task b"),
+             python_rule("to_c", "t", lambda s: last(s) == "task b", "attend to subtask: task c")]
+    for name, where in (("b", c1), ("c", c2)):
+        rules += [python_rule(f"{name}_go", f"task {name}", lambda s, w=where: s.env.location != w,
+                              f"motor action: move to {where}"),
+                  python_rule(f"{name}_done", f"task {name}",
+                              lambda s, w=where: s.env.location == w, DONE)]
+    requests = []
+
+    def source(req):
+        requests.append(req)
+        return Decision(DONE, "nothing new to do", usage=Usage(1, 7))
+
+    env = KitchenSim()
+    res = Agent(ProceduralMemory(rules), source=source).run(
+        env, "t", observation=env.reset("train_kitchen"), max_steps=40)
+    # b (c1 seen), c (c2 seen), b again (something was learned since b ended: allowed),
+    # and then c, as b, would end as it did, with the knowledge it ended with: left out.
+    subtasks = [r.action for r in res.trace if r.action.startswith("attend to subtask")]
+    assert subtasks == ["attend to subtask: task b", "attend to subtask: task c",
+                        "attend to subtask: task b"]
+    assert len(requests) == 1 and requests[0].reason == "no_rule"
+    assert requests[0].left_out == ["attend to subtask: task b", "attend to subtask: task c"]
+    assert requests[0].blacklisted == [] and res.ended_by == "done"
+    from cogagent.learn.selection import build_options
+    assert "attend to subtask: task c" not in build_options(requests[0], {}).legal
+    # Without revisits left out, c runs again and the cycle check sees the loop after it.
+    env = KitchenSim()
+    kept = Agent(ProceduralMemory(rules), avoid_revisits=False).run(
+        env, "t", observation=env.reset("train_kitchen"), max_steps=40)
+    assert [r.action for r in kept.trace].count("attend to subtask: task c") >= 2
+
+
 def test_no_applicable_production_is_reported():
     env = KitchenSim()
     res = Agent(ProceduralMemory()).run(env, "find a/an apple",

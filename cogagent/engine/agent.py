@@ -42,6 +42,9 @@ class DecisionRequest:
     reason: str
     """'no_rule' (no production applies) or 'cycle' (the chosen option loops)."""
     agent: Agent
+    left_out: list[str] = field(default_factory=list)
+    """Filled subtasks left out of the options as revisits (Agent.revisits); the moves
+    it leaves out are gone from `options` already."""
 
 
 @dataclass
@@ -198,7 +201,8 @@ class Agent:
         state = self.state()
         sit = self.situation()
         blocked = frame.blacklist.get(state, set())
-        avoid = blocked | self.revisits(env, state)
+        revisits = self.revisits(env, state)
+        avoid = blocked | revisits
         applicable = self.applicable(env, sit, avoid)
         production: Production | None = None
         purpose = ""
@@ -208,7 +212,9 @@ class Agent:
             decision = None
             if self.source is not None:
                 opts = [o for o in self.options(env) if o not in avoid]
-                decision = self.source(DecisionRequest(sit, opts, sorted(blocked), reason, self))
+                decision = self.source(DecisionRequest(
+                    sit, opts, sorted(blocked), reason, self,
+                    sorted(o for o in revisits if o.startswith(SUBTASK_PREFIX))))
             if decision is not None:
                 result.decisions += 1
                 result.usage += decision.usage
@@ -244,20 +250,26 @@ class Agent:
         return self._execute(env, result, state, production, action, purpose, llm)
 
     def revisits(self, env: Environment, state: tuple) -> set[str]:
-        """The moves that would bring the agent back to a state this task has already
-        been in: `move to X` where the task's graph holds this very knowledge with the
-        robot in front of X. Nothing the agent could learn there is new (it absorbed what
-        X shows when it stood there with this knowledge), and no shortest path passes a
-        state twice, so such a move is left out of the options as the cycle check's
+        """The options that would bring the agent back to a state this task has already
+        been in. A move: `move to X` where the task's graph holds this very knowledge with
+        the robot in front of X. Nothing the agent could learn there is new (it absorbed
+        what X shows when it stood there with this knowledge), and no shortest path passes
+        a state twice, so such a move is left out of the options as the cycle check's
         blacklist is, before the loop rather than after it: for rules and model alike.
-        Only moves: their outcome is the agent's to predict, from its own knowledge."""
+        A subtask: one that ended in this task with the knowledge the agent has now (it
+        learned nothing since): run again, it would end as it did, the robot having only
+        walked (a learned find rule in clearing found the kettle, the knife, the kettle
+        again). Their outcome is the agent's to predict, from its own knowledge."""
         if not self.avoid_revisits:
             return set()
-        seen = self.stack.top.graph.edges
+        graph = self.stack.top.graph
         here, rest = state[0], state[1:]
-        return {MOTOR_PREFIX + a for a in env.legal_actions()
-                if a.startswith(MOVE_PREFIX) and (dst := a[len(MOVE_PREFIX):]) != here
-                and (dst, *rest) in seen}
+        moves = {MOTOR_PREFIX + a for a in env.legal_actions()
+                 if a.startswith(MOVE_PREFIX) and (dst := a[len(MOVE_PREFIX):]) != here
+                 and (dst, *rest) in graph.edges}
+        return moves | {action for _, action, dst in graph.steps
+                        if action.startswith(SUBTASK_PREFIX) and isinstance(dst, tuple)
+                        and dst[1:] == rest}
 
     def applicable(self, env: Environment, sit: Situation, blocked: set[str]
                    ) -> list[tuple[Production, str]]:
@@ -266,13 +278,13 @@ class Agent:
         legal actions less those the cycle check blacklisted here. A rule-language rule
         binds the nearest things whose action is possible; any other rule whose action is
         not possible is dropped (it would only fail in the environment, and that step
-        would then be a cycle). Subtasks must not be blacklisted, refused or achieved
-        already (`achieved`)."""
+        would then be a cycle). Subtasks must not be blacklisted, refused, revisits
+        (`blocked`) or achieved already (`achieved`): a rule binds the next thing."""
         legal = env.legal_actions()
         if blocked:
             legal = [a for a in legal if MOTOR_PREFIX + a not in blocked]
         sit.legal, sit.possible = legal, None  # parsed if a rule's motor action is asked about
-        sit.refused = lambda a: self._refused_subtask(a, sit)
+        sit.refused = lambda a: a in blocked or self._refused_subtask(a, sit)
         return [(p, a) for p, a in self.memory.applicable(sit)
                 if a not in blocked and sit.can_take(a)]  # can_take asks sit.refused
 

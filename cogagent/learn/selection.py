@@ -150,7 +150,7 @@ def build_options(request: DecisionRequest, end_conditions: dict[str, str], *,
             if o not in moves:
                 shown.append(f" * {o}")
             legal.append(o)
-    blocked = set(request.blacklisted)
+    blocked = set(request.blacklisted) | set(request.left_out)
     legal = list(dict.fromkeys(o for o in legal if o not in blocked))
     return Options(shown, legal)
 
