@@ -56,7 +56,7 @@ def _lines(run: Path) -> list[dict]:
     return out
 
 
-def reinduce(run: Path, out: Path, *, specific: bool = True) -> dict:
+def reinduce(run: Path, out: Path, *, specific: bool = True, refit: bool = True) -> dict:
     """Write OUT/rules (OUT must not exist): the run's non-induced rules and the rules
     induced again from its decisions. Returns counts of what induction did."""
     induced = {r["name"] for r in read_json(run / "induced.json", "induced rules file")["rules"]}
@@ -90,7 +90,8 @@ def reinduce(run: Path, out: Path, *, specific: bool = True) -> dict:
         if marks and new_episode:
             failed = all(by_key[k].failed for k in episode)
             gone = set(episode) if failed else set(marks) & set(episode)
-            for ev in ind.forget(gone, NOT_REACHED if failed else DETOURS):
+            for ev in ind.forget(gone, NOT_REACHED if failed else DETOURS,
+                                hist if refit else None):
                 counts[ev.kind] = counts.get(ev.kind, 0) + 1
         marks.clear()
         if new_episode:
@@ -131,13 +132,17 @@ def main(argv: list[str] | None = None) -> int:
                     help="kitchens to evaluate in (the first is the dev kitchen)")
     ap.add_argument("--teacher", action="store_true",
                     help="the run's decider was a teacher (induction not `specific`)")
+    ap.add_argument("--no-refit", action="store_true",
+                    help="a rule that loses decisions keeps its conditions (the inducer "
+                    "before Inducer.forget fitted rules again)")
     a = ap.parse_args(argv)
     if a.out.exists():  # never a folder of the user's emptied, nor old evaluations resumed
         print(f"reinduce: {a.out} exists: give a new folder", file=sys.stderr)
         return 1
     try:
         t0 = time.time()
-        got = reinduce(a.run, a.out / "induced", specific=not a.teacher)
+        got = reinduce(a.run, a.out / "induced", specific=not a.teacher,
+                       refit=not a.no_refit)
         t1 = time.time()
         practice(a.out / "induced", a.out / "set", attempts=10, options=KITCHEN_SHUFFLE)
         row = {"run": str(a.run), **got, "induce_s": round(t1 - t0, 1)}

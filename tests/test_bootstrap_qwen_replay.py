@@ -45,7 +45,8 @@ def settings() -> Settings:
                     seed=0, max_attempts=1, max_steps=4, max_revisions=1,
                     reward="env",  # made before the agent's own done was the default
                     # and before revisits were left out and detours dropped
-                    avoid_revisits=False, drop_detours=False)
+                    avoid_revisits=False, drop_detours=False,
+                    refit_forgotten=False)
 
 
 @pytest.fixture(scope="module")

@@ -204,6 +204,34 @@ def test_decisions_of_an_episode_that_missed_its_goal_are_forgotten():
     assert len(memory) == 0 and not ind.rules
 
 
+def test_what_only_a_forgotten_decision_taught_is_forgotten_with_it():
+    """Given the history, a rule that loses a decision is fitted again to those left:
+    the condition the forgotten one had generalised away comes back (the model's rule is
+    `specific`); without it the rule keeps its conditions."""
+    d1, d2 = two_moves()
+
+    def learned(ds):
+        memory, hist = ProceduralMemory(), DecisionHistory()
+        ind = Inducer(memory, FAMILIES, specific=True)
+        for d in ds:
+            hist.add(d)
+            ind.learn(d, hist.records)
+        return ind, memory, hist
+    _, alone, _ = learned([d1])
+    ind, memory, hist = learned([d1, d2])
+    (rule,) = memory
+    assert rule.source_text() != next(iter(alone)).source_text()  # d2 generalised it
+    general = rule.source_text()
+    hist.mark_failed(d2)
+    (ev,) = ind.forget({d2.key}, history=hist.records)
+    assert ev.kind == "specialised" and "1 decisions left" in ev.detail
+    (rule,) = memory
+    assert rule.source_text() == next(iter(alone)).source_text()
+    ind, memory, hist = learned([d1, d2])
+    hist.mark_failed(d2)
+    assert ind.forget({d2.key}) == [] and next(iter(memory)).source_text() == general
+
+
 def test_a_decision_made_again_in_a_state_on_record_marks_the_record():
     k = knowledge("Cabinet_aaaaaaaa", [CAB_A])
     h = DecisionHistory()

@@ -230,7 +230,8 @@ class Bootstrap:
         families = s.curriculum
         source = LearningSource(self.decider, self.writer, call=self.call, families=families,
                                 history=self.history, log=self.log,
-                                drop_detours=s.drop_detours)
+                                drop_detours=s.drop_detours,
+                                refit=s.refit_forgotten)
         self._save_state()  # the folder says what run it holds from the first moment
         if self.state["episodes"]:
             self.progress(f"resuming {self.out}: {len(self.state['episodes'])} episodes "

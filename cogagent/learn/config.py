@@ -79,6 +79,9 @@ class LearnerConfig:
     drop_detours: bool = True
     """Take no evidence from the decisions an episode that reached its goal showed were
     detours (LearningSource.episode_ended); off only to replay runs recorded before it."""
+    refit_forgotten: bool = True
+    """A rule that loses decisions so (or with a failed episode's) is fitted again to
+    those left (Inducer.forget); off only to replay runs recorded before it."""
 
     def resolved(self, has_model: bool, learn: dict[str, Any] | None = None
                  ) -> LearnerConfig:

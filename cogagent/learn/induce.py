@@ -347,11 +347,16 @@ class Inducer(DecisionFacts):
         self.save()
         return events
 
-    def forget(self, keys: set[str], why: str = NOT_REACHED) -> list[Event]:
+    def forget(self, keys: set[str], why: str = NOT_REACHED,
+               history: list[DecisionRecord] | None = None) -> list[Event]:
         """Take decisions out of every rule's support (`why`: their episode did not reach
         its goal, or they were its detours); a rule no decision supports any more is
-        removed. Its conditions stay: they agree with the decisions left, which are
-        fewer."""
+        removed. Given the `history` (the forgotten decisions marked failed in it), a rule
+        left with fewer is fitted again to the decisions left, so that what only the
+        forgotten ones taught goes with them: Qwen's wrong step in one failed clearing
+        episode (exploring a cabinet for a lettuce it had seen on a countertop) had
+        generalised the find rule to explore where the thing's place is known, and it
+        did so in every later episode. Without `history` its conditions stay."""
         events = []
         for r in list(self.rules.values()):
             if not keys & set(r.support):
@@ -361,12 +366,28 @@ class Inducer(DecisionFacts):
                 p = self.memory.productions.get(r.name)
                 if p is not None:
                     p.provenance["decisions"] = len(r.support)
+                if history is not None:
+                    events += self._refit(r, history, why)
                 continue
             self.edits.remove(r.name)
             del self.rules[r.name]
             events.append(Event("removed", r.name, r.family, why))
         self.save()
         return events
+
+    def _refit(self, r: InducedRule, history: list[DecisionRecord], why: str) -> list[Event]:
+        """Rule r fitted again to its support and its family's decisions (forget)."""
+        decisions = [d for d in history if d.family == r.family]
+        old = self.memory.productions.get(r.name)
+        got = self.fit(r, r.features, {d.key: d for d in decisions}, decisions)
+        if got is None or not isinstance(old, RuleProduction) \
+                or got[1].source_text() == old.source_text():
+            return []
+        r.features = got[0]
+        self._put(r, got[1], None)
+        return [Event("specialised", r.name, r.family,
+                      f"fitted again to the {len(r.support)} decisions left ({why})",
+                      got[1].source_text())]
 
     def _put(self, rule: InducedRule, p: RuleProduction, provenance: dict | None) -> None:
         old = self.memory.productions.get(rule.name)

@@ -41,9 +41,11 @@ class LearningSource:
     def __init__(self, decider: Decider, writer: RuleWriter | None = None, *,
                  call: ModelCaller | None = None, families: list[str] | None = None,
                  history: DecisionHistory | None = None, log: RunLog | None = None,
-                 drop_detours: bool = True):
+                 drop_detours: bool = True, refit: bool = True):
         self.decider = decider
         self.drop_detours = drop_detours
+        self.refit = refit
+        """The writer fits a rule that lost decisions again to those left."""
         self.writer = writer
         self.call = call
         self.families = families if families is not None else getattr(decider, "families",
@@ -121,7 +123,8 @@ class LearningSource:
         if self.writer is None:
             return
         for kind, rule, family, detail in self.writer.forget({rec.key for _a, rec in wasted},
-                                                             detours=reached is not False):
+                                                             detours=reached is not False,
+                                                             refit=self.refit):
             self.outcomes.append(kind)
             self.log.event(f"rule_{kind}", family=family, rule_name=rule, detail=detail)
 

@@ -40,11 +40,11 @@ class RuleWriter(Protocol):
         """(the kinds of what it did: learned, generalised, rejected, ...; the rule the
         step is credited to, or None)."""
 
-    def forget(self, keys: set[str], detours: bool = False
+    def forget(self, keys: set[str], detours: bool = False, refit: bool = False
                ) -> list[tuple[str, str, str, str]]:
         """Drop decisions from the rules' support (`detours`: they were detours of an
-        episode that reached its goal; else its episode did not): (kind, rule, family,
-        why) of each change."""
+        episode that reached its goal; else its episode did not; `refit`: a rule left
+        with fewer is fitted again to them): (kind, rule, family, why) of each change."""
 
 
 class InductionWriter:
@@ -68,10 +68,11 @@ class InductionWriter:
                            rule=ev.text or None)
         return kinds, None  # the rule fires from the next matching state on
 
-    def forget(self, keys: set[str], detours: bool = False
+    def forget(self, keys: set[str], detours: bool = False, refit: bool = False
                ) -> list[tuple[str, str, str, str]]:
         return [(ev.kind, ev.rule, ev.family, ev.detail) for ev in self.inducer.forget(
-            keys, DETOURS if detours else NOT_REACHED)]
+            keys, DETOURS if detours else NOT_REACHED,
+            self.history.records if refit else None)]
 
 
 def induction_writer(decider: Decider, memory: ProceduralMemory, families: list[str],
@@ -128,7 +129,7 @@ class ModelWriter:
         MemoryEdits(memory).add(p, p.provenance)
         return [outcome.status], p
 
-    def forget(self, keys: set[str], detours: bool = False
+    def forget(self, keys: set[str], detours: bool = False, refit: bool = False
                ) -> list[tuple[str, str, str, str]]:
         return []  # the model's rules stand on their own decision
 
