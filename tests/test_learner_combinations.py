@@ -18,6 +18,7 @@ from cogagent.backends import get_config, load_backend
 from cogagent import api
 from cogagent.learn.bootstrap import Bootstrap, BootstrapError
 from cogagent.learn.config import LearnerConfig
+from cogagent.learn.foresight import AGENT
 
 FAMILIES = ["explore a/an <receptacle>", "find a/an <object>"]
 LEARN = get_config("baseline-first").learn
@@ -76,7 +77,9 @@ def test_every_accepted_combination_bootstraps_end_to_end(combo, tmp_path):
     lines = (tmp_path / "decisions.jsonl").read_text().splitlines() \
         if (tmp_path / "decisions.jsonl").exists() else []
     decisions = [d for d in map(json.loads, lines) if "decided_by" in d]  # not failed_key
-    assert {d["decided_by"] for d in decisions} <= {who}
+    # where a move ends the task by what the robot knows, the agent decides (foresight)
+    deciders = {who, AGENT} if who == "baseline-first" else {who}
+    assert {d["decided_by"] for d in decisions} <= deciders
     if s.teacher:
         assert decisions, "a teacher answers every step its rules cover"
     utilities = json.loads((tmp_path / "utilities.json").read_text())
@@ -88,7 +91,7 @@ def test_every_accepted_combination_bootstraps_end_to_end(combo, tmp_path):
         assert source in {"induce", "llm", "goal"}, (name, u)
         assert source != "llm" or s.rule_writer == "llm" or name.endswith("_m")
         assert source != "induce" or (s.rule_writer == "induce"
-                                      and u["provenance"]["decided_by"] == who)
+                                      and u["provenance"]["decided_by"] in deciders)
         assert source != "goal" or s.goal_rules
     if s.decider == "lookahead" or s.teacher:
         assert summary["llm_calls"] == 0 or s.goal_rules or s.critic

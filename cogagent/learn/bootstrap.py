@@ -174,7 +174,9 @@ class Bootstrap:
                             descriptions=s.descriptions, scale=s.scale,
                             ending_families=self.goals.ending_families
                             if self.goals is not None else set,
-                            achieved=self.goals.achieved if self.goals is not None else None)
+                            achieved=self.goals.achieved if self.goals is not None else None,
+                            # the llm writer writes a rule from the model's exchange
+                            foresight=s.foresight and s.rule_writer == "induce")
 
     def _writer(self) -> RuleWriter:
         """Who writes the rules (learn.writers), as the settings say."""

@@ -79,6 +79,11 @@ class LearnerConfig:
     drop_detours: bool = True
     """Take no evidence from the decisions an episode that reached its goal showed were
     detours (LearningSource.episode_ended); off only to replay runs recorded before it."""
+    foresight: bool = True
+    """Where a move would end the task by what the robot knows and its goal rules, the
+    agent takes it without asking the model (learn.foresight), where induction writes
+    the rules (the llm writer needs the model's exchange); off only to replay runs
+    recorded before it."""
     refit_forgotten: bool = True
     """A rule that loses decisions so (or with a failed episode's) is fitted again to
     those left (Inducer.forget); off only to replay runs recorded before it."""

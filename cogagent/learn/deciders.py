@@ -22,6 +22,7 @@ from ..productions.base import DONE, QUIT
 from .caller import ModelCaller
 from .conversation import Conversation
 from .decide import choose_action, configured
+from .foresight import AGENT, reaching_moves
 from .rulegen import curriculum_family
 from .views import Achieved
 
@@ -38,6 +39,8 @@ class Answer:
     acceptable: tuple[str, ...] = ()
     messages: tuple[Message, ...] | None = None
     end: str = ""
+    by: str = ""
+    """Who decided, where not the decider itself (learn.foresight.AGENT)."""
 
 
 @runtime_checkable
@@ -73,7 +76,9 @@ class ModelDecider:
     """The model decides, asked as its config's [decide] says. `ending_families`: the
     families whose done and quit come from their goal rules (learn.ending); for their
     tasks the model is not offered done or quit. `achieved`: those goal rules read of a
-    subtask (learn.views.Achieved), to leave the subtasks achieved already unlisted."""
+    subtask (learn.views.Achieved), to leave the subtasks achieved already unlisted, and
+    of the task, so that a move after which it holds by what the robot knows is taken
+    without asking (learn.foresight; `foresight`)."""
 
     free = False
     chunks_contents = False
@@ -82,7 +87,7 @@ class ModelDecider:
                  end_conditions: dict[str, str] | None = None,
                  descriptions: dict[str, str], scale: float = 1.0,
                  ending_families: Callable[[], set[str]] = set,
-                 achieved: Achieved | None = None):
+                 achieved: Achieved | None = None, foresight: bool = True):
         self.call = call
         self.families = families
         self.end_conditions = end_conditions if end_conditions is not None else {}
@@ -90,6 +95,7 @@ class ModelDecider:
         self.scale = scale
         self.ending_families = ending_families
         self.achieved = achieved
+        self.foresight = foresight
         self.name = call.backend.config.id
         self.conversation = Conversation()
         """Its episode's conversation with the model, where [decide] asks for one."""
@@ -98,6 +104,11 @@ class ModelDecider:
         if curriculum_family(request.situation.task, self.families) in self.ending_families():
             request = replace(request, options=[o for o in request.options
                                                 if o not in (DONE, QUIT)])
+        if self.foresight and self.achieved is not None:
+            moves = reaching_moves(request, self.achieved)
+            if moves:
+                return Answer(moves[0], "after this move the task's goal holds by what the "
+                              "robot knows", tuple(moves), by=AGENT)
         choice = choose_action(self.call, request, step_history(request), self.end_conditions,
                                self.descriptions, configured(self.call), scale=self.scale,
                                achieved=self.achieved, conversation=self.conversation)

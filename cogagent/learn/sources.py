@@ -146,7 +146,8 @@ class LearningSource:
         sit = request.situation
         rec = DecisionRecord(curriculum_family(sit.task, self.families), sit.task,
                              answer.option, list(request.options), list(request.blacklisted),
-                             deepcopy(sit.env), list(sit.previous_tasks), self.decider.name,
+                             deepcopy(sit.env), list(sit.previous_tasks),
+                             answer.by or self.decider.name,
                              len(request.agent.history) + 1,
                              acceptable=list(answer.acceptable))
         self.history.add(rec)  # False where this state's decision is already on record
