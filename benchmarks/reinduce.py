@@ -56,7 +56,7 @@ def _lines(run: Path) -> list[dict]:
     return out
 
 
-def reinduce(run: Path, out: Path, *, specific: bool = True, refit: bool = True) -> dict:
+def reinduce(run: Path, out: Path, *, specific: bool = True, refit: bool = False) -> dict:
     """Write OUT/rules (OUT must not exist): the run's non-induced rules and the rules
     induced again from its decisions. Returns counts of what induction did."""
     induced = {r["name"] for r in read_json(run / "induced.json", "induced rules file")["rules"]}
@@ -132,9 +132,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="kitchens to evaluate in (the first is the dev kitchen)")
     ap.add_argument("--teacher", action="store_true",
                     help="the run's decider was a teacher (induction not `specific`)")
-    ap.add_argument("--no-refit", action="store_true",
-                    help="a rule that loses decisions keeps its conditions (the inducer "
-                    "before Inducer.forget fitted rules again)")
+    ap.add_argument("--refit", action="store_true",
+                    help="a rule that loses decisions is fitted again to those left "
+                    "(LearnerConfig.refit_forgotten; off by default, as in the bootstrap)")
     a = ap.parse_args(argv)
     if a.out.exists():  # never a folder of the user's emptied, nor old evaluations resumed
         print(f"reinduce: {a.out} exists: give a new folder", file=sys.stderr)
@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         t0 = time.time()
         got = reinduce(a.run, a.out / "induced", specific=not a.teacher,
-                       refit=not a.no_refit)
+                       refit=a.refit)
         t1 = time.time()
         practice(a.out / "induced", a.out / "set", attempts=10, options=KITCHEN_SHUFFLE)
         row = {"run": str(a.run), **got, "induce_s": round(t1 - t0, 1)}

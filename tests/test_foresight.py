@@ -59,7 +59,7 @@ def test_the_model_decider_takes_that_move_without_a_model_call():
     env, agent, place, _thing, _task = seen_then_left()
     call, backend = _caller([])  # any model call would fail: no reply scripted
     decider = ModelDecider(call, PAPER_CURRICULUM, descriptions=load_descriptions(),
-                           achieved=agent.memory.achieved)
+                           achieved=agent.memory.achieved, foresight=True)
     request = DecisionRequest(agent.situation(), agent.options(env), [], "no_rule", agent)
     answer = decider.decide(request)
     assert answer.by == AGENT and answer.option in reaching_moves(request,

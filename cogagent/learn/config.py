@@ -79,14 +79,15 @@ class LearnerConfig:
     drop_detours: bool = True
     """Take no evidence from the decisions an episode that reached its goal showed were
     detours (LearningSource.episode_ended); off only to replay runs recorded before it."""
-    foresight: bool = True
+    foresight: bool = False
     """Where a move would end the task by what the robot knows and its goal rules, the
     agent takes it without asking the model (learn.foresight), where induction writes
-    the rules (the llm writer needs the model's exchange); off only to replay runs
-    recorded before it."""
-    refit_forgotten: bool = True
+    the rules (the llm writer needs the model's exchange). Off by default: with
+    refit_forgotten, three seeds of the default bootstrap gave no better sets for more
+    model calls (benchmarks/RESULTS.md, 2026-12-25); each alone is not measured."""
+    refit_forgotten: bool = False
     """A rule that loses decisions so (or with a failed episode's) is fitted again to
-    those left (Inducer.forget); off only to replay runs recorded before it."""
+    those left (Inducer.forget). Off by default: see `foresight`."""
 
     def resolved(self, has_model: bool, learn: dict[str, Any] | None = None
                  ) -> LearnerConfig:

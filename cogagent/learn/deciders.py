@@ -87,7 +87,7 @@ class ModelDecider:
                  end_conditions: dict[str, str] | None = None,
                  descriptions: dict[str, str], scale: float = 1.0,
                  ending_families: Callable[[], set[str]] = set,
-                 achieved: Achieved | None = None, foresight: bool = True):
+                 achieved: Achieved | None = None, foresight: bool = False):
         self.call = call
         self.families = families
         self.end_conditions = end_conditions if end_conditions is not None else {}

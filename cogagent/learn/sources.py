@@ -41,7 +41,7 @@ class LearningSource:
     def __init__(self, decider: Decider, writer: RuleWriter | None = None, *,
                  call: ModelCaller | None = None, families: list[str] | None = None,
                  history: DecisionHistory | None = None, log: RunLog | None = None,
-                 drop_detours: bool = True, refit: bool = True):
+                 drop_detours: bool = True, refit: bool = False):
         self.decider = decider
         self.drop_detours = drop_detours
         self.refit = refit
