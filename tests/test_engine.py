@@ -121,13 +121,19 @@ def back_and_forth():
     return c1, c2, rules
 
 
-def test_cycle_asks_the_source_with_the_looping_option_blacklisted():
-    c1, c2, rules = back_and_forth()
+def asking(why):
+    """A source that keeps every request it is asked and answers done (`why`)."""
     requests = []
 
     def source(req):
         requests.append(req)
-        return Decision(DONE, "break the loop", usage=Usage(1, 7))
+        return Decision(DONE, why, usage=Usage(1, 7))
+    return requests, source
+
+
+def test_cycle_asks_the_source_with_the_looping_option_blacklisted():
+    c1, c2, rules = back_and_forth()
+    requests, source = asking("break the loop")
 
     env = KitchenSim()
     res = Agent(ProceduralMemory(rules), source=source, avoid_revisits=False).run(
@@ -153,11 +159,7 @@ def test_cycle_without_source_takes_another_rule_or_stops():
 
 def test_a_move_back_into_a_state_the_task_has_been_in_is_left_out_before_the_loop():
     c1, c2, rules = back_and_forth()
-    requests = []
-
-    def source(req):
-        requests.append(req)
-        return Decision(DONE, "nothing new to see", usage=Usage(1, 7))
+    requests, source = asking("nothing new to see")
 
     env = KitchenSim()
     res = Agent(ProceduralMemory(rules), source=source).run(
@@ -213,11 +215,7 @@ def test_a_subtask_that_ended_with_the_knowledge_the_agent_has_now_is_left_out()
                               f"motor action: move to {where}"),
                   python_rule(f"{name}_done", f"task {name}",
                               lambda s, w=where: s.env.location == w, DONE)]
-    requests = []
-
-    def source(req):
-        requests.append(req)
-        return Decision(DONE, "nothing new to do", usage=Usage(1, 7))
+    requests, source = asking("nothing new to do")
 
     env = KitchenSim()
     res = Agent(ProceduralMemory(rules), source=source).run(

@@ -54,8 +54,9 @@ def reaching_moves(request: DecisionRequest, achieved: Callable[[str, Situation]
     out = []
     for o in request.options:
         place = o[len(MOVE):] if o.startswith(MOVE) else None
-        if place is None or place not in k.receptacles or place == k.location:
-            continue
+        if place is None or place not in k.receptacles or place == k.location \
+                or not k.receptacles[place].contents:
+            continue  # nothing known there would come into view: no copy to make
         if achieved(sit.task, Situation(sit.task, after_move(k, place), sit.world,
                                         list(sit.previous_tasks))):
             out.append(o)
