@@ -84,7 +84,8 @@ class LearnerConfig:
     agent takes it without asking the model (learn.foresight), where induction writes
     the rules (the llm writer needs the model's exchange). Off by default: with
     refit_forgotten, three seeds of the default bootstrap gave no better sets for more
-    model calls (benchmarks/RESULTS.md, 2026-12-25); each alone is not measured."""
+    model calls; alone, better sets on seeds 1 and 2, seed 0 not yet run
+    (benchmarks/RESULTS.md, 2026-12-25)."""
     refit_forgotten: bool = False
     """A rule that loses decisions so (or with a failed episode's) is fitted again to
     those left (Inducer.forget). Off by default: see `foresight`."""
