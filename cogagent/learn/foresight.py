@@ -16,12 +16,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from copy import deepcopy
 
-from ..engine.agent import DecisionRequest
+from ..engine.agent import MOVE_PREFIX, DecisionRequest
 from ..knowledge.environment import EnvironmentKnowledge
 from ..productions.base import MOTOR_PREFIX, Situation
 from ..sim.types import GRIPPER
 
-MOVE = MOTOR_PREFIX + "move to "
+MOVE = MOTOR_PREFIX + MOVE_PREFIX
 AGENT = "the agent's own look-ahead"
 """Who decided, as the decision history and a rule's provenance name it."""
 
