@@ -366,3 +366,42 @@ def test_for_the_model_which_place_it_searched_first_is_no_counter_example():
         for p in memory:  # every rule agrees with every decision, whoever decided
             for d in (d1, d2):
                 assert ind.consistent(p, d, d.key in ind.rules[p.name].support)
+
+
+def test_a_typed_rule_keeps_whether_its_thing_is_of_the_slots_type():
+    """Inducer.typed: the model put a knife on the countertop for `... a/an countertop`,
+    then a tomato on the countertop for `... a/an cabinet` in an episode that failed.
+    Untyped, the second generalised the first's rule, and once it was forgotten the rule
+    still put things on a countertop beside the open cabinet; typed, the second starts a
+    rule of its own (`NOT is_a(<a2>, <receptacle>)`), which goes with it, and the first's
+    puts only on a receptacle of the type the task names."""
+    place = "pick and place a/an <object> in/on a/an <receptacle>"
+    top = ("CounterTop_aaaaaaaa", "CounterTop", 1, False, None, 2, ())
+    cab = ("Cabinet_bbbbbbbb", "Cabinet", 2, True, True, 2, ())
+
+    def holding(oid, otype, at):
+        k = knowledge(at, [top, cab], [(oid, otype, GRIPPER, True)], gripper=oid)
+        return k
+
+    def put(task, oid, otype, at):
+        act = f"{MOTOR_PREFIX}put {oid} on CounterTop_aaaaaaaa"
+        k = holding(oid, otype, at)
+        return DecisionRecord(place, task, act, options(k, act), [], k, decided_by="test")
+    knife = put("pick and place a/an knife in/on a/an countertop", "Knife_dddddddd", "Knife",
+                "CounterTop_aaaaaaaa")
+    tomato = put("pick and place a/an tomato in/on a/an cabinet", "Tomato_eeeeeeee",
+                 "Tomato", "Cabinet_bbbbbbbb")
+    for typed in (False, True):
+        memory, hist = ProceduralMemory(), DecisionHistory()
+        ind = Inducer(memory, [place], specific=True, typed=typed)
+        kinds = []
+        for d in (knife, tomato):
+            hist.add(d)
+            kinds += [e.kind for e in ind.learn(d, hist.records)]
+        assert kinds == (["learned", "learned"] if typed else ["learned", "generalised"])
+        hist.mark_failed(tomato)
+        ind.forget({tomato.key})
+        (p,) = memory
+        assert ("is_a(<a2>, <receptacle>)" in p.source_text()) == typed
+        assert p.precondition(knife.situation())[0]
+        assert p.precondition(tomato.situation())[0] != typed

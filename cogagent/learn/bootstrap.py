@@ -183,7 +183,8 @@ class Bootstrap:
         s = self.settings
         if s.rule_writer == "induce":
             return induction_writer(self.decider, self.memory, s.curriculum, self.out,
-                                    self.history, self.log, self.edits)
+                                    self.history, self.log, self.edits,
+                                    typed=s.typed_arguments)
         assert self.call is not None
         return ModelWriter(self.call, s.curriculum, self.history, self.log, scale=s.scale,
                            max_revisions=s.max_revisions)

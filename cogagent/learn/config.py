@@ -89,6 +89,10 @@ class LearnerConfig:
     refit_forgotten: bool = False
     """A rule that loses decisions so (or with a failed episode's) is fitted again to
     those left (Inducer.forget). Off by default: see `foresight`."""
+    typed_arguments: bool = False
+    """For the model's decisions, a rule's thing of a slot's kind is of the slot's type,
+    or is not, as in every decision it was built from; a decision on a thing of the other
+    kind starts its own rule (Inducer.typed)."""
 
     def resolved(self, has_model: bool, learn: dict[str, Any] | None = None
                  ) -> LearnerConfig:

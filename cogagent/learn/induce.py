@@ -82,8 +82,12 @@ class Inducer(DecisionFacts):
 
     def __init__(self, memory: ProceduralMemory, families: list[str],
                  state_path: str | Path | None = None, *, own_first: bool = False,
-                 specific: bool = False, edits: MemoryEdits | None = None):
+                 specific: bool = False, typed: bool = False,
+                 edits: MemoryEdits | None = None):
         super().__init__(memory, families, own_first=own_first, specific=specific)
+        self.typed = typed
+        """With `specific`: a rule's thing of a slot's kind is, or is not, of the type the
+        task's slot names, as in every decision it was built from (_typed_binders)."""
         self.edits = edits if edits is not None else MemoryEdits(memory)
         """Where every change to the rules goes (learn.edits)."""
         self.state_path = Path(state_path) if state_path is not None else None
@@ -133,7 +137,38 @@ class Inducer(DecisionFacts):
             if len(kinds) != 1:
                 return None
             out.append(("receptacle" if kinds == {"R"} else "object") + f"(<{t.value}>)")
-        return out + (self._slot_properties(rule) if self.specific else [])
+        if not self.specific:
+            return out
+        typed = self._typed_binders(rule, history) if self.typed else []
+        return None if typed is None else out + typed + self._slot_properties(rule)
+
+    def _typed_binders(self, rule: InducedRule, history: dict[str, DecisionRecord]
+                       ) -> list[str] | None:
+        """Whether each of the rule's things of a slot's kind is of the type the task's
+        slot names (`is_a(<a2>, <receptacle>)`, or NOT), where its decisions agree; None
+        where they differ, so a decision on a thing of another type starts a rule of its
+        own. Why: the model put a tomato on a countertop for `... in/on a/an cabinet` in
+        an episode that failed, that decision generalised the rule it joined (put where
+        the robot stands) to any receptacle in reach, and after it was forgotten the rule
+        put things into the sink in every clearing episode."""
+        seen: dict[str, bool] = {}
+        for k in rule.support:
+            d = history[k]
+            anchors, fs = self._anchors(rule, d), self._features(rule, d)
+            if anchors is None or fs is None:
+                return None
+            sit = self._sit(d)
+            for t in rule.terms:
+                if t.kind != "var":
+                    continue
+                for slot in self._slots(d):
+                    kind = "R" if slot_of(rule.family, slot).kind == "receptacle" else "O"
+                    if slot in anchors or kind != thing_kind(sit, anchors[t.value]):
+                        continue
+                    c = f"is_a(<{t.value}>, <{slot}>)"
+                    if seen.setdefault(c, c in fs) != (c in fs):
+                        return None
+        return [c if holds else f"NOT {c}" for c, holds in seen.items()]
 
     @staticmethod
     def _slot_properties(rule: InducedRule) -> list[str]:
@@ -215,7 +250,7 @@ class Inducer(DecisionFacts):
         chosen = [by_key[k] for k in start if k in by_key]
         keep: list[Feature] = []
         if self.specific and rule.key not in (DONE, QUIT):
-            keep = [f for f in cands if kept(f, rule.family)]
+            keep = implied_away([f for f in cands if kept(f, rule.family)], binders)
             chosen = [*keep, *(f for f in chosen if f not in keep)]
         if self.own_first:  # every choice of a few conditions about its own things first
             own = [f"<{t.value}>" for t in rule.terms if t.kind in ("var", "tvar")]
@@ -396,6 +431,23 @@ class Inducer(DecisionFacts):
         prov["decisions"] = len(rule.support)
         self.edits.replace(p, prov)
         self.rules[rule.name] = rule
+
+
+def implied_away(keep: list[Feature], binders: list[str]) -> list[Feature]:
+    """`keep` less what a binder already says: with `is_a(<a1>, <object>)` and
+    `holding(<a1>)`, some thing of the type is held (`is_a(<q>, <object>) AND
+    holding(<q>)`). The same rule, in fewer conditions (a rule has at most 32)."""
+    own = {f.key for f in keep}
+    out = []
+    for f in keep:
+        first, *props = f.conds
+        m = re.fullmatch(r"is_a\(<q>, (<[a-z_]+>)\)", first)
+        if m and any(b.startswith("is_a(<") and b.endswith(f", {m.group(1)})")
+                     and all(p.replace("<q>", b[5:b.index(">") + 1]) in own for p in props)
+                     for b in binders):
+            continue
+        out.append(f)
+    return out
 
 
 def other_places(a: str, b: str, sit: Situation) -> bool:
