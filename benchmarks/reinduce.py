@@ -57,7 +57,7 @@ def _lines(run: Path) -> list[dict]:
 
 
 def reinduce(run: Path, out: Path, *, specific: bool = True, refit: bool = False,
-             typed: bool = False) -> dict:
+             typed: bool = False, typed_places: bool = False) -> dict:
     """Write OUT/rules (OUT must not exist): the run's non-induced rules and the rules
     induced again from its decisions. Returns counts of what induction did."""
     induced = {r["name"] for r in read_json(run / "induced.json", "induced rules file")["rules"]}
@@ -70,7 +70,8 @@ def reinduce(run: Path, out: Path, *, specific: bool = True, refit: bool = False
                 memory.add(p)
     lines = _lines(run)
     families = list(dict.fromkeys(d["family"] for d in lines if "family" in d))
-    ind = Inducer(memory, families, None, specific=specific, typed=typed)
+    ind = Inducer(memory, families, None, specific=specific, typed=typed,
+                  typed_places=typed_places)
     hist: list[DecisionRecord] = []
     by_key: dict[str, DecisionRecord] = {}
     episode: list[str] = []  # keys of the decisions of the episode under way
@@ -139,6 +140,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--typed", action="store_true",
                     help="a rule's things of a slot's kind keep whether they are of the "
                     "slot's type (LearnerConfig.typed_arguments)")
+    ap.add_argument("--typed-places", action="store_true",
+                    help="with --typed, a rule's receptacles keep whether they hold a thing "
+                    "of an object slot's type (LearnerConfig.typed_places)")
     a = ap.parse_args(argv)
     if a.out.exists():  # never a folder of the user's emptied, nor old evaluations resumed
         print(f"reinduce: {a.out} exists: give a new folder", file=sys.stderr)
@@ -146,7 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         t0 = time.time()
         got = reinduce(a.run, a.out / "induced", specific=not a.teacher,
-                       refit=a.refit, typed=a.typed)
+                       refit=a.refit, typed=a.typed,
+                       typed_places=a.typed_places)
         t1 = time.time()
         practice(a.out / "induced", a.out / "set", attempts=10, options=KITCHEN_SHUFFLE)
         row = {"run": str(a.run), **got, "induce_s": round(t1 - t0, 1)}

@@ -155,6 +155,8 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
               goal_rules: str | None = None, decider: str | None = None,
               decide: str | None = None, reward: str | None = None,
               env: str = "kitchen", games: str | Path | None = None,
+              foresight: bool | None = None, typed_arguments: bool | None = None,
+              typed_places: bool | None = None,
               progress: Callable[[str], None] = lambda line: None,
               watch: Any = None) -> BootstrapSummary:
     """Learn rules into `out` (`cogagent bootstrap`; an existing folder resumes). `model`:
@@ -163,7 +165,9 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     `max_*` override one. The seams and their defaults are learn.config.LearnerConfig's:
     `goal_rules` ("state", "rank", "compare" or "" for none), `decider` ("model" or "lookahead"),
     `rule_writer` ("llm" or "induce"), `critic`, `reward` ("agent": the agent's own
-    done, the paper's; "env": the training kitchen's goal checker); None leaves each to
+    done, the paper's; "env": the training kitchen's goal checker), `foresight`,
+    `typed_arguments`, `typed_places` (LearnerConfig's, for the model's decisions); None
+    leaves each to
     its default (the model config's [learn] table, what was measured for that model).
     `teacher="lookahead"` is the look-ahead teacher (a search that sees the training
     kitchen's hidden state; the model ranks the goals it searches for). `decide` replaces
@@ -187,6 +191,9 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
         max_attempts=max_attempts, max_steps=max_steps, max_revisions=max_revisions,
         section_scale=section_scale, critic=critic, rule_writer=rule_writer,
         goal_rules=goal_rules, decider=decider, reward=reward)
+    switches = {"foresight": foresight, "typed_arguments": typed_arguments,
+                "typed_places": typed_places}
+    settings = replace(settings, **{k: v for k, v in switches.items() if v is not None})
     if model is None and (not teacher or teacher in TEACHERS):  # the look-ahead's goals
         model = BOOTSTRAP_MODEL
     config, way = _model_config(model, decide)

@@ -77,13 +77,25 @@ from .usage import Usage
 @click.option("--critic/--no-critic", default=None,
               help="Run the critic after each family, or skip it [default: the model "
               "config's [learn] critic (off for qwen2.5-coder-1.5b), else on].")
+@click.option("--foresight/--no-foresight", default=None,
+              help="Where a move would end the task by what the robot knows and the "
+              "family's goal rule, take it without asking the model (induce writer) "
+              "[default: on].")
+@click.option("--typed/--no-typed", "typed_arguments", default=None,
+              help="A rule from the model's decisions keeps whether its things are of the "
+              "types the task names; a decision on a thing of another type starts its own "
+              "rule [default: on].")
+@click.option("--typed-places/--no-typed-places", "typed_places", default=None,
+              help="With --typed, a rule's receptacle also holds a thing of the type the "
+              "task names, as far as the robot knows, or does not [default: off].")
 @click.option("--record", default=None,
               help="Also record every model call to this JSONL file (for the replay backend).")
 @click.option("--decide", default=None, help=DECIDE_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def bootstrap(curriculum_file, env_kind, scene, games, model, teacher, reward, rule_writer,
               goal_rules, decider, out, seed, budget, max_attempts, max_steps, section_scale,
-              max_revisions, critic, record, decide, as_json) -> None:
+              max_revisions, critic, foresight, typed_arguments, typed_places, record,
+              decide, as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum.
 
     Progress goes to standard error: a line per attempt, model call, rule learned or
@@ -108,7 +120,8 @@ def bootstrap(curriculum_file, env_kind, scene, games, model, teacher, reward, r
             critic=critic, record=record,
             goal_rules=None if goal_rules is None else "" if goal_rules == "none" else goal_rules,
             decider=decider, decide=decide, reward=reward, env=env_kind, games=games,
-            progress=watch.line,
+            foresight=foresight, typed_arguments=typed_arguments,
+            typed_places=typed_places, progress=watch.line,
             watch=watch).to_dict()
     except (BootstrapError, SceneError, BackendError) as e:
         raise click.ClickException(str(e)) from None

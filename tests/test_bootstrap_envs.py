@@ -19,6 +19,7 @@ from scripted import ScriptedBackend
 
 from cogagent import api
 from cogagent.envs import ENVS, EnvEntry, register_env
+from cogagent.learn.bootstrap import BootstrapError
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 ENTRY = "fridge_env:FridgeWorld"
@@ -222,3 +223,18 @@ def test_ai2thor_bootstraps_in_its_scene_with_a_fake_controller(tmp_path, monkey
     assert state["settings"]["env"] == "ai2thor" and state["settings"]["scene"] == "FloorPlan1"
     assert s.episodes == 2 and all(e["task"].startswith("find a/an ")
                                    for e in state["episodes"])
+
+
+def test_a_learner_switch_off_its_default_is_part_of_the_runs_identity(tmp_path):
+    """`--no-foresight` (api.bootstrap's `foresight=False`) reaches the learner, and a
+    folder learned so is not resumed with the default way."""
+    out = tmp_path / "boot"
+    kw = {"model": "baseline-first", "curriculum": _curriculum(tmp_path), "max_attempts": 1,
+          "max_steps": 4}
+    api.bootstrap(out, foresight=False, **kw)
+    state = json.loads((out / "state.json").read_text())
+    assert state["switches"] == {"foresight": False}
+    with pytest.raises(BootstrapError, match="switches"):
+        api.bootstrap(out, **kw)
+    api.bootstrap(tmp_path / "default", **kw)
+    assert "switches" not in json.loads((tmp_path / "default" / "state.json").read_text())

@@ -43,7 +43,7 @@ def test_the_replayed_bootstrap_reports_calls_rules_and_time_left(tmp_path):
                         seed=0, max_attempts=1, max_steps=4, max_revisions=1,
                         # recorded before revisits were left out and detours dropped
                         avoid_revisits=False, drop_detours=False,
-                        refit_forgotten=False, foresight=False)
+                        refit_forgotten=False, foresight=False, typed_arguments=False)
     Bootstrap(tmp_path, replay_backend(DATA / f"{MODEL}.jsonl", MODEL, PAPERS_WAY), settings,
               progress=watch.line, watch=watch).run()
     ledger = [json.loads(x) for x in (tmp_path / "ledger.jsonl").read_text().splitlines()]

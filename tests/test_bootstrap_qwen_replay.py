@@ -46,7 +46,7 @@ def settings() -> Settings:
                     reward="env",  # made before the agent's own done was the default
                     # and before revisits were left out and detours dropped
                     avoid_revisits=False, drop_detours=False,
-                    refit_forgotten=False, foresight=False)
+                    refit_forgotten=False, foresight=False, typed_arguments=False)
 
 
 @pytest.fixture(scope="module")

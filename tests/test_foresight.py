@@ -7,7 +7,7 @@ from learn_helpers import PAPER_CURRICULUM, _caller
 from cogagent.engine.agent import Agent, DecisionRequest
 from cogagent.learn.curriculum import load_descriptions
 from cogagent.learn.deciders import ModelDecider
-from cogagent.learn.foresight import AGENT, after_move, reaching_moves
+from cogagent.learn.foresight import AGENT, reaching_moves
 from cogagent.productions.memory import ProceduralMemory
 from cogagent.productions.rule_lang import compile_rules
 from cogagent.sim.kitchen import KitchenSim
@@ -48,7 +48,7 @@ def test_a_move_to_where_the_robot_saw_the_thing_reaches_the_find_goal():
     assert all(any(k.objects[o].type == k.objects[thing].type
                    for o in k.receptacles[m.split("move to ")[1]].contents) for m in moves)
     assert not k.objects[thing].visible  # the prediction is a copy
-    assert after_move(k, place).objects[thing].visible
+    assert k.after_move(place).objects[thing].visible
     # a thing the robot has not seen is found by searching: nothing predicts it
     other = DecisionRequest(agent.situation(), agent.options(env), [], "no_rule", agent)
     other.situation.task = "find a/an unicorn"

@@ -405,3 +405,37 @@ def test_a_typed_rule_keeps_whether_its_thing_is_of_the_slots_type():
         assert ("is_a(<a2>, <receptacle>)" in p.source_text()) == typed
         assert p.precondition(knife.situation())[0]
         assert p.precondition(tomato.situation())[0] != typed
+
+
+def test_with_typed_places_a_move_to_where_the_thing_lies_is_a_rule_of_its_own():
+    """Inducer.typed_places: holding the knife, the model moved from one cabinet to
+    another, then (the egg seen on the countertop) to the countertop. Untyped, the second
+    move generalised the first's rule; with typed places it is its own rule, which moves
+    only to a place the robot knows holds a thing of the task's type."""
+    sl = "slice a/an <object>"
+    top = ("CounterTop_eeeeeeee", "CounterTop", 4, False, None, 2, ("Egg_dddddddd",))
+    cab_a = ("Cabinet_aaaaaaaa", "Cabinet", 1, True, True, 2, ())
+
+    def holding_knife(at, recs, objs=()):
+        k = knowledge(at, recs, [("Knife_ffffffff", "Knife", GRIPPER, True), *objs],
+                      gripper="Knife_ffffffff")
+        return k
+    wander = decision(sl, "slice a/an egg", f"{MOTOR_PREFIX}move to Cabinet_bbbbbbbb",
+                      holding_knife("Cabinet_aaaaaaaa", [cab_a, CAB_B, top[:6] + ((),)]))
+    k = holding_knife("Cabinet_aaaaaaaa", [cab_a, CAB_B, top],
+                      [("Egg_dddddddd", "Egg", "CounterTop_eeeeeeee", False)])
+    to_egg = decision(sl, "slice a/an egg", f"{MOTOR_PREFIX}move to CounterTop_eeeeeeee", k)
+    for places in (False, True):
+        memory, hist = ProceduralMemory(), DecisionHistory()
+        ind = Inducer(memory, [sl, FIND], specific=True, typed=True, typed_places=places)
+        kinds = []
+        for d in (wander, to_egg):
+            hist.add(d)
+            kinds += [e.kind for e in ind.learn(d, hist.records)]
+        assert kinds == (["learned", "learned"] if places else ["learned", "generalised"])
+        if places:
+            egg_rule = next(p for p in memory if ind.rules[p.name].support == [to_egg.key])
+            assert "located_in(<in_a1>, <a1>)" in egg_rule.source_text()
+            sit = to_egg.situation()
+            assert egg_rule.precondition(sit)[0]
+            assert egg_rule.apply() == f"{MOTOR_PREFIX}move to CounterTop_eeeeeeee"

@@ -10,6 +10,7 @@ unknown.
 from __future__ import annotations
 
 from bisect import insort
+from copy import deepcopy
 from dataclasses import dataclass, field
 from itertools import compress
 from operator import attrgetter, is_not
@@ -214,6 +215,25 @@ class EnvironmentKnowledge:
     def places(self) -> dict[str, str]:
         """Each known object's place where that is a known thing."""
         return self._indexed().places
+
+    def after_move(self, place: str) -> EnvironmentKnowledge:
+        """A copy as the robot expects the knowledge after moving to `place` (the
+        agent's own look-ahead, learn.foresight): in front of it, in view what it is
+        known to hold (and what those hold), unless it is closed; the gripper's thing
+        still held; nothing new learned."""
+        new = deepcopy(self)
+        r = new.receptacles[place]
+        new.location, new.position = place, r.position
+        open_ = not (r.openable and r.is_open is False)
+        shown = set()
+        for o in new.objects.values():
+            holder = new.objects.get(o.location) if o.location else None
+            there = o.location == place or (holder is not None and holder.location == place)
+            o.visible = o.location == GRIPPER or (open_ and there)
+            if o.visible:
+                shown.add(o.id)
+        new._shown = shown
+        return new
 
     def ids_by_lower(self) -> dict[str, str]:
         """A known thing's id, lowercased, to the id (an object's over a receptacle's)."""

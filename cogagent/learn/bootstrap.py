@@ -184,7 +184,7 @@ class Bootstrap:
         if s.rule_writer == "induce":
             return induction_writer(self.decider, self.memory, s.curriculum, self.out,
                                     self.history, self.log, self.edits,
-                                    typed=s.typed_arguments)
+                                    typed=s.typed_arguments, typed_places=s.typed_places)
         assert self.call is not None
         return ModelWriter(self.call, s.curriculum, self.history, self.log, scale=s.scale,
                            max_revisions=s.max_revisions)
@@ -193,6 +193,8 @@ class Bootstrap:
     def _load_state(self) -> dict[str, Any]:
         fresh = {"version": STATE_VERSION, "settings": self.settings.identity(),
                  "episodes": [], "families": {}, "end_conditions": {}}
+        if self.settings.switches():
+            fresh["switches"] = self.settings.switches()
         if not self.state_path.exists():
             return fresh
         state = read_json(self.state_path, "bootstrap checkpoint")
@@ -209,6 +211,12 @@ class Bootstrap:
                 f"{self.out} holds a bootstrap with other settings "
                 f"({state.get('settings')}); use another --out folder, or the same "
                 f"--scene/--model/--curriculum/--seed to resume it")
+        if state.get("switches", {}) != self.settings.switches():
+            raise BootstrapError(
+                f"{self.out} was learned with the learner's switches "
+                f"{state.get('switches', {}) or 'at their defaults'}, not "
+                f"{self.settings.switches() or 'at their defaults'}; use another --out "
+                f"folder, or the same switches to resume it")
         return state
 
     def _roll_back(self) -> None:

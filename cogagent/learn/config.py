@@ -11,7 +11,7 @@ episode's reward in training (`reward`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from .curriculum import load_descriptions
@@ -79,20 +79,25 @@ class LearnerConfig:
     drop_detours: bool = True
     """Take no evidence from the decisions an episode that reached its goal showed were
     detours (LearningSource.episode_ended); off only to replay runs recorded before it."""
-    foresight: bool = False
+    foresight: bool = True
     """Where a move would end the task by what the robot knows and its goal rules, the
     agent takes it without asking the model (learn.foresight), where induction writes
-    the rules (the llm writer needs the model's exchange). Off by default: with
-    refit_forgotten, three seeds of the default bootstrap gave no better sets for more
-    model calls; alone, better sets on seeds 1 and 2, seed 0 not yet run
-    (benchmarks/RESULTS.md, 2026-12-25)."""
+    the rules (the llm writer needs the model's exchange). On by default: alone, on three
+    seeds of the default bootstrap, better sets for about as many model calls; with
+    refit_forgotten, no better sets for more (benchmarks/RESULTS.md, 2026-12-25)."""
     refit_forgotten: bool = False
     """A rule that loses decisions so (or with a failed episode's) is fitted again to
     those left (Inducer.forget). Off by default: see `foresight`."""
-    typed_arguments: bool = False
+    typed_arguments: bool = True
     """For the model's decisions, a rule's thing of a slot's kind is of the slot's type,
     or is not, as in every decision it was built from; a decision on a thing of the other
-    kind starts its own rule (Inducer.typed)."""
+    kind starts its own rule (Inducer.typed). On by default: with foresight, on three
+    seeds, more training episodes reached their goal (50 / 57 against 50 / 61) for fewer
+    model calls (353 against 393), the testing kitchen 34.7 against 33.3 (RESULTS)."""
+    typed_places: bool = False
+    """With typed_arguments, a rule's receptacle also holds a thing of an object slot's
+    type, as far as the robot knows, or does not, as in every decision it was built from
+    (Inducer.typed_places)."""
 
     def resolved(self, has_model: bool, learn: dict[str, Any] | None = None
                  ) -> LearnerConfig:
@@ -167,6 +172,19 @@ class LearnerConfig:
         if self.reward not in (None, "env"):  # folders made before were env-rewarded
             ident["reward"] = self.reward
         return ident
+
+    def switches(self) -> dict[str, bool]:
+        """The learner's ways (SWITCHES) set other than their defaults: a folder is learned
+        one way (the checkpoint keeps them apart from `identity`, which folders made
+        before them match)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name in SWITCHES and getattr(self, f.name) != f.default}
+
+
+SWITCHES = ("avoid_revisits", "drop_detours", "foresight", "refit_forgotten",
+            "typed_arguments", "typed_places")
+"""The learner's on/off ways (LearnerConfig), each measured on the closed loop; one set
+other than its default is kept with a run's checkpoint (LearnerConfig.switches)."""
 
 
 Settings = LearnerConfig

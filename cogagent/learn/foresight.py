@@ -14,41 +14,20 @@ nothing, so the search for an unseen thing is still the model's.
 from __future__ import annotations
 
 from collections.abc import Callable
-from copy import deepcopy
 
 from ..engine.agent import MOVE_PREFIX, DecisionRequest
-from ..knowledge.environment import EnvironmentKnowledge
 from ..productions.base import MOTOR_PREFIX, Situation
-from ..sim.types import GRIPPER
 
 MOVE = MOTOR_PREFIX + MOVE_PREFIX
 AGENT = "the agent's own look-ahead"
 """Who decided, as the decision history and a rule's provenance name it."""
 
 
-def after_move(k: EnvironmentKnowledge, place: str) -> EnvironmentKnowledge:
-    """The knowledge as the robot expects it after moving to `place`: in front of it,
-    in view what it is known to hold (and what those hold), unless it is closed; the
-    gripper's thing still held; nothing new learned."""
-    new = deepcopy(k)
-    r = new.receptacles[place]
-    new.location, new.position = place, r.position
-    open_ = not (r.openable and r.is_open is False)
-    shown = set()
-    for o in new.objects.values():
-        holder = new.objects.get(o.location) if o.location else None
-        there = o.location == place or (holder is not None and holder.location == place)
-        o.visible = o.location == GRIPPER or (open_ and there)
-        if o.visible:
-            shown.add(o.id)
-    new._shown = shown
-    return new
-
-
 def reaching_moves(request: DecisionRequest, achieved: Callable[[str, Situation], bool]
                    ) -> list[str]:
     """The moves among the request's options after which the task's goal holds by the
-    agent's goal rules and its knowledge (after_move), the nearest first."""
+    agent's goal rules and its knowledge (EnvironmentKnowledge.after_move), the
+    nearest first."""
     sit = request.situation
     k = sit.env
     out = []
@@ -57,10 +36,10 @@ def reaching_moves(request: DecisionRequest, achieved: Callable[[str, Situation]
         if place is None or place not in k.receptacles or place == k.location \
                 or not k.receptacles[place].contents:
             continue  # nothing known there would come into view: no copy to make
-        if achieved(sit.task, Situation(sit.task, after_move(k, place), sit.world,
+        if achieved(sit.task, Situation(sit.task, k.after_move(place), sit.world,
                                         list(sit.previous_tasks))):
             out.append(o)
     return sorted(out, key=lambda o: (k.distance_to(o[len(MOVE):]), o))
 
 
-__all__ = ["AGENT", "after_move", "reaching_moves"]
+__all__ = ["AGENT", "reaching_moves"]

@@ -82,12 +82,15 @@ class Inducer(DecisionFacts):
 
     def __init__(self, memory: ProceduralMemory, families: list[str],
                  state_path: str | Path | None = None, *, own_first: bool = False,
-                 specific: bool = False, typed: bool = False,
+                 specific: bool = False, typed: bool = False, typed_places: bool = False,
                  edits: MemoryEdits | None = None):
         super().__init__(memory, families, own_first=own_first, specific=specific)
         self.typed = typed
         """With `specific`: a rule's thing of a slot's kind is, or is not, of the type the
         task's slot names, as in every decision it was built from (_typed_binders)."""
+        self.typed_places = typed_places
+        """With `typed`: a rule's receptacle also holds, or does not hold, a thing of the
+        type an object slot names, as far as the robot knows (_typed_binders)."""
         self.edits = edits if edits is not None else MemoryEdits(memory)
         """Where every change to the rules goes (learn.edits)."""
         self.state_path = Path(state_path) if state_path is not None else None
@@ -150,7 +153,10 @@ class Inducer(DecisionFacts):
         own. Why: the model put a tomato on a countertop for `... in/on a/an cabinet` in
         an episode that failed, that decision generalised the rule it joined (put where
         the robot stands) to any receptacle in reach, and after it was forgotten the rule
-        put things into the sink in every clearing episode."""
+        put things into the sink in every clearing episode. With `typed_places`, a
+        receptacle also holds a thing of an object slot's type or does not (`move to
+        <a1>` where the egg lies, or elsewhere): the model's move to the egg joined its
+        moves between cabinets, and the rule wandered between cabinets."""
         seen: dict[str, bool] = {}
         for k in rule.support:
             d = history[k]
@@ -158,17 +164,31 @@ class Inducer(DecisionFacts):
             if anchors is None or fs is None:
                 return None
             sit = self._sit(d)
+            slots = self._slots(d)
+            theta = {**slots, **anchors}
             for t in rule.terms:
                 if t.kind != "var":
                     continue
-                for slot in self._slots(d):
+                thing = thing_kind(sit, anchors[t.value])
+                for slot in slots:
                     kind = "R" if slot_of(rule.family, slot).kind == "receptacle" else "O"
-                    if slot in anchors or kind != thing_kind(sit, anchors[t.value]):
+                    if slot in anchors:
                         continue
-                    c = f"is_a(<{t.value}>, <{slot}>)"
-                    if seen.setdefault(c, c in fs) != (c in fs):
+                    if kind == thing:
+                        c = f"is_a(<{t.value}>, <{slot}>)"
+                        holds = c in fs
+                    elif self.typed_places and thing == "R":  # where such a thing lies
+                        inside = f"<in_{t.value}>"
+                        c = f"is_a({inside}, <{slot}>) AND located_in({inside}, <{t.value}>)"
+                        holds = self._holds(rule.family, Feature(tuple(c.split(" AND ")), 2),
+                                            sit, theta)
+                    else:
+                        continue
+                    if seen.setdefault(c, holds) != holds:
                         return None
-        return [c if holds else f"NOT {c}" for c, holds in seen.items()]
+        return [x for c, holds in seen.items()
+                for x in (c.split(" AND ") if holds else [f"NOT ({c})" if " AND " in c
+                                                          else f"NOT {c}"])]
 
     @staticmethod
     def _slot_properties(rule: InducedRule) -> list[str]:

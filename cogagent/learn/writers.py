@@ -77,14 +77,16 @@ class InductionWriter:
 
 def induction_writer(decider: Decider, memory: ProceduralMemory, families: list[str],
                      folder: Path, history: DecisionHistory, log: RunLog,
-                     edits: MemoryEdits, typed: bool = False) -> InductionWriter:
+                     edits: MemoryEdits, typed: bool = True, typed_places: bool = False
+                     ) -> InductionWriter:
     """Chunking over `folder`'s induced.json, as `decider`'s decisions need it (for the
     model, nothing checks rules as they fire: `specific`, the most specific rule; `typed`,
     Inducer.typed); the bootstrap and learning while working (learn.working) write
     rules with this one."""
     inducer = Inducer(memory, families, folder / "induced.json",
                       own_first=decider.chunks_contents, specific=not decider.free,
-                      typed=typed and not decider.free, edits=edits)
+                      typed=typed and not decider.free, typed_places=typed_places,
+                      edits=edits)
     return InductionWriter(inducer, history, log)
 
 
