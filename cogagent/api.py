@@ -167,8 +167,8 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     `rule_writer` ("llm" or "induce"), `critic`, `reward` ("agent": the agent's own
     done, the paper's; "env": the training kitchen's goal checker), `foresight`,
     `typed_arguments`, `typed_places` (LearnerConfig's, for the model's decisions); None
-    leaves each to
-    its default (the model config's [learn] table, what was measured for that model).
+    leaves each to its default (the model config's [learn] table, what was measured for
+    that model).
     `teacher="lookahead"` is the look-ahead teacher (a search that sees the training
     kitchen's hidden state; the model ranks the goals it searches for). `decide` replaces
     the model config's [decide] (learn.decide.DecideConfig.parse). The settings are
