@@ -157,7 +157,9 @@ class Inducer(DecisionFacts):
         receptacle also holds a thing of an object slot's type or does not (`move to
         <a1>` where the egg lies, or elsewhere): the model's move to the egg joined its
         moves between cabinets, and the rule wandered between cabinets."""
-        seen: dict[str, bool] = {}
+        seen: dict[tuple[str, ...], bool] = {}
+        kinds = {slot: "R" if slot_of(rule.family, slot).kind == "receptacle" else "O"
+                 for slot in re.findall(r"<([a-z_][a-z0-9_]*)>", rule.family)}
         for k in rule.support:
             d = history[k]
             anchors, fs = self._anchors(rule, d), self._features(rule, d)
@@ -165,30 +167,29 @@ class Inducer(DecisionFacts):
                 return None
             sit = self._sit(d)
             slots = self._slots(d)
-            theta = {**slots, **anchors}
             for t in rule.terms:
                 if t.kind != "var":
                     continue
                 thing = thing_kind(sit, anchors[t.value])
                 for slot in slots:
-                    kind = "R" if slot_of(rule.family, slot).kind == "receptacle" else "O"
                     if slot in anchors:
                         continue
-                    if kind == thing:
-                        c = f"is_a(<{t.value}>, <{slot}>)"
-                        holds = c in fs
+                    if kinds.get(slot) == thing:
+                        conds: tuple[str, ...] = (f"is_a(<{t.value}>, <{slot}>)",)
+                        holds = conds[0] in fs
                     elif self.typed_places and thing == "R":  # where such a thing lies
                         inside = f"<in_{t.value}>"
-                        c = f"is_a({inside}, <{slot}>) AND located_in({inside}, <{t.value}>)"
-                        holds = self._holds(rule.family, Feature(tuple(c.split(" AND ")), 2),
-                                            sit, theta)
+                        conds = (f"is_a({inside}, <{slot}>)",
+                                 f"located_in({inside}, <{t.value}>)")
+                        holds = self._holds(rule.family, Feature(conds, 2), sit,
+                                            {**slots, **anchors})
                     else:
                         continue
-                    if seen.setdefault(c, holds) != holds:
+                    if seen.setdefault(conds, holds) != holds:
                         return None
-        return [x for c, holds in seen.items()
-                for x in (c.split(" AND ") if holds else [f"NOT ({c})" if " AND " in c
-                                                          else f"NOT {c}"])]
+        return [c for conds, holds in seen.items()
+                for c in (conds if holds else [f"NOT {conds[0]}" if len(conds) == 1
+                                               else f"NOT ({' AND '.join(conds)})"])]
 
     @staticmethod
     def _slot_properties(rule: InducedRule) -> list[str]:
