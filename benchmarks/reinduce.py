@@ -32,12 +32,16 @@ from pathlib import Path
 
 from cogagent import api
 from cogagent.evaluation.protocol import KITCHEN_SHUFFLE
+from cogagent.learn.config import LearnerConfig
 from cogagent.learn.history import DecisionRecord
 from cogagent.learn.induce import DETOURS, NOT_REACHED, Inducer
 from cogagent.learn.practice import practice
 from cogagent.productions.memory import ProceduralMemory
 from cogagent.productions.rule_lang import compile_rules
 from cogagent.userfile import UserFileError, read_json, read_text
+
+DEFAULTS = LearnerConfig()
+"""The bootstrap's learner switches: re-induction induces as the bootstrap does."""
 
 
 def _lines(run: Path) -> list[dict]:
@@ -56,8 +60,9 @@ def _lines(run: Path) -> list[dict]:
     return out
 
 
-def reinduce(run: Path, out: Path, *, specific: bool = True, refit: bool = False,
-             typed: bool = False, typed_places: bool = False) -> dict:
+def reinduce(run: Path, out: Path, *, specific: bool = True,
+             refit: bool = DEFAULTS.refit_forgotten, typed: bool = DEFAULTS.typed_arguments,
+             typed_places: bool = DEFAULTS.typed_places) -> dict:
     """Write OUT/rules (OUT must not exist): the run's non-induced rules and the rules
     induced again from its decisions. Returns counts of what induction did."""
     induced = {r["name"] for r in read_json(run / "induced.json", "induced rules file")["rules"]}
@@ -134,13 +139,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="kitchens to evaluate in (the first is the dev kitchen)")
     ap.add_argument("--teacher", action="store_true",
                     help="the run's decider was a teacher (induction not `specific`)")
-    ap.add_argument("--refit", action="store_true",
+    on_off = argparse.BooleanOptionalAction  # each default the bootstrap's
+    ap.add_argument("--refit", action=on_off, default=DEFAULTS.refit_forgotten,
                     help="a rule that loses decisions is fitted again to those left "
-                    "(LearnerConfig.refit_forgotten; off by default, as in the bootstrap)")
-    ap.add_argument("--typed", action="store_true",
+                    "(LearnerConfig.refit_forgotten)")
+    ap.add_argument("--typed", action=on_off, default=DEFAULTS.typed_arguments,
                     help="a rule's things of a slot's kind keep whether they are of the "
                     "slot's type (LearnerConfig.typed_arguments)")
-    ap.add_argument("--typed-places", action="store_true",
+    ap.add_argument("--typed-places", action=on_off, default=DEFAULTS.typed_places,
                     help="with --typed, a rule's receptacles keep whether they hold a thing "
                     "of an object slot's type (LearnerConfig.typed_places)")
     a = ap.parse_args(argv)

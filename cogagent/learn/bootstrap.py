@@ -191,10 +191,11 @@ class Bootstrap:
 
     # ------------------------------------------------------------ checkpoint
     def _load_state(self) -> dict[str, Any]:
+        switches = self.settings.switches()
         fresh = {"version": STATE_VERSION, "settings": self.settings.identity(),
                  "episodes": [], "families": {}, "end_conditions": {}}
-        if self.settings.switches():
-            fresh["switches"] = self.settings.switches()
+        if switches:
+            fresh["switches"] = switches
         if not self.state_path.exists():
             return fresh
         state = read_json(self.state_path, "bootstrap checkpoint")
@@ -211,11 +212,11 @@ class Bootstrap:
                 f"{self.out} holds a bootstrap with other settings "
                 f"({state.get('settings')}); use another --out folder, or the same "
                 f"--scene/--model/--curriculum/--seed to resume it")
-        if state.get("switches", {}) != self.settings.switches():
+        if state.get("switches", {}) != switches:
             raise BootstrapError(
                 f"{self.out} was learned with the learner's switches "
                 f"{state.get('switches', {}) or 'at their defaults'}, not "
-                f"{self.settings.switches() or 'at their defaults'}; use another --out "
+                f"{switches or 'at their defaults'}; use another --out "
                 f"folder, or the same switches to resume it")
         return state
 
