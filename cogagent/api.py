@@ -150,7 +150,8 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
               rule_writer: str | None = None, budget: str = "default",
               scene: str | None = None, curriculum: str | Path | None = None,
               seed: int = 0, max_attempts: int | None = None, max_steps: int | None = None,
-              max_revisions: int | None = None, section_scale: float | None = None,
+              settle: int | None = None, max_revisions: int | None = None,
+              section_scale: float | None = None,
               critic: bool | None = None, record: str | Path | None = None,
               goal_rules: str | None = None, decider: str | None = None,
               decide: str | None = None, reward: str | None = None,
@@ -162,7 +163,9 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     """Learn rules into `out` (`cogagent bootstrap`; an existing folder resumes). `model`:
     an id or a loaded backend (default: the bootstrap model; none with a `teacher`, a
     rules folder that decides instead). `budget` names the limits (learn.budgets.BUDGETS);
-    `max_*` override one. The seams and their defaults are learn.config.LearnerConfig's:
+    `max_*` override one; `settle`, attempts in a row on the rules alone before a family
+    counts as learned (LearnerConfig.settle, default 1). The seams and their defaults are
+    learn.config.LearnerConfig's:
     `goal_rules` ("state", "rank", "compare" or "" for none), `decider` ("model" or "lookahead"),
     `rule_writer` ("llm" or "induce"), `critic`, `reward` ("agent": the agent's own
     done, the paper's; "env": the training kitchen's goal checker), `foresight`,
@@ -194,6 +197,8 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     switches = {"foresight": foresight, "typed_arguments": typed_arguments,
                 "typed_places": typed_places}
     settings = replace(settings, **{k: v for k, v in switches.items() if v is not None})
+    if settle is not None:
+        settings = replace(settings, settle=settle)
     if model is None and (not teacher or teacher in TEACHERS):  # the look-ahead's goals
         model = BOOTSTRAP_MODEL
     config, way = _model_config(model, decide)

@@ -68,6 +68,10 @@ from .usage import Usage
               "budget's].")
 @click.option("--max-steps", type=int, default=None,
               help="Steps per attempt [default: the budget's].")
+@click.option("--settle", type=int, default=None,
+              help="Attempts in a row that must end on the rules alone (no model decision) "
+              "before a family counts as learned and its other attempts are skipped "
+              "[default: 1].")
 @click.option("--section-scale", type=float, default=None,
               help="Scale the length bound of every free-text reply section "
               "(default 0.5: small models write less).")
@@ -93,7 +97,8 @@ from .usage import Usage
 @click.option("--decide", default=None, help=DECIDE_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def bootstrap(curriculum_file, env_kind, scene, games, model, teacher, reward, rule_writer,
-              goal_rules, decider, out, seed, budget, max_attempts, max_steps, section_scale,
+              goal_rules, decider, out, seed, budget, max_attempts, max_steps, settle,
+              section_scale,
               max_revisions, critic, foresight, typed_arguments, typed_places, record,
               decide, as_json) -> None:
     """Learn rules, utilities and world knowledge from a model over a curriculum.
@@ -116,8 +121,8 @@ def bootstrap(curriculum_file, env_kind, scene, games, model, teacher, reward, r
         summary = api.bootstrap(
             out, model=model, teacher=teacher, rule_writer=rule_writer, budget=budget,
             scene=scene, curriculum=curriculum_file, seed=seed, max_attempts=max_attempts,
-            max_steps=max_steps, max_revisions=max_revisions, section_scale=section_scale,
-            critic=critic, record=record,
+            max_steps=max_steps, settle=settle, max_revisions=max_revisions,
+            section_scale=section_scale, critic=critic, record=record,
             goal_rules=None if goal_rules is None else "" if goal_rules == "none" else goal_rules,
             decider=decider, decide=decide, reward=reward, env=env_kind, games=games,
             foresight=foresight, typed_arguments=typed_arguments,

@@ -114,6 +114,46 @@ def test_a_scripted_model_decides_once_and_the_rule_finishes_the_next_attempt(tm
     assert DONE in rule.read_text()
 
 
+def test_with_settle_a_family_is_learned_after_that_many_attempts_in_a_row_on_the_rules(
+        tmp_path):
+    """`settle`: one attempt on the rules alone no longer ends a family's practice; that
+    many in a row do, and a family that never gets there is left at its budget."""
+    curriculum = tmp_path / "curriculum.txt"
+    curriculum.write_text("clear the countertops\n")
+    config = dataclasses.replace(get_config("baseline-first"), id="scripted-done",
+                                 backend="scripted")
+
+    def run(out, settle, attempts):
+        lines: list[str] = []
+        model = ScriptedBackend([lambda c: DONE], config=config)
+        summary = api.bootstrap(tmp_path / out, model=model, env=ENTRY,
+                                curriculum=curriculum, goal_rules="", settle=settle,
+                                max_attempts=attempts, max_steps=5,
+                                progress=lines.append).to_dict()
+        state = json.loads((tmp_path / out / "state.json").read_text())
+        return (summary["families"]["clear the countertops"]["result"],
+                [e["decisions"] for e in state["episodes"]], lines)
+    assert run("two", 2, 5)[:2] == ("learned", [1, 0, 0])
+    result, decisions, lines = run("three", 3, 3)
+    assert (result, decisions) == ("budget", [1, 0, 0])
+    assert any("no 3 attempts in a row finished on the rules alone" in x for x in lines)
+    with pytest.raises(BootstrapError, match="settle must be at least 1"):
+        api.bootstrap(tmp_path / "none", model="baseline-first", env=ENTRY, settle=0)
+
+
+def test_settled_run_counts_the_last_attempts_in_a_row_on_the_rules_alone():
+    from cogagent.learn.bootstrap import EpisodeRecord, settled_run
+    from cogagent.usage import Usage
+
+    def ep(ended_by, decisions):
+        return EpisodeRecord(family="f", attempt=1, task="t", ended_by=ended_by, steps=1,
+                             usage=Usage(), seconds=0.0, success=None, rules_learned=0,
+                             rules_total=0, decisions=decisions)
+    assert settled_run([]) == 0
+    assert settled_run([ep("done", 0), ep("done", 2), ep("quit", 0), ep("done", 0)]) == 2
+    assert settled_run([ep("done", 0), ep("max_steps", 0)]) == 0
+
+
 def test_a_registered_name_and_an_installed_entry_point_open_the_same_adapter(tmp_path,
                                                                               monkeypatch):
     from fridge_env import FridgeWorld

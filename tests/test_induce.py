@@ -439,3 +439,37 @@ def test_with_typed_places_a_move_to_where_the_thing_lies_is_a_rule_of_its_own()
             sit = to_egg.situation()
             assert egg_rule.precondition(sit)[0]
             assert egg_rule.apply() == f"{MOTOR_PREFIX}move to CounterTop_eeeeeeee"
+
+
+def test_a_fit_the_rule_languages_size_limit_refused_says_so(monkeypatch):
+    """Where every conjunction that would agree is too large for a rule, the rejection
+    says so (it used to read as if no conjunction agreed), and a rule fitted again after
+    a forgetting that hits the limit is reported as kept as it was."""
+    from cogagent.productions import rule_lang
+    d1, d2 = two_moves()
+
+    def learned(ds):
+        memory, hist = ProceduralMemory(), DecisionHistory()
+        ind = Inducer(memory, FAMILIES, specific=True)
+        events = []
+        for d in ds:
+            hist.add(d)
+            events += ind.learn(d, hist.records)
+        return ind, memory, hist, events
+    ind, memory, hist, _ = learned([d1, d2])
+    (rule,) = memory
+    before = rule.source_text()
+    monkeypatch.setattr(rule_lang, "MAX_CONDITIONS", 1)
+    rule_lang._parse.cache_clear()  # texts parsed before were checked against 32
+    hist.mark_failed(d2)
+    (ev,) = ind.forget({d2.key}, history=hist.records)
+    assert ev.kind == "unfitted" and "kept as it was" in ev.detail
+    assert "too large for a rule" in ev.detail and "at most 1" in ev.detail
+    assert next(iter(memory)).source_text() == before
+    _, memory, _, events = learned([d1])
+    (ev,) = events
+    assert ev.kind == "rejected" and "too large for a rule" in ev.detail and not memory
+    monkeypatch.undo()
+    rule_lang._parse.cache_clear()
+    _, _, _, events = learned([d1])
+    assert [e.kind for e in events] == ["learned"]

@@ -27,7 +27,7 @@ and no log line appears twice.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -110,6 +110,15 @@ def _is_record(x: Any) -> bool:
 def episode_seed(seed: int, family_index: int, attempt: int) -> int:
     return seed * 10_000 + family_index * 100 + attempt
 
+
+
+def settled_run(episodes: Iterable[EpisodeRecord]) -> int:
+    """How many of a family's last attempts in a row ended done or quit with no model
+    decision (LearnerConfig.settle)."""
+    n = 0
+    for e in episodes:
+        n = n + 1 if e.decisions == 0 and e.ended_by in ("done", "quit") else 0
+    return n
 
 class Bootstrap:
     def __init__(self, out: str | Path, backend: Backend | None, settings: LearnerConfig, *,
@@ -273,9 +282,8 @@ class Bootstrap:
         done = [e for e in self.state["episodes"] if e["family"] == family]
         # A run killed between an episode's checkpoint and the family's result resumes
         # here: an attempt already on record may have met the criterion.
-        result = "learned" if any(e.decisions == 0 and e.ended_by in ("done", "quit")
-                                  for e in map(EpisodeRecord.from_dict, done)) \
-            else "budget"
+        settled = settled_run(map(EpisodeRecord.from_dict, done))
+        result = "learned" if settled >= s.settle else "budget"
         free = self.decider.free  # a decider that costs no tokens
         first = (s.max_attempts + 1 if result == "learned" and not free
                  else len(done) + 1)
@@ -324,7 +332,9 @@ class Bootstrap:
             self._save_state()
             self.progress(self._episode_line(ep, rec))
             self.watch.episode_done(family, attempt)
-            if ep.decisions == 0 and ep.ended_by == ("quit" if absent else "done"):
+            settled = settled + 1 if ep.decisions == 0 \
+                and ep.ended_by == ("quit" if absent else "done") else 0
+            if settled >= s.settle:
                 result = "learned"
                 if not free:  # a teacher costs nothing: every attempt is run
                     break
@@ -339,7 +349,9 @@ class Bootstrap:
         self._save_state()
         if result == "budget":
             self.progress(f"    {family}: no attempt finished on the rules alone within "
-                          f"{s.max_attempts} attempts")
+                          f"{s.max_attempts} attempts" if s.settle == 1 else
+                          f"    {family}: no {s.settle} attempts in a row finished on the "
+                          f"rules alone within {s.max_attempts} attempts")
 
     def _episode_line(self, ep: EpisodeResult, rec: EpisodeRecord) -> str:
         """The progress line under an attempt: how it ended, who decided how many steps,

@@ -50,6 +50,11 @@ class LearnerConfig:
     seed: int = 0
     max_attempts: int = 6
     max_steps: int = 60
+    settle: int = 1
+    """Attempts in a row that must end as they should on the rules alone (no model
+    decision) before a family counts as learned and its remaining attempts are skipped:
+    with 1, one lucky instance (a pick and place onto an open table) ends the practice
+    that another (into a closed fridge) needed."""
     scale: float = DEFAULT_SCALE
     max_revisions: int = DEFAULT_MAX_REVISIONS
     critic: bool | None = None
@@ -124,7 +129,7 @@ class LearnerConfig:
     def check(self, has_model: bool) -> None:
         """A BootstrapError naming what cannot work. Budgets: zero attempts would mark
         every family finished, so a later valid run on the folder would do nothing."""
-        for name in ("max_attempts", "max_steps"):
+        for name in ("max_attempts", "max_steps", "settle"):
             if getattr(self, name) < 1:
                 raise BootstrapError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.max_revisions < 0:

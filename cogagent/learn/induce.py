@@ -30,7 +30,7 @@ from ..atomic import write_json
 from ..knowledge.world import WorldKnowledge
 from ..productions.base import DONE, QUIT, SUBTASK_PREFIX, Situation
 from ..productions.memory import ProceduralMemory
-from ..productions.rule_lang import Rule, RuleError, RuleProduction
+from ..productions.rule_lang import Rule, RuleError, RuleProduction, RuleSizeError
 from ..sim.families import slot_of, task_family, task_variables
 from ..userfile import UserFileError, read_json
 from .decision_facts import DecisionFacts
@@ -94,6 +94,9 @@ class Inducer(DecisionFacts):
         self.edits = edits if edits is not None else MemoryEdits(memory)
         """Where every change to the rules goes (learn.edits)."""
         self.state_path = Path(state_path) if state_path is not None else None
+        self.oversized: list[str] = []
+        """The size problems of the rules the last fit composed and the rule language
+        refused (RuleSizeError), so that a fit that fails says why."""
         self.rules: dict[str, InducedRule] = {}
         if self.state_path is not None and self.state_path.exists():
             data = read_json(self.state_path, "induced rules file")
@@ -222,6 +225,9 @@ class Inducer(DecisionFacts):
         text = english(conds, action).replace('"', "'")
         try:
             p = self._compile(rule.family, conds, action, rule.name)
+        except RuleSizeError as e:
+            self.oversized.append(e.problem)
+            return None
         except RuleError:
             return None
         return RuleProduction(Rule(p.rule.name, p.rule.family, text, p.rule.conditions,
@@ -256,7 +262,9 @@ class Inducer(DecisionFacts):
     def fit(self, rule: InducedRule, start: list[str], history: dict[str, DecisionRecord],
             decisions: list[DecisionRecord]) -> tuple[list[str], RuleProduction] | None:
         """The fewest candidate conditions (beyond `start`) with which the rule agrees
-        with every decision; None when no choice of them does."""
+        with every decision; None when no choice of them does (`oversized` says which
+        choices the rule language refused as too large)."""
+        self.oversized = []
         cands = self._lgg(rule, history)
         binders = self._binders(rule, history)
         if cands is None or binders is None:
@@ -378,7 +386,7 @@ class Inducer(DecisionFacts):
             if got is None:
                 events.append(Event("rejected", name, fam,
                                     f"no conjunction of the facts of {d.action!r} agrees "
-                                    "with the family's decisions"))
+                                    "with the family's decisions" + self._oversized()))
             else:
                 rule.features = got[0]
                 self._put(rule, got[1], provenance)
@@ -399,7 +407,8 @@ class Inducer(DecisionFacts):
                 self.edits.remove(r.name)
                 del self.rules[r.name]
                 events.append(Event("removed", r.name, fam,
-                                    f"counter-example: chose {d.action!r} in {d.task!r}"))
+                                    f"counter-example: chose {d.action!r} in {d.task!r}"
+                                    + self._oversized()))
         self.save()
         return events
 
@@ -436,14 +445,24 @@ class Inducer(DecisionFacts):
         decisions = [d for d in history if d.family == r.family]
         old = self.memory.productions.get(r.name)
         got = self.fit(r, r.features, {d.key: d for d in decisions}, decisions)
-        if got is None or not isinstance(old, RuleProduction) \
-                or got[1].source_text() == old.source_text():
+        if got is None:
+            return [Event("unfitted", r.name, r.family,
+                          f"kept as it was: fitted again to the {len(r.support)} decisions "
+                          f"left ({why}), no conjunction agrees" + self._oversized())]
+        if not isinstance(old, RuleProduction) or got[1].source_text() == old.source_text():
             return []
         r.features = got[0]
         self._put(r, got[1], None)
         return [Event("specialised", r.name, r.family,
                       f"fitted again to the {len(r.support)} decisions left ({why})",
                       got[1].source_text())]
+
+    def _oversized(self) -> str:
+        """What the last fit's failure owes to the rule language's size limit, if anything."""
+        if not self.oversized:
+            return ""
+        return (f"; {len(self.oversized)} of the conjunctions tried were too large for a "
+                f"rule (the last: {self.oversized[-1]})")
 
     def _put(self, rule: InducedRule, p: RuleProduction, provenance: dict | None) -> None:
         old = self.memory.productions.get(rule.name)

@@ -34,7 +34,8 @@ class InducedRule:
 @dataclass
 class Event:
     kind: str
-    """'learned', 'generalised', 'specialised', 'removed', 'rejected'."""
+    """'learned', 'generalised', 'specialised', 'removed', 'rejected', or 'unfitted' (a
+    rule left with fewer decisions that no conjunction fits again: kept as it was)."""
     rule: str
     family: str
     detail: str = ""

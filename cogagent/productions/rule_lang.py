@@ -50,6 +50,11 @@ class RuleError(ValueError):
         self.rule, self.line, self.problem = rule, line, problem
 
 
+class RuleSizeError(RuleError):
+    """A rule past MAX_CONDITIONS or MAX_VARIABLES (a learner may write one and should
+    say so: induction's fit refused such rules with no word)."""
+
+
 @dataclass(frozen=True)
 class Arg:
     kind: str  # "var", "const", "string", "bool"
@@ -219,13 +224,13 @@ def _check_size(rule: dict[str, Any], source: str) -> None:
     """A rule within MAX_CONDITIONS and MAX_VARIABLES."""
     conds = sum(len(c.group) or 1 for c in rule["conds"])
     if conds > MAX_CONDITIONS:
-        raise RuleError(rule["name"], rule["line"], f"{conds} conditions; a rule has at most "
-                        f"{MAX_CONDITIONS}", source)
+        raise RuleSizeError(rule["name"], rule["line"], f"{conds} conditions; a rule has "
+                            f"at most {MAX_CONDITIONS}", source)
     names = {v for c in rule["conds"] for v in _var_args(c)} | {
         v for v, _ in VAR_RE.findall(f"{rule['family']} {rule['action']}")}
     if len(names) > MAX_VARIABLES:
-        raise RuleError(rule["name"], rule["line"], f"{len(names)} variables; a rule names "
-                        f"at most {MAX_VARIABLES}", source)
+        raise RuleSizeError(rule["name"], rule["line"], f"{len(names)} variables; a rule "
+                            f"names at most {MAX_VARIABLES}", source)
 
 
 def _split_group(text: str) -> list[str]:
