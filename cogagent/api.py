@@ -188,7 +188,7 @@ def bootstrap(out: str | Path, *, model: Any = None, teacher: str | None = None,
     from .learn.bootstrap import Bootstrap
     from .learn.config import TEACHERS
 
-    kind, scene, tasks = _bootstrap_env(env, scene, games)
+    kind, scene, tasks = _bootstrap_env(env, scene, games, seed)
     settings = _learner_settings(
         kind, scene, budget=budget, curriculum=curriculum, teacher=teacher, seed=seed,
         max_attempts=max_attempts, max_steps=max_steps, max_revisions=max_revisions,
@@ -287,10 +287,11 @@ def _model_config(model: Any, decide: str | None) -> tuple[Any, Any]:
     return config, way
 
 
-def _bootstrap_env(env: str, scene: str | None, games: str | Path | None
+def _bootstrap_env(env: str, scene: str | None, games: str | Path | None, seed: int = 0
                    ) -> tuple[str, str, Any]:
     """The environment kind as the checkpoint names it, the training scene, and (TextWorld)
-    the maker of its task source; a BootstrapError naming what does not fit."""
+    the maker of its task source, its tasks in the order `seed` shuffles; a
+    BootstrapError naming what does not fit."""
     from .envs import UnknownEnvError, default_scene, env_kind
     from .learn.bootstrap import BootstrapError
 
@@ -315,7 +316,7 @@ def _bootstrap_env(env: str, scene: str | None, games: str | Path | None
             found = find_games(games)
         except FileNotFoundError as e:
             raise BootstrapError(str(e)) from None
-        return kind, str(Path(games).resolve()), lambda: GameTasks(found)
+        return kind, str(Path(games).resolve()), lambda: GameTasks(found, seed)
     if kind == "ai2thor" and scene is None:
         raise BootstrapError("--env ai2thor: give the training scene (--scene FloorPlan1, "
                              "...)")

@@ -241,6 +241,12 @@ def test_textworld_bootstraps_from_its_games_own_tasks(tmp_path):
     slices = [t for t in posed if t.startswith("slice")]
     assert all(t in listed.slice + listed.impossible for t in slices)
     assert s.rules == len(list((out / "rules").glob("*.rule"))) and s.rules > 0
+    # the run's seed shuffles the games' tasks (every seed had had seed 0's order)
+    from cogagent.learn.tasks import GameTasks
+    for seed in (0, 5):
+        source = api._bootstrap_env("textworld", None, games, seed)[2]()
+        assert source.seed == seed
+        assert source.listed == GameTasks([game], seed).listed
 
 
 def test_ai2thor_bootstraps_in_its_scene_with_a_fake_controller(tmp_path, monkeypatch):
