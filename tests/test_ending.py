@@ -265,3 +265,33 @@ def test_a_backend_that_cannot_score_states_the_goal_instead():
     assert gl.way == "state"
     gl.before_episode(FIND, "find a/an apple", start_knowledge())
     assert gl.goals[FIND].condition == FIND_GOAL.strip()
+
+
+def test_a_ranked_goal_true_at_the_start_of_one_task_stays_and_of_a_second_is_refused():
+    """A task can be posed achieved already (TextWorld shows the whole room): the model's
+    best goal, true at the start of `find a/an apple` with the apple in view, stays, and
+    before_episode says the task was achieved at its start (the bootstrap then does not
+    count the attempt as learned). True at the start of a second task, it is refused."""
+    backend = YesNoScores({"field of view or gripper": 4.0, "field of view now": 2.0})
+    gl = GoalLearner(ModelCaller(backend, TokenLedger()), ProceduralMemory(), WorldKnowledge(),
+                     load_descriptions(), {}, way="rank")
+    _env, _agent, sit, apple, _counter = kitchen_situation("find a/an apple")
+    in_view = sit.env
+    other = next(o.type for o in in_view.objects.values()
+                 if o.visible and o.id != apple and o.type != "Apple")
+    assert gl.before_episode(FIND, "find a/an apple", in_view) is True
+    g = gl.goals[FIND]
+    assert g.condition == FIND_GOAL.strip() and not g.tried
+    assert gl.before_episode(FIND, "find a/an apple", in_view) is True  # the same task
+    assert gl.before_episode(FIND, "find a/an apple", start_knowledge()) is False
+    assert g.condition == FIND_GOAL.strip() and not g.tried
+    second = f"find a/an {other.lower()}"
+    assert gl.before_episode(FIND, second, in_view) is True
+    assert g.tried[0] == {"condition": FIND_GOAL.strip(), "why": (
+        f"true at the start of {second!r} and of 'find a/an apple', before anything was "
+        "done")}
+    # the next candidate holds there too, at the start of its first task: it stays
+    visible = "IF is_a(<o>, <object>)\nAND visible(<o>)"
+    assert g.condition == visible and g.at_start[visible] == second
+    restored = type(g).from_dict(json.loads(json.dumps(g.to_dict())))
+    assert restored.at_start == g.at_start and restored == g

@@ -82,9 +82,14 @@ class EpisodeRecord:
     rules_total: int
     decisions: int = 0
     """Steps decided by the model or the teacher (0: the rules alone finished it)."""
+    achieved_at_start: bool = False
+    """The family's goal held at the task's start (GoalLearner.before_episode: a task
+    posed achieved already, which the goal rule ends at once)."""
 
     def to_dict(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "usage"}
+        if not self.achieved_at_start:  # as checkpoints written before have it
+            del d["achieved_at_start"]
         return {**d, **self.usage.to_record()}
 
     @classmethod
@@ -114,11 +119,14 @@ def episode_seed(seed: int, family_index: int, attempt: int) -> int:
 
 def settled_run(episodes: Iterable[EpisodeRecord]) -> int:
     """How many of a family's last attempts in a row ended done or quit with no model
-    decision (LearnerConfig.settle)."""
+    decision (LearnerConfig.settle). An attempt whose task was posed achieved already
+    (`achieved_at_start`) taught nothing and is passed over."""
     n = 0
     for e in episodes:
-        n = n + 1 if e.decisions == 0 and e.ended_by in ("done", "quit") else 0
+        if not e.achieved_at_start:
+            n = n + 1 if e.decisions == 0 and e.ended_by in ("done", "quit") else 0
     return n
+
 
 class Bootstrap:
     def __init__(self, out: str | Path, backend: Backend | None, settings: LearnerConfig, *,
@@ -299,10 +307,11 @@ class Bootstrap:
                 return
             obs, task, absent = posed.observation, posed.task, posed.absent
             self._task = task
+            trivial = False
             if self.goals is not None:
                 start = EnvironmentKnowledge()
                 start.update(obs)
-                self.goals.before_episode(family, task, start)
+                trivial = self.goals.before_episode(family, task, start)
             if self.call is not None:
                 self.call.take_usage()  # an episode's token counts start from zero
             before = len(self.memory)
@@ -327,13 +336,15 @@ class Bootstrap:
                                 ended_by=ep.ended_by, steps=ep.steps, usage=ep.usage,
                                 seconds=round(ep.seconds, 2), success=ep.success,
                                 rules_learned=len(self.memory) - before,
-                                rules_total=len(self.memory), decisions=ep.decisions)
+                                rules_total=len(self.memory), decisions=ep.decisions,
+                                achieved_at_start=trivial)
             self.state["episodes"].append(rec.to_dict())
             self._save_state()
             self.progress(self._episode_line(ep, rec))
             self.watch.episode_done(family, attempt)
-            settled = settled + 1 if ep.decisions == 0 \
-                and ep.ended_by == ("quit" if absent else "done") else 0
+            if not trivial:  # posed achieved already: nothing learned (settled_run)
+                settled = settled + 1 if ep.decisions == 0 \
+                    and ep.ended_by == ("quit" if absent else "done") else 0
             if settled >= s.settle:
                 result = "learned"
                 if not free:  # a teacher costs nothing: every attempt is run

@@ -273,16 +273,25 @@ class FamilyGoal:
     ranked: list[list] = field(default_factory=list)
     """The `rank` and `compare` ways' candidates, [condition, log P(yes) - log P(no)], in
     the order they are tried (`compare` reorders a close call)."""
+    at_start: dict[str, str] = field(default_factory=dict)
+    """The ranking ways: condition -> the one task at whose start it already held. A task
+    can be achieved before anything is done (TextWorld shows the whole room: `find a/an
+    cookbook` with the cookbook in view), so one such task does not refute a goal; a
+    second does (a goal true at every start is no goal)."""
 
     def to_dict(self) -> dict:
-        return {"condition": self.condition, "rules": self.rules, "asks": self.asks,
-                "tried": self.tried, "ranked": self.ranked}
+        d = {"condition": self.condition, "rules": self.rules, "asks": self.asks,
+             "tried": self.tried, "ranked": self.ranked}
+        if self.at_start:  # checkpoints written before have none
+            d["at_start"] = self.at_start
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> FamilyGoal:
         return cls(str(d.get("condition", "")), [str(x) for x in d.get("rules", [])],
                    int(d.get("asks", 0)), [dict(t) for t in d.get("tried", [])],
-                   [[str(c), float(m)] for c, m in d.get("ranked", [])])
+                   [[str(c), float(m)] for c, m in d.get("ranked", [])],
+                   {str(c): str(t) for c, t in d.get("at_start", {}).items()})
 
 
 class GoalLearner:
@@ -326,6 +335,16 @@ class GoalLearner:
         p = self.memory.productions[g.rules[0]]
         return p if isinstance(p, RuleProduction) else None
 
+    def _held_at_start(self, g: FamilyGoal, condition: str, task: str) -> str:
+        """Why `condition`, true at the start of `task`, is refuted ("" where it is not:
+        with the ranking ways, the first task it held at the start of, FamilyGoal.at_start;
+        the `state` way asks the model again at once)."""
+        first = g.at_start.setdefault(condition, task) if self.way != "state" else task
+        if first == task and self.way != "state":
+            return ""
+        also = f" and of {first!r}" if first != task else ""
+        return f"true at the start of {task!r}{also}, before anything was done"
+
     def _reject(self, family: str, why: str) -> None:
         g = self.goals[family]
         for name in g.rules:
@@ -337,13 +356,23 @@ class GoalLearner:
         self.goals[family].tried.append({"condition": condition, "why": why})
         self.call.log.event("goal_rejected", family=family, condition=condition, why=why)
 
-    def before_episode(self, family: str, task: str, start: EnvironmentKnowledge) -> None:
+    def before_episode(self, family: str, task: str, start: EnvironmentKnowledge) -> bool:
         """Find the family a goal that is false at this episode's start: asked of the
-        model (`state`, at most MAX_ASKS times) or the next ranked candidate (`rank`)."""
+        model (`state`, at most MAX_ASKS times) or the next ranked candidate (`rank`;
+        one held at the start of only this task stays, FamilyGoal.at_start). Returns
+        whether the goal found holds at the start: the task was posed achieved already,
+        and an attempt the goal rule ends at once teaches nothing."""
+        self._ask_goal(family, task, start)
+        rule = self._goal(family)
+        return rule is not None and holds(rule, task, start, self.world)
+
+    def _ask_goal(self, family: str, task: str, start: EnvironmentKnowledge) -> None:
         g = self.goals.setdefault(family, FamilyGoal())
         rule = self._goal(family)
         if rule is not None and holds(rule, task, start, self.world):
-            self._reject(family, f"true at the start of {task!r}, before anything was done")
+            why = self._held_at_start(g, g.condition, task)
+            if why:
+                self._reject(family, why)
         if self.way in ("rank", "compare"):
             if not g.ranked:
                 self._rank(family, task)
@@ -429,9 +458,10 @@ class GoalLearner:
             self._refuse(family, text, e.problem)
             return
         if holds(rule, task, start, self.world):
-            self._refuse(family, text, f"true at the start of {task!r}, before anything "
-                         "was done")
-            return
+            why = self._held_at_start(g, text, task)
+            if why:
+                self._refuse(family, text, why)
+                return
         quits = quit_rules(rule, family, self.memory)
         self.edits.add(rule, {"source": "goal", "model": model, "condition": text})
         for r in quits:
