@@ -267,11 +267,12 @@ def test_a_backend_that_cannot_score_states_the_goal_instead():
     assert gl.goals[FIND].condition == FIND_GOAL.strip()
 
 
-def test_a_ranked_goal_true_at_the_start_of_one_task_stays_and_of_a_second_is_refused():
+def test_a_ranked_goal_true_at_the_start_stays_unless_it_holds_whatever_the_task_names():
     """A task can be posed achieved already (TextWorld shows the whole room): the model's
-    best goal, true at the start of `find a/an apple` with the apple in view, stays, and
-    before_episode says the task was achieved at its start (the bootstrap then does not
-    count the attempt as learned). True at the start of a second task, it is refused."""
+    best goal, true at the start of `find a/an apple` with the apple in view, stays (it
+    used to be refused, and the next candidate taken), and before_episode says the task
+    was achieved at its start (the bootstrap then does not count the attempt as learned).
+    A goal that holds whatever the task names is refused (the `state` way's is at once)."""
     backend = YesNoScores({"field of view or gripper": 4.0, "field of view now": 2.0})
     gl = GoalLearner(ModelCaller(backend, TokenLedger()), ProceduralMemory(), WorldKnowledge(),
                      load_descriptions(), {}, way="rank")
@@ -282,16 +283,11 @@ def test_a_ranked_goal_true_at_the_start_of_one_task_stays_and_of_a_second_is_re
     assert gl.before_episode(FIND, "find a/an apple", in_view) is True
     g = gl.goals[FIND]
     assert g.condition == FIND_GOAL.strip() and not g.tried
-    assert gl.before_episode(FIND, "find a/an apple", in_view) is True  # the same task
+    assert gl.before_episode(FIND, f"find a/an {other.lower()}", in_view) is True
     assert gl.before_episode(FIND, "find a/an apple", start_knowledge()) is False
     assert g.condition == FIND_GOAL.strip() and not g.tried
-    second = f"find a/an {other.lower()}"
-    assert gl.before_episode(FIND, second, in_view) is True
-    assert g.tried[0] == {"condition": FIND_GOAL.strip(), "why": (
-        f"true at the start of {second!r} and of 'find a/an apple', before anything was "
-        "done")}
-    # the next candidate holds there too, at the start of its first task: it stays
-    visible = "IF is_a(<o>, <object>)\nAND visible(<o>)"
-    assert g.condition == visible and g.at_start[visible] == second
-    restored = type(g).from_dict(json.loads(json.dumps(g.to_dict())))
-    assert restored.at_start == g.at_start and restored == g
+    trivial = goal_rule("IF NOT (is_a(<o>, <object>) AND sliced(<o>))", FIND, "t")
+    assert gl._refuted_at_start(trivial, FIND, "find a/an apple", in_view) == (
+        "true at the start of 'find a/an apple', before anything was done")
+    assert gl._refuted_at_start(gl.memory.productions[g.rules[0]], FIND, "find a/an apple",
+                                in_view) == ""

@@ -252,6 +252,11 @@ def goal_constraint(family: str) -> Grammar:
                    check)
 
 
+NO_TYPE = "nothing"
+"""What the family's slots name in the task that tells a goal which holds whatever the
+task names (GoalLearner._refuted_at_start): no thing is of this type."""
+
+
 def holds(rule: RuleProduction, task: str, env: EnvironmentKnowledge,
           world: WorldKnowledge) -> bool:
     """Whether the rule's conditions hold for `task` in the knowledge `env` (its own
@@ -273,25 +278,16 @@ class FamilyGoal:
     ranked: list[list] = field(default_factory=list)
     """The `rank` and `compare` ways' candidates, [condition, log P(yes) - log P(no)], in
     the order they are tried (`compare` reorders a close call)."""
-    at_start: dict[str, str] = field(default_factory=dict)
-    """The ranking ways: condition -> the one task at whose start it already held. A task
-    can be achieved before anything is done (TextWorld shows the whole room: `find a/an
-    cookbook` with the cookbook in view), so one such task does not refute a goal; a
-    second does (a goal true at every start is no goal)."""
 
     def to_dict(self) -> dict:
-        d = {"condition": self.condition, "rules": self.rules, "asks": self.asks,
-             "tried": self.tried, "ranked": self.ranked}
-        if self.at_start:  # checkpoints written before have none
-            d["at_start"] = self.at_start
-        return d
+        return {"condition": self.condition, "rules": self.rules, "asks": self.asks,
+                "tried": self.tried, "ranked": self.ranked}
 
     @classmethod
     def from_dict(cls, d: dict) -> FamilyGoal:
         return cls(str(d.get("condition", "")), [str(x) for x in d.get("rules", [])],
                    int(d.get("asks", 0)), [dict(t) for t in d.get("tried", [])],
-                   [[str(c), float(m)] for c, m in d.get("ranked", [])],
-                   {str(c): str(t) for c, t in d.get("at_start", {}).items()})
+                   [[str(c), float(m)] for c, m in d.get("ranked", [])])
 
 
 class GoalLearner:
@@ -335,15 +331,19 @@ class GoalLearner:
         p = self.memory.productions[g.rules[0]]
         return p if isinstance(p, RuleProduction) else None
 
-    def _held_at_start(self, g: FamilyGoal, condition: str, task: str) -> str:
-        """Why `condition`, true at the start of `task`, is refuted ("" where it is not:
-        with the ranking ways, the first task it held at the start of, FamilyGoal.at_start;
-        the `state` way asks the model again at once)."""
-        first = g.at_start.setdefault(condition, task) if self.way != "state" else task
-        if first == task and self.way != "state":
+    def _refuted_at_start(self, rule: RuleProduction, family: str, task: str,
+                          start: EnvironmentKnowledge) -> str:
+        """Why a goal true at the start of `task` is refuted, or "" where it is not. The
+        `state` way asks the model again at once. A task can be posed achieved already
+        (TextWorld shows the whole room: `find a/an cookbook` with the cookbook in view,
+        and Qwen's right goal was refused for it), so with the ranking ways the goal is
+        refuted only where it also holds for the family's task on a type nothing has
+        (NO_TYPE): a goal that holds whatever the task names is no goal."""
+        other = re.sub(r"<[a-z_]+>", NO_TYPE, family)
+        if self.way != "state" and other != family \
+                and not holds(rule, other, start, self.world):
             return ""
-        also = f" and of {first!r}" if first != task else ""
-        return f"true at the start of {task!r}{also}, before anything was done"
+        return f"true at the start of {task!r}, before anything was done"
 
     def _reject(self, family: str, why: str) -> None:
         g = self.goals[family]
@@ -359,7 +359,7 @@ class GoalLearner:
     def before_episode(self, family: str, task: str, start: EnvironmentKnowledge) -> bool:
         """Find the family a goal that is false at this episode's start: asked of the
         model (`state`, at most MAX_ASKS times) or the next ranked candidate (`rank`;
-        one held at the start of only this task stays, FamilyGoal.at_start). Returns
+        one true at the start stays unless it holds whatever the task names). Returns
         whether the goal found holds at the start: the task was posed achieved already,
         and an attempt the goal rule ends at once teaches nothing."""
         self._ask_goal(family, task, start)
@@ -370,7 +370,7 @@ class GoalLearner:
         g = self.goals.setdefault(family, FamilyGoal())
         rule = self._goal(family)
         if rule is not None and holds(rule, task, start, self.world):
-            why = self._held_at_start(g, g.condition, task)
+            why = self._refuted_at_start(rule, family, task, start)
             if why:
                 self._reject(family, why)
         if self.way in ("rank", "compare"):
@@ -458,7 +458,7 @@ class GoalLearner:
             self._refuse(family, text, e.problem)
             return
         if holds(rule, task, start, self.world):
-            why = self._held_at_start(g, text, task)
+            why = self._refuted_at_start(rule, family, task, start)
             if why:
                 self._refuse(family, text, why)
                 return
