@@ -116,7 +116,6 @@ def episode_seed(seed: int, family_index: int, attempt: int) -> int:
     return seed * 10_000 + family_index * 100 + attempt
 
 
-
 def settled_run(episodes: Iterable[EpisodeRecord]) -> int:
     """How many of a family's last attempts in a row ended done or quit with no model
     decision (LearnerConfig.settle). An attempt whose task was posed achieved already
@@ -359,10 +358,9 @@ class Bootstrap:
         self.watch.family_done(family)
         self._save_state()
         if result == "budget":
-            self.progress(f"    {family}: no attempt finished on the rules alone within "
-                          f"{s.max_attempts} attempts" if s.settle == 1 else
-                          f"    {family}: no {s.settle} attempts in a row finished on the "
-                          f"rules alone within {s.max_attempts} attempts")
+            which = "no attempt" if s.settle == 1 else f"no {s.settle} attempts in a row"
+            self.progress(f"    {family}: {which} finished on the rules alone within "
+                          f"{s.max_attempts} attempts")
 
     def _episode_line(self, ep: EpisodeResult, rec: EpisodeRecord) -> str:
         """The progress line under an attempt: how it ended, who decided how many steps,

@@ -357,11 +357,12 @@ class GoalLearner:
         self.call.log.event("goal_rejected", family=family, condition=condition, why=why)
 
     def before_episode(self, family: str, task: str, start: EnvironmentKnowledge) -> bool:
-        """Find the family a goal that is false at this episode's start: asked of the
-        model (`state`, at most MAX_ASKS times) or the next ranked candidate (`rank`;
-        one true at the start stays unless it holds whatever the task names). Returns
-        whether the goal found holds at the start: the task was posed achieved already,
-        and an attempt the goal rule ends at once teaches nothing."""
+        """Find the family a goal: asked of the model (`state`, at most MAX_ASKS times)
+        or the next ranked candidate (`rank`, `compare`). One true at this episode's start
+        is refused (_refuted_at_start: with the ranking ways only where it holds whatever
+        the task names). Returns whether the goal found holds at the start: the task was
+        posed achieved already, and an attempt the goal rule ends at once teaches
+        nothing."""
         self._ask_goal(family, task, start)
         rule = self._goal(family)
         return rule is not None and holds(rule, task, start, self.world)
