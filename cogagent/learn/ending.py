@@ -42,6 +42,7 @@ from ..productions.rule_lang import RuleError, RuleProduction, compile_rules
 from ..sim.catalog import OBJECT_TYPES, RECEPTACLE_TYPES, normalize_type
 from ..sim.families import family_of, family_regex, slot_of, task_match
 from .caller import ModelCaller
+from .curriculum import SLOT_RE
 from .edits import MemoryEdits
 from .facts import english, predicate_words
 from .prompts import predicate_reference, render, system_prompt
@@ -339,7 +340,7 @@ class GoalLearner:
         and Qwen's right goal was refused for it), so with the ranking ways the goal is
         refuted only where it also holds for the family's task on a type nothing has
         (NO_TYPE): a goal that holds whatever the task names is no goal."""
-        other = re.sub(r"<[a-z_]+>", NO_TYPE, family)
+        other = SLOT_RE.sub(NO_TYPE, family)
         if self.way != "state" and other != family \
                 and not holds(rule, other, start, self.world):
             return ""
